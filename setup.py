@@ -1,0 +1,52 @@
+"""ament_python package ``trussbot_ros``: ships the ``trussbot_core`` library and the ROS 2 nodes."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "trussbot_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=["trussbot_core", "trussbot_core.*", "trussbot_ros", "trussbot_ros.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.rviz"))),
+    ],
+    package_data={"trussbot_core": ["data/*.yaml", "data/*.npz"]},
+    include_package_data=True,
+    python_requires=">=3.10",
+    install_requires=[
+        "setuptools",
+        "numpy>=1.26",
+        "scipy>=1.11",
+        "PyYAML>=6.0",
+        "trimesh>=4.0",
+        "matplotlib>=3.6",
+        "tqdm>=4.64",
+        "coal>=3.0",
+        "rosbags>=0.10",
+        "pyserial>=3.5",
+    ],
+    extras_require={
+        "test": ["pytest>=7", "mcap>=1.1", "mcap-ros2-support>=0.5", "python-fcl>=0.7", "ruff", "mypy"],
+    },
+    zip_safe=True,
+    maintainer="trussbot developers",
+    maintainer_email="dev@trussbot.invalid",
+    description="TrussBot stiffness model, simulator and ROS 2 nodes",
+    license="BSD-3-Clause",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "trussbot = trussbot_core.cli:main",
+            "sim_node = trussbot_ros.sim_node:main",
+            "actuation_node = trussbot_ros.actuation_node:main",
+            "gait_node = trussbot_ros.gait_node:main",
+            "hardware_bridge = trussbot_ros.hardware_bridge:main",
+            "bag_recorder = trussbot_ros.bag_recorder:main",
+        ],
+    },
+)
