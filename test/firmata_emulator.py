@@ -65,7 +65,8 @@ class FirmataEmulator:
         self._stop = threading.Event()
         self.state = BoardState()
         self.messages: list[tuple] = []  # parsed host → board messages, in order
-        self.raw = bytearray()  # every byte received from the host
+        self.raw = bytearray()  # every byte received from the host (since clear_log)
+        self.bytes_received = 0  # total, never cleared
         self.errors: list[str] = []  # protocol violations / unsafe commands seen
         self.plug_count = 0
         self._reset_parser()
@@ -153,6 +154,7 @@ class FirmataEmulator:
             if data:
                 with self._lock:
                     self.raw.extend(data)
+                    self.bytes_received += len(data)
                     for byte in data:
                         self._feed(byte)
 
