@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Set up (scripts/setup.sh, ~1 s when warm) and run the test suite.
+#
+#   bash scripts/run-tests.sh [pytest args...]     e.g.  -k roundtrip   or   -x test/test_x.py
+#
+# Environment:
+#   TRUSSBOT_LINT=warn|strict|off   ruff check + mypy trussbot_core: report only (default),
+#                                   fail the run on findings, or skip
+#   TRUSSBOT_SKIP_COLCON=1          skip the colcon workspace build test (~25 s)
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+bash scripts/setup.sh
+PY="${TRUSSBOT_VENV:-$ROOT/.venv}/bin/python"
+
+# Every ROS participant of the run stays on this machine; test/conftest.py also gives each
+# pytest process its own ROS_DOMAIN_ID.
+if [[ "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" != "OFF" ]]; then
+  export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+fi
+unset ROS_STATIC_PEERS
+
+LINT="${TRUSSBOT_LINT:-warn}"
+lint_failed=0
+if [[ "$LINT" != "off" ]]; then
+  echo "== ruff check"
+  "$PY" -m ruff check --no-cache . || lint_failed=1
+  if [[ -d trussbot_core ]]; then
+    echo "== mypy trussbot_core"
+    "$PY" -m mypy --ignore-missing-imports trussbot_core || lint_failed=1
+  fi
+  if [[ "$lint_failed" == 1 ]]; then
+    if [[ "$LINT" == "strict" ]]; then
+      echo "run-tests: lint failed (TRUSSBOT_LINT=strict)" >&2
+      exit 1
+    fi
+    echo "run-tests: lint findings above are advisory (TRUSSBOT_LINT=warn)" >&2
+  fi
+fi
+
+echo "== pytest"
+set +e
+"$PY" -m pytest -q test/ "$@"
+rc=$?
+set -e
+if [[ $rc == 5 ]]; then
+  # The suite always has tests (test/test_ros_package.py at least): none collected means the
+  # selection or the collection is broken, which must not pass as green.
+  echo "run-tests: pytest collected no tests (exit 5)" >&2
+fi
+exit $rc
