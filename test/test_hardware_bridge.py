@@ -311,6 +311,8 @@ def test_unplug_and_replug(tmp_path: Path, reboot: bool) -> None:
         rig.setpoint(pair1_a=0.098)
         rig.tick(10)
         assert rig.ctl.status(rig.t).level == OK
+        rig.drain()
+        sent_before = rig.ctl.board.bytes_written
         rig.emu.unplug()
         rig.until(lambda: rig.ctl.link is LinkState.DISCONNECTED)
         frozen = rig.ctl.lengths.copy()
@@ -326,7 +328,8 @@ def test_unplug_and_replug(tmp_path: Path, reboot: bool) -> None:
         assert rig.ctl.status(rig.t).level == OK
         assert rig.ctl.counters["disconnects"] == 1 and rig.ctl.counters["connects"] == 2
         # re-initialised: pin modes, servo ranges, then the frozen position first of all
-        rig.drain()
+        written = rig.ctl.board.bytes_written - sent_before
+        assert rig.emu.wait_for(lambda e: len(e.raw) >= written)
         state, messages, _, errors = rig.emu.snapshot()
         assert messages[:2] == [("report_version",), ("report_firmware",)]
         first = {}
@@ -475,6 +478,8 @@ def test_node_follows_setpoints_and_publishes_joint_states(node_rig: NodeRig) ->
     r.publish(["pair1_a"], [0.0995])
     target = r.node.config.tendons[0].length_to_pulse_us(0.0995)
     assert r.spin_until(lambda: r.emu.snapshot()[0].pulses.get(2) == target, timeout=4.0)
+    expected = 0.0005 / R
+    assert r.spin_until(lambda: abs(r.joints[-1].position[0] - expected) < 1e-6)
     js = r.joints[-1]
     assert list(js.name) == ["pair1_a", "pair1_b", "pair2_a"]
     assert js.position[0] == pytest.approx(0.0005 / R, abs=1e-6)
@@ -501,6 +506,8 @@ def test_node_emergency_stop_and_reset_services(node_rig: NodeRig) -> None:
     resp = r.call(r.estop)
     assert resp.success and "latched" in resp.message
     assert r.spin_until(lambda: r.last_level() == WARN)
+    written = r.node.board.bytes_written
+    assert r.emu.wait_for(lambda e: e.bytes_received >= written)
     r.emu.clear_log()
     r.publish(["pair1_a"], [0.098])
     r.spin_until(lambda: False, timeout=0.3)

@@ -102,9 +102,16 @@ class HardwareBridge(Node):
             f"e-stop -> {self.settings.estop_action}, following {p['setpoint_topic']}")
 
     def _log(self, level: str, message: str) -> None:
+        # one call site per severity: rclpy's logger refuses a severity change per call site
         logger = self.get_logger()
-        {"debug": logger.debug, "info": logger.info, "warn": logger.warning,
-         "error": logger.error}.get(level, logger.info)(message)
+        if level == "error":
+            logger.error(message)
+        elif level == "warn":
+            logger.warning(message)
+        elif level == "debug":
+            logger.debug(message)
+        else:
+            logger.info(message)
 
     # -- callbacks ----------------------------------------------------------------------------
     def _on_setpoint(self, msg: TendonCommand) -> None:

@@ -284,17 +284,12 @@ def load_hardware_config(path: str | Path) -> HardwareConfig:
 def default_config_path() -> Path:
     """``share/trussbot_ros/config/hardware.yaml`` of the installed package, else the repo's."""
     try:
-        from ament_index_python.packages import (
-            PackageNotFoundError,
-            get_package_share_directory,
-        )
+        from ament_index_python.packages import get_package_share_directory
 
-        try:
-            candidate = Path(get_package_share_directory("trussbot_ros")) / "config" / "hardware.yaml"
-            if candidate.is_file():
-                return candidate
-        except PackageNotFoundError:
-            pass
-    except ImportError:
-        pass
+        share = Path(get_package_share_directory("trussbot_ros"))
+        candidate = share / "config" / "hardware.yaml"
+        if candidate.is_file():
+            return candidate
+    except (ImportError, LookupError, OSError, ValueError):
+        pass  # not installed through ament (PackageNotFoundError is a KeyError), or no index
     return Path(__file__).resolve().parent.parent / "config" / "hardware.yaml"
