@@ -417,10 +417,15 @@ class NodeRig:
         rclpy.init(context=self.ctx)
         overrides = {"port": str(self.emu.link_path), "calibration_file": str(calib),
                      "reconnect_period_s": 0.1, **params}
-        self.node = HardwareBridge(
-            context=self.ctx,
-            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
-        )
+        try:
+            self.node = HardwareBridge(
+                context=self.ctx,
+                parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
+            )
+        except Exception:
+            rclpy.shutdown(context=self.ctx)
+            self.emu.stop()
+            raise
         self.peer = rclpy.create_node("hw_test_peer", context=self.ctx)
         self.joints: list = []
         self.diags: list = []
@@ -536,3 +541,60 @@ def test_node_bad_parameter_fails_clearly(tmp_path: Path) -> None:
     _ros()
     with pytest.raises(ValueError, match="watchdog_action"):
         NodeRig(tmp_path, watchdog_action="explode")
+
+
+def test_main_reports_a_bad_calibration_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _ros()
+    from trussbot_ros.hardware_bridge import main
+
+    missing = tmp_path / "missing.yaml"
+    assert main(["--ros-args", "-p", f"calibration_file:={missing}"]) == 2
+    assert "missing.yaml" in capsys.readouterr().err
+
+
+def test_entry_point_process_drives_the_board_and_stops_on_sigint(tmp_path: Path) -> None:
+    """`hardware_bridge --ros-args -p port:=...` as a process, as a person would run it."""
+    import signal
+    import subprocess
+    import sys
+
+    rclpy = _ros()
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    emu = FirmataEmulator(tmp_path / "ttyACM0").start()
+    calib = tmp_path / "hardware.yaml"
+    calib.write_text(yaml.safe_dump(CONFIG))
+    root = Path(__file__).resolve().parent.parent
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "trussbot_ros.hardware_bridge", "--ros-args",
+         "-p", f"port:={emu.link_path}", "-p", f"calibration_file:={calib}"],
+        env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("hw_entry_peer", context=ctx)
+    diags: list = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        assert emu.wait_for(lambda e: len(e.state.servo_configs) == 3, timeout=15.0), proc.poll()
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline and not any(d.status[0].level[0] == OK for d in diags):
+            executor.spin_once(timeout_sec=0.05)
+        assert any(d.status[0].level[0] == OK for d in diags)
+        assert emu.snapshot()[0].pulses == {2: 1000, 3: 1500, 20: 2000}
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=10.0)
+        assert proc.returncode == 0, out
+        assert "board ready" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        emu.stop()
