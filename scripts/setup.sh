@@ -60,7 +60,7 @@ TOOLS=(
   "numpy>=1.26,<3"
 )
 
-log() { printf '[setup] %s\n' "$*" >&2; }
+log() { printf '[setup] %3ds %s\n' "$((SECONDS - START))" "$*" >&2; }
 die() { printf '[setup] ERROR: %s\n' "$*" >&2; exit 1; }
 hash_of() { sha256sum | cut -c1-16; }
 STAMPS="$VENV/.trussbot-setup"
@@ -200,4 +200,4 @@ get_package_prefix("trussbot_ros"); get_package_prefix("trussbot_msgs")
   log "smoke check failed; redoing all steps"
   exec env TRUSSBOT_SETUP_FORCE=1 bash "${BASH_SOURCE[0]}"
 fi
-log "ready: $VENV ($((SECONDS - START)) s)"
+log "ready: $VENV"
