@@ -1,0 +1,477 @@
+"""Tests of trussbot_core.collision: geometry backends, barrier, broad phase, forces, dynamics."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+from scipy.spatial.transform import Rotation
+
+from trussbot_core.collision import (
+    DEFAULT_BETA_MAX,
+    SelfCollision,
+    barrier,
+    barrier_derivative,
+    barycentric_weights,
+    brute_force_pairs,
+    closest_vertex_sets,
+    segment_closest_points,
+    tetra_distance_reference,
+)
+
+S = 0.0575  # module side, m
+D_MIN, D_MAX = 0.0, 2.0e-3
+try:
+    import fcl  # noqa: F401
+
+    HAVE_FCL = True
+except ImportError:  # python-fcl is a test extra: compare only against coal without it
+    HAVE_FCL = False
+BACKENDS = [
+    "coal",
+    pytest.param("fcl", marks=pytest.mark.skipif(not HAVE_FCL, reason="python-fcl missing")),
+]
+
+# regular tetrahedron centred at the origin; opposite edges (0,1) and (2,3) are perpendicular and
+# lie in the planes x = ±S/√8; face (0,1,2) has outward normal N012 = -corner 3 / |corner 3|
+T0 = S / np.sqrt(8.0) * np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])
+N012 = -T0[3] / np.linalg.norm(T0[3])
+R_CIRC = S * np.sqrt(6.0) / 4.0
+R_IN = S / np.sqrt(24.0)
+
+
+Maker = Callable[[float], tuple[np.ndarray, np.ndarray]]
+
+
+def rot(seed: int) -> np.ndarray:
+    return np.asarray(Rotation.random(random_state=seed).as_matrix())
+
+
+def edge_edge(gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """A = T0; B = T0 shifted along x: edge (0,1) of A crosses edge (2,3) of B at distance gap."""
+    return T0.copy(), T0 + np.array([2 * S / np.sqrt(8.0) + gap, 0.0, 0.0])
+
+
+def vertex_face(gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Corner 3 of B sits at distance gap above the centre of face (0,1,2) of A."""
+    return T0.copy(), T0 + (R_IN + gap + R_CIRC) * N012
+
+
+def face_face(gap: float, slide: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """B = -T0 (point reflection) with its face (0,1,2) parallel to A's face (0,1,2) at gap."""
+    side = np.cross(N012, T0[0] - T0[1])
+    side /= np.linalg.norm(side)
+    return T0.copy(), -T0 + (2 * R_IN + gap) * N012 + slide * S * side
+
+
+def random_pairs(k: int, seed: int, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    a = np.stack([T0 @ rot(seed * 10_000 + n).T for n in range(k)])
+    off = rng.normal(size=(k, 3))
+    off *= rng.uniform(lo, hi, (k, 1)) / np.linalg.norm(off, axis=1, keepdims=True)
+    b = np.stack([T0 @ rot(seed * 10_000 + k + n).T for n in range(k)]) + off[:, None]
+    return a, b
+
+
+def run_backend(
+    name: str, a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distances and closest points of pairs (a[k], b[k]) through a SelfCollision backend."""
+    k = a.shape[0]
+    sc = SelfCollision(2 * k, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=name)
+    q = np.concatenate([a, b]).reshape(-1, 3)
+    pairs = np.stack([np.arange(k), np.arange(k, 2 * k)], axis=1)
+    return sc.narrow_phase(q, pairs)
+
+
+def qp_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Independent check: min ‖Aᵀλ − Bᵀμ‖ over the two simplices (SLSQP)."""
+
+    def obj(x: np.ndarray) -> float:
+        diff = x[:4] @ a - x[4:] @ b
+        return float(diff @ diff)
+
+    cons = [
+        {"type": "eq", "fun": lambda x: x[:4].sum() - 1.0},
+        {"type": "eq", "fun": lambda x: x[4:].sum() - 1.0},
+    ]
+    res = minimize(
+        obj,
+        np.full(8, 0.25),
+        bounds=[(0.0, 1.0)] * 8,
+        constraints=cons,
+        method="SLSQP",
+        options={"ftol": 1e-16, "maxiter": 500},
+    )
+    return float(np.sqrt(max(res.fun, 0.0)))
+
+
+# ---------------------------------------------------------------------------------------------
+# exact reference
+
+
+def test_segment_closest_points_cases() -> None:
+    o = np.zeros(3)
+    x = np.array([1.0, 0, 0])
+    # crossing at distance 1
+    c1, c2, d = segment_closest_points(o, x, np.array([0.5, -1, 1]), np.array([0.5, 1, 1]))
+    assert d == pytest.approx(1.0)
+    np.testing.assert_allclose(c1, [0.5, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(c2, [0.5, 0, 1], atol=1e-15)
+    # parallel, overlapping: distance between the lines
+    _, _, d = segment_closest_points(o, x, np.array([0.2, 2, 0]), np.array([3.0, 2, 0]))
+    assert d == pytest.approx(2.0)
+    # collinear, disjoint: endpoint to endpoint
+    _, _, d = segment_closest_points(o, x, np.array([3.0, 0, 0]), np.array([5.0, 0, 0]))
+    assert d == pytest.approx(2.0)
+
+
+def test_reference_matches_independent_qp() -> None:
+    a, b = random_pairs(20, seed=3, lo=0.06, hi=0.09)
+    d, pa, pb = tetra_distance_reference(a, b)
+    assert np.all(d > 0)
+    np.testing.assert_allclose(np.linalg.norm(pa - pb, axis=1), d, atol=1e-12)
+    for k in range(a.shape[0]):
+        assert d[k] == pytest.approx(qp_distance(a[k], b[k]), abs=1e-6)
+        # closest points lie in their tetrahedra
+        for tet, p in ((a[k], pa[k]), (b[k], pb[k])):
+            assert barycentric_weights(tet[None], p[None]).min() > -1e-9
+
+
+@pytest.mark.parametrize(
+    ("make", "gap"),
+    [
+        (edge_edge, 3e-3),
+        (edge_edge, 1e-5),
+        (vertex_face, 3e-3),
+        (vertex_face, 1e-5),
+        (face_face, 3e-3),
+    ],
+)
+def test_reference_constructed_cases(make: Maker, gap: float) -> None:
+    a, b = make(gap)
+    d, _, _ = tetra_distance_reference(a[None], b[None])
+    assert d[0] == pytest.approx(gap, abs=1e-14)
+
+
+def test_reference_overlap_is_minus_penetration_depth() -> None:
+    for make in (edge_edge, vertex_face, face_face):
+        a, b = make(-1e-3)
+        d, _, _ = tetra_distance_reference(a[None], b[None])
+        assert d[0] == pytest.approx(-1e-3, abs=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------
+# coal and fcl against the reference
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_backend_random_pairs_match_reference(backend: str) -> None:
+    a, b = random_pairs(400, seed=1, lo=0.02, hi=0.09)  # separated and overlapping
+    dr, par, pbr = tetra_distance_reference(a, b)
+    d, pa, pb = run_backend(backend, a, b)
+    sep = dr > 0
+    assert 50 < sep.sum() < 390  # both kinds present
+    np.testing.assert_allclose(d, dr, atol=1e-9)  # signed: penetration depth too
+    np.testing.assert_allclose(pa[sep], par[sep], atol=1e-8)
+    np.testing.assert_allclose(pb[sep], pbr[sep], atol=1e-8)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("gap", [2e-3, 1e-6, 0.0])
+def test_backend_edge_edge(backend: str, gap: float) -> None:
+    a, b = edge_edge(gap)
+    d, pa, pb = run_backend(backend, a[None], b[None])
+    assert d[0] == pytest.approx(gap, abs=1e-9)
+    x = S / np.sqrt(8.0)
+    np.testing.assert_allclose(pa[0], [x, 0, 0], atol=1e-8)
+    np.testing.assert_allclose(pb[0], [x + gap, 0, 0], atol=1e-8)
+    np.testing.assert_array_equal(closest_vertex_sets(a[None], pa), [[True, True, False, False]])
+    np.testing.assert_array_equal(closest_vertex_sets(b[None], pb), [[False, False, True, True]])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("gap", [2e-3, 1e-6, 0.0])
+def test_backend_vertex_face(backend: str, gap: float) -> None:
+    a, b = vertex_face(gap)
+    d, pa, pb = run_backend(backend, a[None], b[None])
+    assert d[0] == pytest.approx(gap, abs=1e-9)
+    np.testing.assert_allclose(pa[0], R_IN * N012, atol=1e-8)
+    np.testing.assert_allclose(pb[0], b[3], atol=1e-8)
+    np.testing.assert_array_equal(closest_vertex_sets(a[None], pa), [[True, True, True, False]])
+    np.testing.assert_array_equal(closest_vertex_sets(b[None], pb), [[False, False, False, True]])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("slide", [0.0, 0.2])
+def test_backend_face_face(backend: str, slide: float) -> None:
+    gap = 1.5e-3
+    a, b = face_face(gap, slide)
+    dr, _, _ = tetra_distance_reference(a[None], b[None])
+    d, pa, pb = run_backend(backend, a[None], b[None])
+    assert d[0] == pytest.approx(gap, abs=1e-9) and dr[0] == pytest.approx(gap, abs=1e-12)
+    # closest points are not unique: they lie on the two facing planes, straight across
+    assert pa[0] @ N012 == pytest.approx(R_IN, abs=1e-9)
+    assert pb[0] @ N012 == pytest.approx(R_IN + gap, abs=1e-9)
+    np.testing.assert_allclose(pb[0] - pa[0], gap * N012, atol=1e-9)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_backend_overlap_signed(backend: str) -> None:
+    for make in (edge_edge, vertex_face):
+        a, b = make(-5e-4)
+        d, _, _ = run_backend(backend, a[None], b[None])
+        assert d[0] == pytest.approx(-5e-4, abs=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------
+# barrier
+
+
+@pytest.mark.parametrize(("d_min", "d_max"), [(0.0, 2e-3), (5e-4, 3e-3)])
+def test_barrier_shape(d_min: float, d_max: float) -> None:
+    d = np.linspace(d_min, d_max, 2001)[1:-1]
+    b = barrier(d, d_min, d_max)
+    assert np.all(b > 0)
+    assert np.all(np.diff(b) <= 0)  # increases as d decreases
+    assert np.all(np.diff(b[b < DEFAULT_BETA_MAX]) < 0)  # strictly, below the cap
+    assert barrier(0.5 * (d_min + d_max), d_min, d_max) == pytest.approx(1.0)
+    far = np.array([d_max, d_max + 1e-9, 1.0, np.inf])
+    np.testing.assert_array_equal(barrier(far, d_min, d_max), 0.0)
+    np.testing.assert_array_equal(barrier_derivative(far, d_min, d_max), 0.0)
+    # grows without bound until the cap, as d -> d_min
+    near = d_min + (d_max - d_min) * np.array([1e-1, 1e-2, 1e-3])
+    assert list(barrier(near, d_min, d_max)) == sorted(barrier(near, d_min, d_max))
+    assert barrier(near[-1], d_min, d_max) == DEFAULT_BETA_MAX
+
+
+def test_barrier_penetration_is_capped_and_finite() -> None:
+    d = np.array([D_MIN, D_MIN - 1e-3, -1.0, -np.inf])
+    np.testing.assert_array_equal(barrier(d, D_MIN, D_MAX), DEFAULT_BETA_MAX)
+    np.testing.assert_array_equal(barrier(d, D_MIN, D_MAX, beta_max=50.0), 50.0)
+    assert np.all(np.isfinite(barrier_derivative(d, D_MIN, D_MAX)))
+
+
+def test_barrier_derivative_matches_finite_differences_and_is_c1_at_dmax() -> None:
+    d = np.linspace(1e-4, D_MAX - 1e-6, 500)
+    h = 1e-9
+    fd = (barrier(d + h, D_MIN, D_MAX) - barrier(d - h, D_MIN, D_MAX)) / (2 * h)
+    an = barrier_derivative(d, D_MIN, D_MAX)
+    assert np.all(an <= 0) and np.all(np.isfinite(an))
+    np.testing.assert_allclose(an, fd, rtol=1e-5, atol=1e-3)
+    # zero slope at d_max: the derivative tends to 0 from below
+    assert abs(barrier_derivative(D_MAX - 1e-9, D_MIN, D_MAX)) < 1e-2
+
+
+def test_barrier_scalar_and_shape() -> None:
+    assert float(barrier(1e-3, D_MIN, D_MAX)) == pytest.approx(1.0)
+    assert barrier(np.zeros((3, 2)) + 1e-3, D_MIN, D_MAX).shape == (3, 2)
+    with pytest.raises(ValueError):
+        barrier(1.0, 2e-3, 1e-3)
+
+
+# ---------------------------------------------------------------------------------------------
+# forces
+
+
+def two_module_q(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.concatenate([a, b])
+
+
+@pytest.mark.parametrize("backend", [*BACKENDS, "numpy"])
+@pytest.mark.parametrize("direction", ["centroid", "witness"])
+def test_pair_forces_equal_and_opposite(backend: str, direction: str) -> None:
+    for make in (edge_edge, vertex_face, face_face):
+        a, b = make(0.7e-3)
+        sc = SelfCollision(
+            2, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=backend, direction=direction
+        )
+        f = sc.forces(two_module_q(a, b))
+        fa, fb = f[:4].sum(axis=0), f[4:].sum(axis=0)
+        np.testing.assert_allclose(fa, -fb, atol=1e-12)
+        mag = float(barrier(0.7e-3, D_MIN, D_MAX))
+        assert np.linalg.norm(fa) == pytest.approx(mag, rel=1e-9)
+        # repulsive: A is pushed away from B
+        assert fa @ (b.mean(0) - a.mean(0)) < 0
+
+
+def test_force_distribution_on_closest_features() -> None:
+    gap = 0.5e-3
+    a, b = vertex_face(gap)
+    sc = SelfCollision(2, np.zeros((0, 2)), D_MIN, D_MAX, 2.0)
+    f = sc.forces(two_module_q(a, b))
+    r = sc.result
+    assert r is not None
+    np.testing.assert_array_equal(r.vertices_i, [[True, True, True, False]])
+    np.testing.assert_array_equal(r.vertices_j, [[False, False, False, True]])
+    mag = 2.0 * float(barrier(gap, D_MIN, D_MAX))
+    # module A: split over the face's three corners (|V_pi| = 3), corner 3 untouched
+    np.testing.assert_allclose(np.linalg.norm(f[:3], axis=1), mag / 3, rtol=1e-9)
+    np.testing.assert_array_equal(f[3], 0.0)
+    # module B: the whole f_ji on its single closest corner (|V_pj| = 1, eq. 11 corrected)
+    np.testing.assert_allclose(np.linalg.norm(f[7]), mag, rtol=1e-9)
+    np.testing.assert_array_equal(f[4:7], 0.0)
+    # here the centroid axis is the face normal: force on B along +N012
+    np.testing.assert_allclose(f[7] / mag, N012, atol=1e-9)
+
+
+def test_witness_direction_is_contact_normal() -> None:
+    a, b = face_face(1e-3, slide=0.3)
+    q = two_module_q(a, b)
+    fw = SelfCollision(2, np.zeros((0, 2)), direction="witness").forces(q)
+    fc = SelfCollision(2, np.zeros((0, 2)), direction="centroid").forces(q)
+    na = fw[:4].sum(0) / np.linalg.norm(fw[:4].sum(0))
+    np.testing.assert_allclose(na, -N012, atol=1e-9)
+    uc = fc[:4].sum(0) / np.linalg.norm(fc[:4].sum(0))
+    assert uc @ -N012 < 0.99  # the centroid axis is tilted by the sideways offset
+    np.testing.assert_allclose(
+        np.linalg.norm(fw[:4].sum(0)), np.linalg.norm(fc[:4].sum(0)), rtol=1e-12
+    )
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_no_force_beyond_dmax(backend: str) -> None:
+    for gap in (D_MAX, D_MAX + 1e-6, 0.01):
+        a, b = edge_edge(gap)
+        sc = SelfCollision(2, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=backend)
+        np.testing.assert_array_equal(sc.forces(two_module_q(a, b)), 0.0)
+        assert sc.min_distance == pytest.approx(gap, abs=1e-9) or sc.min_distance == np.inf
+
+
+def test_excluded_pairs_produce_nothing() -> None:
+    a, b = edge_edge(0.0)  # touching, like modules sharing a joint
+    for ex in (np.array([[0, 1]]), np.array([[1, 0]])):
+        sc = SelfCollision(2, ex, D_MIN, D_MAX, 1.0)
+        np.testing.assert_array_equal(sc.forces(two_module_q(a, b)), 0.0)
+        assert sc.result is not None and len(sc.result.pairs) == 0
+        assert sc.min_distance == np.inf
+
+
+def test_penetration_is_flagged_capped_and_finite() -> None:
+    a, b = vertex_face(-2e-3)
+    sc = SelfCollision(2, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, beta_max=500.0)
+    f = sc.forces(two_module_q(a, b))
+    r = sc.result
+    assert r is not None and r.n_penetrating == 1 and r.n_capped == 1
+    assert r.min_distance < 0
+    assert np.all(np.isfinite(f))
+    assert np.linalg.norm(f[:4].sum(0)) == pytest.approx(500.0)
+    np.testing.assert_allclose(f[:4], np.repeat(f[:1], 4, axis=0))  # all four corners
+    np.testing.assert_allclose(f[:4].sum(0), -f[4:].sum(0))
+    assert f[:4].sum(0) @ N012 < 0  # A pushed away from B
+
+
+@pytest.mark.parametrize("backend", [*BACKENDS, "numpy"])
+@pytest.mark.parametrize("direction", ["centroid", "witness"])
+def test_overlap_inside_negative_dmin_stays_repulsive(backend: str, direction: str) -> None:
+    """With d_min < 0 a slight overlap is still in the barrier range: the push must separate."""
+    for make in (edge_edge, vertex_face):
+        a, b = make(-5e-4)
+        sc = SelfCollision(
+            2, np.zeros((0, 2)), -1e-3, D_MAX, 1.0, backend=backend, direction=direction
+        )
+        f = sc.forces(two_module_q(a, b))
+        assert sc.result is not None and sc.result.n_penetrating == 0
+        fa = f[:4].sum(0)
+        assert np.linalg.norm(fa) == pytest.approx(float(barrier(-5e-4, -1e-3, D_MAX)))
+        assert fa @ (b.mean(0) - a.mean(0)) < 0
+
+
+def test_coincident_modules_give_finite_forces() -> None:
+    q = np.concatenate([T0, T0])
+    f = SelfCollision(2, np.zeros((0, 2))).forces(q)
+    assert np.all(np.isfinite(f)) and np.linalg.norm(f) > 0
+    np.testing.assert_allclose(f.sum(0), 0.0, atol=1e-12)
+
+
+def random_cloud(n: int, seed: int, box: float) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    cent = rng.uniform(0.0, box, (n, 3))
+    return np.concatenate([T0 @ rot(seed * 1000 + k).T + cent[k] for k in range(n)])
+
+
+def chain_excl(n: int) -> np.ndarray:
+    i = np.arange(n)
+    return np.concatenate([np.stack([i[:-1], i[:-1] + 1], 1), np.stack([i[:-2], i[:-2] + 2], 1)])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_broad_phase_equals_brute_force(seed: int) -> None:
+    n = 50
+    q = random_cloud(n, seed, box=0.35)
+    ex = chain_excl(n)
+    sc = SelfCollision(n, ex, D_MIN, D_MAX, 1.0)
+    pairs = sc.broad_phase(q)
+    brute = brute_force_pairs(q, sc.cutoff(q), ex)
+    assert len(pairs) > 20
+    np.testing.assert_array_equal(pairs, brute)
+    assert sc.cutoff(q) == pytest.approx(2 * R_CIRC + D_MAX, rel=1e-12)
+    # conservative: every non-excluded pair closer than d_max is a candidate
+    i, j = np.triu_indices(n, 1)
+    mods = q.reshape(n, 4, 3)
+    d, _, _ = tetra_distance_reference(mods[i], mods[j])
+    close = {(a, b) for a, b, dd in zip(i, j, d, strict=True) if dd < D_MAX} - {
+        tuple(p) for p in ex
+    }
+    assert close <= {tuple(p) for p in pairs.tolist()}
+
+
+@pytest.mark.parametrize("direction", ["centroid", "witness"])
+def test_many_modules_backends_agree_and_conserve_momentum(direction: str) -> None:
+    n = 50
+    q = random_cloud(n, 7, box=0.3)
+    ex = chain_excl(n)
+    out = {}
+    for backend in ("coal", "fcl", "numpy") if HAVE_FCL else ("coal", "numpy"):
+        sc = SelfCollision(n, ex, D_MIN, 5e-3, 1.0, backend=backend, direction=direction)
+        out[backend] = sc.forces(q)
+        assert np.all(np.isfinite(out[backend]))
+        np.testing.assert_allclose(out[backend].sum(axis=0), 0.0, atol=1e-9)
+    assert sc.result is not None and sc.result.active.sum() >= 1
+    np.testing.assert_allclose(out["coal"], out["numpy"], atol=1e-9)
+    if HAVE_FCL:
+        np.testing.assert_allclose(out["fcl"], out["numpy"], atol=1e-9)
+
+
+def test_input_validation() -> None:
+    with pytest.raises(ValueError):
+        SelfCollision(2, np.zeros((0, 2)), 2e-3, 1e-3, 1.0)
+    with pytest.raises(ValueError):
+        SelfCollision(2, np.zeros((0, 2)), backend="bullet")
+    with pytest.raises(ValueError):
+        SelfCollision(2, np.array([[0, 5]]))
+    sc = SelfCollision(2, np.zeros((0, 2)))
+    with pytest.raises(ValueError):
+        sc.forces(np.zeros((7, 3)))
+    with pytest.raises(ValueError):
+        sc.forces(np.full((8, 3), np.nan))
+
+
+# ---------------------------------------------------------------------------------------------
+# dynamics: push module B against module A
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize(("push", "mobility"), [(1.0, 1e-4), (50.0, 2e-6)])
+def test_push_together_never_interpenetrates(backend: str, push: float, mobility: float) -> None:
+    """Overdamped x += dt/η (F_push + F_collision) on B (rigid translation), A fixed."""
+    a = T0 @ rot(11).T
+    b = T0 @ rot(12).T + np.array([0.08, 0.01, -0.005])
+    towards = a.mean(0) - b.mean(0)
+    towards /= np.linalg.norm(towards)
+    sc = SelfCollision(2, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=backend)
+    q = two_module_q(a, b)
+    dists = []
+    for _ in range(1500):
+        f = sc.forces(q)
+        dists.append(sc.min_distance)
+        net = push * towards + f[4:].sum(axis=0)  # total force on B, N
+        q[4:] += mobility * net
+    d = np.array(dists)
+    assert d.min() > D_MIN
+    assert sc.result is not None and sc.result.n_penetrating == 0
+    # settles at the barrier equilibrium gap: β(d) = push/γ_β
+    d_eq = (D_MAX - D_MIN) / (1.0 + np.sqrt(push))
+    assert d[-1] == pytest.approx(d_eq, rel=1e-3)

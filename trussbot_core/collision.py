@@ -1,0 +1,665 @@
+"""Module–module self-collision: broad phase, GJK narrow phase and barrier forces.
+
+Implements the paper's Sec. III-B (eq. 8–11) in SI units, with the corrections listed below.
+
+Pipeline of :meth:`SelfCollision.forces` for vertices ``q`` (4N, 3), metres:
+
+1. **Broad phase** – every module is bounded by the sphere around its centroid with the largest
+   centroid-to-corner distance R of the current ``q`` (≈ circumradius s·√6/4). A
+   :class:`scipy.spatial.cKDTree` over the N centroids returns all pairs with centroid distance
+   ≤ 2R + d_max (``query_pairs``); pairs that share a joint (``excluded_pairs``) are dropped.
+   Cost ~ N log N; no pair that can come within d_max is missed.
+2. **Narrow phase** – the exact distance between the two solid tetrahedra (convex hulls of their
+   4 corners) and the closest points p_i, p_j, one GJK call per remaining pair: ``coal``
+   (default; two reusable ``coal.Convex`` objects whose vertex buffers are overwritten in place
+   and one ``coal.ComputeDistance`` functor, so nothing is rebuilt per call), ``fcl``
+   (python-fcl, which cannot update vertices, so one ``fcl.Convex`` is built per involved module
+   and step) or ``numpy`` (:func:`tetra_distance_reference`, exact, vectorised: the test oracle).
+   Penetration gives a negative (signed) distance. (A vectorised separating-axis pre-filter was
+   tried and removed: at ~2 µs per coal call it cost as much as the calls it saved.)
+3. **Forces** – for pairs with d < d_max, f_ij = γ_β β(d) û on the vertices of module i that span
+   the feature (vertex, edge or face) containing p_i, split equally, and f_ji = −f_ij on the
+   feature of module j containing p_j (read from the barycentric coordinates of p_i, p_j). Total
+   force is zero for every pair (linear momentum is conserved; the pair torque is not zero in
+   general, as in the paper).
+
+Corrections to the printed equations:
+
+* **Barrier (eq. 10).** As printed, β(d) = ((d−d_min)/d)² − ((d_max−d_min)/d_max)² is ≤ 0 on
+  (d_min, d_max) – an *attractive* force along p_ci − p_cj – bounded, and identically zero when
+  d_min = 0. We use the repulsive rational barrier (see :func:`barrier`)
+  β(d) = ((d_max − d)/(d − d_min))², d_min < d < d_max, and 0 for d ≥ d_max.
+* **Distribution (eq. 11).** The printed f_ji/|V_pi| is a typo: f_ji is divided by |V_pj|,
+  the size of module j's closest feature; otherwise momentum is not conserved.
+* **Penetration.** Eq. 8 switches the force *off* for d ≤ d_min. Here a pair with d ≤ d_min
+  (which should not happen) receives the capped force γ_β·β_max along the centroid axis, spread
+  over all four corners of each module, and is counted in :attr:`CollisionResult.n_penetrating`.
+  The barrier is also capped at β_max just above d_min (counted in ``n_capped``); no NaN/inf.
+
+Direction û: ``direction="centroid"`` (paper, default) uses (p_ci − p_cj)/‖·‖;
+``direction="witness"`` uses the closest-point separation (p_i − p_j)/‖·‖, the contact normal,
+which is the physical push direction for non-spherical bodies (for face–face contact it is the
+face normal, while the centroid axis tilts strongly when the faces are offset sideways, adding a
+spurious tangential push); it falls back to the centroid axis when ‖p_i − p_j‖ < 1e-12 m or
+d ≤ max(d_min, 0) (for overlapping bodies GJK/EPA witness points give p_i − p_j pointing into
+the other body, i.e. an attractive direction).
+
+Default distances (module side s = 57.5 mm): d_min = 0 (solid tetrahedra may touch, not
+overlap) and d_max = 2 mm ≈ 0.035 s. d_max must stay below the closest approach of modules
+that do not share a joint in the rest configurations, or the barrier would deform them: in the
+paper's 14-modules-per-turn helix the closest non-connected modules (i, i+3, the opposite bars
+of each four-bar) are 29.7 mm (0.52 s) apart; at 12 modules per turn successive turns
+(i, i+9) are 12.9 mm apart and they touch near 11.5 per turn. It must also exceed the travel
+of a corner per time step so that a pair meets the barrier over several steps rather than
+jumping through it (ring gait: ~0.1 mm per 0.05 s step). With γ_β = 1 N, a pair pressed
+together with force F settles at d − d_min = (d_max − d_min)/(1 + √(F/γ_β)): 1 mm for 1 N,
+0.25 mm for 50 N (a paper-strength tendon).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal, cast
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
+
+__all__ = [
+    "DEFAULT_BETA_MAX",
+    "DEFAULT_D_MAX",
+    "DEFAULT_D_MIN",
+    "DEFAULT_GAMMA_BETA",
+    "FEATURE_TOLERANCE",
+    "CollisionResult",
+    "SelfCollision",
+    "barrier",
+    "barrier_derivative",
+    "barycentric_weights",
+    "brute_force_pairs",
+    "closest_vertex_sets",
+    "segment_closest_points",
+    "tetra_distance_reference",
+]
+
+DEFAULT_D_MIN = 0.0
+"""Default d_min, m: solid tetrahedra may touch but not overlap."""
+DEFAULT_D_MAX = 2.0e-3
+"""Default d_max, m (0.035 of the 57.5 mm module side; see the module docstring)."""
+DEFAULT_GAMMA_BETA = 1.0
+"""Default barrier strength γ_β, N (paper: 1.0 in kg·N·mm units, i.e. 1 N)."""
+DEFAULT_BETA_MAX = 1.0e4
+"""Cap of the dimensionless barrier, reached at d − d_min = (d_max − d_min)/101."""
+FEATURE_TOLERANCE = 1.0e-4
+"""Barycentric weight above which a corner is in the closest feature (≈ 6 µm at s = 57.5 mm)."""
+
+Direction = Literal["centroid", "witness"]
+
+# face k of a tetrahedron is the one opposite corner k
+_TET_FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+_TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
+_CHUNK = 4096
+
+
+# ---------------------------------------------------------------------------------------------
+# barrier
+
+
+def _check_range(d_min: float, d_max: float) -> None:
+    if not d_max > d_min:
+        raise ValueError(f"need d_max > d_min, got d_min={d_min}, d_max={d_max}")
+
+
+def barrier(
+    d: ArrayLike, d_min: float, d_max: float, beta_max: float = DEFAULT_BETA_MAX
+) -> np.ndarray:
+    """Dimensionless repulsive barrier β(d), elementwise; force magnitude = γ·β(d) N.
+
+    β(d) = ((d_max − d)/(d − d_min))² for d_min < d < d_max, 0 for d ≥ d_max, capped at
+    ``beta_max`` (and equal to it for d ≤ d_min). Distances in metres (any array shape).
+
+    Why this one: it keeps the paper's squared-ratio form, is zero *with zero slope* at d_max (C¹:
+    no force jump when a pair enters the range), equals 1 at mid-range, increases monotonically as
+    d decreases and diverges like (d − d_min)⁻², so any bounded load (50 N tendons against
+    γ_β = 1 N) is balanced at a finite gap. An IPC-style log barrier diverges only
+    logarithmically: balancing 50 N with γ = 1 N needs (d − d_min)/(d_max − d_min) ≈ e⁻⁵⁰, i.e.
+    interpenetration in practice. The same β serves the ground contact (eq. 13) with γ_n.
+    """
+    _check_range(d_min, d_max)
+    x = np.asarray(d, dtype=float)
+    gap = x - d_min
+    out = np.zeros_like(x)
+    inside = (gap > 0.0) & (x < d_max)
+    ratio = (d_max - x[inside]) / gap[inside]
+    out[inside] = np.minimum(ratio * ratio, beta_max)
+    out[~(gap > 0.0) & ~np.isnan(x)] = beta_max
+    return out
+
+
+def barrier_derivative(
+    d: ArrayLike, d_min: float, d_max: float, beta_max: float = DEFAULT_BETA_MAX
+) -> np.ndarray:
+    """dβ/dd (1/m), elementwise, of :func:`barrier` (≤ 0; finite everywhere).
+
+    −2 (d_max − d)(d_max − d_min)/(d − d_min)³ in the uncapped range, 0 at and beyond d_max, and 0
+    where β is capped (d − d_min ≤ (d_max − d_min)/(1 + √β_max), including penetration).
+    """
+    _check_range(d_min, d_max)
+    x = np.asarray(d, dtype=float)
+    gap = x - d_min
+    out = np.zeros_like(x)
+    inside = (gap > 0.0) & (x < d_max)
+    g = gap[inside]
+    ratio = (d_max - x[inside]) / g
+    val = -2.0 * ratio * (d_max - d_min) / (g * g)
+    out[inside] = np.where(ratio * ratio < beta_max, val, 0.0)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# exact numpy geometry (reference and test oracle)
+
+
+def segment_closest_points(
+    p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Closest points of segments [p1, q1] and [p2, q2] (broadcast over leading axes, (..., 3)).
+
+    Returns (c1 (..., 3), c2 (..., 3), distance (...)). The squared distance is a convex quadratic
+    in the segment parameters (s, t) ∈ [0, 1]², so its minimum is the interior stationary point
+    or the clamped 1-D minimum on one of the four sides; all five are evaluated. Segments must have
+    non-zero length.
+    """
+    p1, q1, p2, q2 = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (p1, q1, p2, q2)))
+    d1 = q1 - p1
+    d2 = q2 - p2
+    r = p1 - p2
+    a = np.einsum("...i,...i->...", d1, d1)
+    e = np.einsum("...i,...i->...", d2, d2)
+    b = np.einsum("...i,...i->...", d1, d2)
+    c = np.einsum("...i,...i->...", d1, r)
+    f = np.einsum("...i,...i->...", d2, r)
+    denom = a * e - b * b
+    ok = denom > 1e-12 * a * e
+    safe = np.where(ok, denom, 1.0)
+    s_in = (b * f - c * e) / safe
+    t_in = (a * f - b * c) / safe
+    ok &= (s_in >= 0.0) & (s_in <= 1.0) & (t_in >= 0.0) & (t_in <= 1.0)
+    zero = np.zeros_like(a)
+    one = np.ones_like(a)
+    s_all = np.stack(
+        [s_in, zero, one, np.clip(-c / a, 0.0, 1.0), np.clip((b - c) / a, 0.0, 1.0)], axis=-1
+    )
+    t_all = np.stack(
+        [t_in, np.clip(f / e, 0.0, 1.0), np.clip((f + b) / e, 0.0, 1.0), zero, one], axis=-1
+    )
+    diff = (
+        r[..., None, :] + s_all[..., None] * d1[..., None, :] - t_all[..., None] * d2[..., None, :]
+    )
+    dist2 = np.einsum("...ki,...ki->...k", diff, diff)
+    dist2[..., 0] = np.where(ok, dist2[..., 0], np.inf)
+    k = np.argmin(dist2, axis=-1)
+    s = np.take_along_axis(s_all, k[..., None], axis=-1)
+    t = np.take_along_axis(t_all, k[..., None], axis=-1)
+    c1 = p1 + s * d1
+    c2 = p2 + t * d2
+    return c1, c2, np.sqrt(np.take_along_axis(dist2, k[..., None], axis=-1)[..., 0])
+
+
+def _vertex_face_interior(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (K, 4, 4) from corner a of ``points`` (K, 4, 3) to the interior of face k of
+    ``tets`` (K, 4, 3) where the orthogonal projection falls inside the face (else inf), and the
+    projections (K, 4, 4, 3)."""
+    tri = tets[:, _TET_FACES]  # (K, 4 faces, 3, 3)
+    t0 = tri[:, None, :, 0]  # (K, 1, 4, 3)
+    e1 = tri[:, None, :, 1] - t0
+    e2 = tri[:, None, :, 2] - t0
+    n = np.cross(e1, e2)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    w = points[:, :, None, :] - t0  # (K, 4, 4, 3)
+    h = np.einsum("...i,...i->...", w, n)
+    proj = points[:, :, None, :] - h[..., None] * n
+    v = proj - t0
+    d00 = np.einsum("...i,...i->...", e1, e1)
+    d01 = np.einsum("...i,...i->...", e1, e2)
+    d11 = np.einsum("...i,...i->...", e2, e2)
+    d20 = np.einsum("...i,...i->...", v, e1)
+    d21 = np.einsum("...i,...i->...", v, e2)
+    den = d00 * d11 - d01 * d01
+    bv = (d11 * d20 - d01 * d21) / den
+    bw = (d00 * d21 - d01 * d20) / den
+    inside = (bv >= 0.0) & (bw >= 0.0) & (bv + bw <= 1.0)
+    return np.where(inside, np.abs(h), np.inf), proj
+
+
+def _sat_separation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Largest separating-axis gap (K,) of tetrahedra ``a``, ``b`` (K, 4, 3), m.
+
+    Axes: the 8 face normals and the 36 edge×edge cross products. Positive: disjoint (a lower bound
+    of the distance); ≤ 0: the polytopes overlap by exactly −gap (the penetration depth: for convex
+    polytopes the minimum translational distance lies along one of these axes).
+    """
+    ea = a[:, _TET_EDGES[:, 1]] - a[:, _TET_EDGES[:, 0]]  # (K, 6, 3)
+    eb = b[:, _TET_EDGES[:, 1]] - b[:, _TET_EDGES[:, 0]]
+    na = np.cross(ea[:, [0, 0, 1, 3]], ea[:, [1, 2, 2, 4]])  # 4 face normals (any sign)
+    nb = np.cross(eb[:, [0, 0, 1, 3]], eb[:, [1, 2, 2, 4]])
+    cross = np.cross(ea[:, :, None, :], eb[:, None, :, :]).reshape(-1, 36, 3)
+    axes = np.concatenate([na, nb, cross], axis=1)  # (K, 44, 3)
+    norm = np.linalg.norm(axes, axis=-1)
+    scale = np.max(np.einsum("kei,kei->ke", ea, ea), axis=1)[:, None]
+    valid = norm > 1e-9 * scale
+    axes = axes / np.where(valid, norm, 1.0)[..., None]
+    pa = axes @ a.transpose(0, 2, 1)  # (K, 44, 4) projections
+    pb = axes @ b.transpose(0, 2, 1)
+    gap = np.maximum(pb.min(-1) - pa.max(-1), pa.min(-1) - pb.max(-1))
+    return np.asarray(np.where(valid, gap, -np.inf).max(axis=1))
+
+
+def _tetra_distance_chunk(
+    a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    k = a.shape[0]
+    rows = np.arange(k)
+    # vertex–face-interior, both ways
+    dab, pab = _vertex_face_interior(a, b)  # corners of a vs faces of b
+    dba, pba = _vertex_face_interior(b, a)
+    # edge–edge (covers vertex–vertex and vertex–edge)
+    sa = a[:, _TET_EDGES]  # (K, 6, 2, 3)
+    sb = b[:, _TET_EDGES]
+    c1, c2, dee = segment_closest_points(
+        sa[:, :, None, 0], sa[:, :, None, 1], sb[:, None, :, 0], sb[:, None, :, 1]
+    )
+    cands = np.concatenate([dab.reshape(k, 16), dba.reshape(k, 16), dee.reshape(k, 36)], axis=1)
+    best = np.argmin(cands, axis=1)
+    dist = cands[rows, best]
+    pa = np.empty((k, 3))
+    pb = np.empty((k, 3))
+    m = best < 16
+    idx = best[m]
+    pa[m] = a[rows[m], idx // 4]
+    pb[m] = pab.reshape(k, 16, 3)[rows[m], idx]
+    m = (best >= 16) & (best < 32)
+    idx = best[m] - 16
+    pb[m] = b[rows[m], idx // 4]
+    pa[m] = pba.reshape(k, 16, 3)[rows[m], idx]
+    m = best >= 32
+    idx = best[m] - 32
+    pa[m] = c1.reshape(k, 36, 3)[rows[m], idx]
+    pb[m] = c2.reshape(k, 36, 3)[rows[m], idx]
+    sep = _sat_separation(a, b)
+    hit = sep <= 0.0
+    dist = np.where(hit, sep, dist)
+    pa[hit] = a[hit].mean(axis=1)
+    pb[hit] = b[hit].mean(axis=1)
+    return dist, pa, pb
+
+
+def tetra_distance_reference(
+    a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact signed distance between solid tetrahedra, vectorised (independent of GJK).
+
+    ``a``, ``b``: (K, 4, 3) corners, m. Returns (d (K,), p_a (K, 3), p_b (K, 3)). For disjoint
+    pairs d is the minimum over the 16 + 16 corner–face-interior and 36 edge–edge distances and
+    p_a, p_b are closest points. For touching/overlapping pairs (no separating axis) d = −(exact
+    penetration depth) ≤ 0 and p_a, p_b are the two centroids (not witness points).
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if a.shape != b.shape or a.ndim != 3 or a.shape[1:] != (4, 3):
+        raise ValueError(f"need two (K, 4, 3) arrays, got {a.shape} and {b.shape}")
+    k = a.shape[0]
+    d = np.empty(k)
+    pa = np.empty((k, 3))
+    pb = np.empty((k, 3))
+    for lo in range(0, k, _CHUNK):
+        sl = slice(lo, lo + _CHUNK)
+        d[sl], pa[sl], pb[sl] = _tetra_distance_chunk(a[sl], b[sl])
+    return d, pa, pb
+
+
+def barycentric_weights(tets: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Barycentric weights (K, 4), rows summing to 1, of ``points`` (K, 3) in ``tets`` (K, 4, 3)."""
+    tets = np.asarray(tets, dtype=float)
+    m = np.swapaxes(tets[:, 1:] - tets[:, :1], 1, 2)  # columns: edges from corner 0
+    x = np.linalg.solve(m, (np.asarray(points, dtype=float) - tets[:, 0])[..., None])[..., 0]
+    return np.concatenate([1.0 - x.sum(axis=1, keepdims=True), x], axis=1)
+
+
+def closest_vertex_sets(
+    tets: np.ndarray, points: np.ndarray, tol: float = FEATURE_TOLERANCE
+) -> np.ndarray:
+    """Corners (K, 4) bool spanning the feature (vertex, edge, face) that contains each point.
+
+    A corner belongs to the set when its barycentric weight exceeds ``tol``; never empty (the
+    corner of largest weight is always included).
+    """
+    w = barycentric_weights(tets, points)
+    mask = w > tol
+    mask[np.arange(w.shape[0]), np.argmax(w, axis=1)] = True
+    return mask
+
+
+def brute_force_pairs(
+    q: np.ndarray, cutoff: float, excluded_pairs: np.ndarray | None = None
+) -> np.ndarray:
+    """All module pairs (K, 2), i < j, with centroid distance ≤ ``cutoff`` (m), O(N²) (tests)."""
+    c = np.asarray(q, dtype=float).reshape(-1, 4, 3).mean(axis=1)
+    n = c.shape[0]
+    i, j = np.triu_indices(n, 1)
+    keep = np.linalg.norm(c[i] - c[j], axis=1) <= cutoff
+    pairs = np.stack([i[keep], j[keep]], axis=1).astype(np.int64)
+    if excluded_pairs is not None and len(excluded_pairs):
+        ex = _pair_keys(np.asarray(excluded_pairs, dtype=np.int64), n)
+        pairs = pairs[~np.isin(_pair_keys(pairs, n), ex)]
+    return pairs
+
+
+def _pair_keys(pairs: np.ndarray, n: int) -> np.ndarray:
+    p = np.sort(pairs.reshape(-1, 2), axis=1)
+    return np.asarray(p[:, 0] * n + p[:, 1], dtype=np.int64)
+
+
+# ---------------------------------------------------------------------------------------------
+# narrow-phase backends
+
+
+class _NumpyNarrow:
+    def __call__(
+        self, mods: np.ndarray, pairs: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return tetra_distance_reference(mods[pairs[:, 0]], mods[pairs[:, 1]])
+
+
+class _CoalNarrow:
+    """Two reusable ``coal.Convex`` tetrahedra (identity poses) and one ``ComputeDistance``."""
+
+    def __init__(self) -> None:
+        import coal
+
+        self._coal = coal
+        seed = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+        self._a = self._convex(seed)
+        self._b = self._convex(seed + 3.0)
+        self._va = self._a.points()  # writable views into the C++ vertex buffers
+        self._vb = self._b.points()
+        self._fn = coal.ComputeDistance(self._a, self._b)
+        self._req = coal.DistanceRequest()
+        self._req.enable_signed_distance = True
+        self._req.gjk_tolerance = 1e-9
+        self._res = coal.DistanceResult()
+        self._tf = coal.Transform3s.Identity()
+
+    def _convex(self, pts: np.ndarray) -> Any:
+        coal = self._coal
+        verts = coal.StdVec_Vec3s()
+        for p in pts:
+            verts.append(np.asarray(p, dtype=float))
+        tris = coal.StdVec_Triangle()
+        for f in ((1, 2, 3), (0, 3, 2), (0, 1, 3), (0, 2, 1)):
+            tris.append(coal.Triangle(*f))
+        return coal.Convex(verts, tris)
+
+    def __call__(
+        self, mods: np.ndarray, pairs: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        k = pairs.shape[0]
+        d = np.empty(k)
+        pa = np.empty((k, 3))
+        pb = np.empty((k, 3))
+        va, vb, fn, req, res, tf = self._va, self._vb, self._fn, self._req, self._res, self._tf
+        a_all = mods[pairs[:, 0]]
+        b_all = mods[pairs[:, 1]]
+        for n in range(k):
+            va[:] = a_all[n]
+            vb[:] = b_all[n]
+            res.clear()  # a reused DistanceResult otherwise keeps the smaller earlier minimum
+            d[n] = fn(tf, tf, req, res)
+            pa[n] = res.getNearestPoint1()
+            pb[n] = res.getNearestPoint2()
+        return d, pa, pb
+
+
+class _FclNarrow:
+    """python-fcl: one ``fcl.Convex`` + ``CollisionObject`` per involved module and call."""
+
+    _FACES = np.array([3, 1, 2, 3, 3, 0, 3, 2, 3, 0, 1, 3, 3, 0, 2, 1])
+
+    def __init__(self) -> None:
+        import fcl
+
+        self._fcl = fcl
+        self._req = fcl.DistanceRequest(
+            enable_nearest_points=True,
+            enable_signed_distance=True,
+            gjk_solver_type=fcl.GJKSolverType.GST_INDEP,
+        )
+
+    def __call__(
+        self, mods: np.ndarray, pairs: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        fcl = self._fcl
+        used = np.unique(pairs)
+        objs: dict[int, Any] = {
+            int(m): fcl.CollisionObject(fcl.Convex(mods[m], 4, self._FACES)) for m in used
+        }
+        k = pairs.shape[0]
+        d = np.empty(k)
+        pa = np.empty((k, 3))
+        pb = np.empty((k, 3))
+        for n, (i, j) in enumerate(pairs.tolist()):
+            res = fcl.DistanceResult()
+            d[n] = fcl.distance(objs[i], objs[j], self._req, res)
+            pa[n], pb[n] = res.nearest_points
+        return d, pa, pb
+
+
+NarrowPhase = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+"""(modules (N, 4, 3), pairs (K, 2)) -> (signed distances (K,), p_i (K, 3), p_j (K, 3))."""
+
+_BACKENDS: dict[str, Callable[[], NarrowPhase]] = {
+    "coal": _CoalNarrow,
+    "fcl": _FclNarrow,
+    "numpy": _NumpyNarrow,
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# result and driver
+
+
+@dataclass(frozen=True)
+class CollisionResult:
+    """Narrow-phase outcome of one step for the K broad-phase candidate pairs.
+
+    - pairs: (K, 2) module indices, i < j; distances: (K,) signed, m (< 0: overlap depth).
+    - points_i / points_j: (K, 3) closest points on module i / j, m.
+    - vertices_i / vertices_j: (K, 4) bool, corners of the closest feature (vertex, edge or face)
+      of module i / j; all four for penetrating pairs.
+    - n_penetrating: pairs with d ≤ d_min; n_capped: pairs within d_max whose barrier hit β_max
+      (penetrating ones included); d_max: the force cutoff used, m.
+    """
+
+    pairs: np.ndarray
+    distances: np.ndarray
+    points_i: np.ndarray
+    points_j: np.ndarray
+    vertices_i: np.ndarray
+    vertices_j: np.ndarray
+    n_penetrating: int
+    n_capped: int
+    d_max: float
+
+    @property
+    def active(self) -> np.ndarray:
+        """(K,) bool: pairs that receive a force (d < d_max)."""
+        return np.asarray(self.distances < self.d_max)
+
+    @property
+    def min_distance(self) -> float:
+        """Smallest distance over the candidate pairs, m (inf if none)."""
+        return float(self.distances.min()) if self.distances.size else float("inf")
+
+
+class SelfCollision:
+    """Barrier forces between solid tetrahedral modules that do not share a joint.
+
+    Parameters: ``n_modules`` N; ``excluded_pairs`` (P, 2) module pairs that share a joint (any
+    order); ``d_min`` < ``d_max`` distances, m; ``gamma_beta`` γ_β, N; ``backend`` "coal" |
+    "fcl" | "numpy"; ``direction`` "centroid" (paper) | "witness"; ``beta_max`` barrier cap;
+    ``feature_tol`` barycentric threshold of the closest-feature corners.
+    """
+
+    def __init__(
+        self,
+        n_modules: int,
+        excluded_pairs: np.ndarray,
+        d_min: float = DEFAULT_D_MIN,
+        d_max: float = DEFAULT_D_MAX,
+        gamma_beta: float = DEFAULT_GAMMA_BETA,
+        backend: str = "coal",
+        *,
+        direction: str = "centroid",
+        beta_max: float = DEFAULT_BETA_MAX,
+        feature_tol: float = FEATURE_TOLERANCE,
+    ) -> None:
+        if n_modules < 1:
+            raise ValueError(f"n_modules must be >= 1, got {n_modules}")
+        _check_range(d_min, d_max)
+        if gamma_beta < 0.0 or beta_max <= 0.0:
+            raise ValueError(f"need gamma_beta >= 0 and beta_max > 0, got {gamma_beta}, {beta_max}")
+        if backend not in _BACKENDS:
+            raise ValueError(f"backend must be one of {sorted(_BACKENDS)}, got {backend!r}")
+        if direction not in ("centroid", "witness"):
+            raise ValueError(f"direction must be 'centroid' or 'witness', got {direction!r}")
+        ex = np.asarray(excluded_pairs, dtype=np.int64).reshape(-1, 2)
+        if ex.size and (ex.min() < 0 or ex.max() >= n_modules):
+            raise ValueError(f"excluded_pairs must index modules 0..{n_modules - 1}")
+        self.n_modules = int(n_modules)
+        self.d_min = float(d_min)
+        self.d_max = float(d_max)
+        self.gamma_beta = float(gamma_beta)
+        self.beta_max = float(beta_max)
+        self.backend = backend
+        self.direction = cast(Direction, direction)
+        self.feature_tol = float(feature_tol)
+        self._excluded = np.unique(_pair_keys(ex, n_modules))
+        self._narrow: NarrowPhase = _BACKENDS[backend]()
+        self.result: CollisionResult | None = None
+
+    # -- phases --------------------------------------------------------------------------------
+
+    def _modules(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (4 * self.n_modules, 3):
+            raise ValueError(f"q must have shape ({4 * self.n_modules}, 3), got {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise ValueError("q contains non-finite values")
+        return q.reshape(self.n_modules, 4, 3)
+
+    def cutoff(self, q: np.ndarray) -> float:
+        """Broad-phase centroid cutoff 2R + d_max, m; R = largest centroid–corner distance."""
+        mods = self._modules(q)
+        return self._cutoff(mods, mods.mean(axis=1))
+
+    def _cutoff(self, mods: np.ndarray, cent: np.ndarray) -> float:
+        radius = float(np.sqrt(np.max(np.sum((mods - cent[:, None]) ** 2, axis=-1))))
+        return 2.0 * radius + max(self.d_max, 0.0)
+
+    def broad_phase(self, q: np.ndarray) -> np.ndarray:
+        """Candidate pairs (K, 2), i < j, lexicographically sorted: centroid distance ≤
+        :meth:`cutoff`, excluded pairs removed."""
+        mods = self._modules(q)
+        return self._broad(mods, mods.mean(axis=1))
+
+    def _broad(self, mods: np.ndarray, cent: np.ndarray) -> np.ndarray:
+        if self.n_modules < 2:
+            return np.zeros((0, 2), dtype=np.int64)
+        pairs = cKDTree(cent).query_pairs(self._cutoff(mods, cent), output_type="ndarray")
+        pairs = np.sort(pairs.astype(np.int64).reshape(-1, 2), axis=1)
+        if self._excluded.size and pairs.size:
+            keys = pairs[:, 0] * self.n_modules + pairs[:, 1]
+            pos = np.minimum(np.searchsorted(self._excluded, keys), self._excluded.size - 1)
+            pairs = pairs[self._excluded[pos] != keys]
+        return np.asarray(pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))])
+
+    def narrow_phase(
+        self, q: np.ndarray, pairs: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Backend distances for module ``pairs`` (K, 2) of ``q`` (4N, 3): signed d (K,), m, and
+        closest points p_i, p_j (K, 3), m (no broad phase, no exclusion)."""
+        pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        return self._narrow(self._modules(q), pairs)
+
+    def detect(self, q: np.ndarray) -> CollisionResult:
+        """Broad + narrow phase for vertices ``q`` (4N, 3), m; also stored in :attr:`result`."""
+        mods = self._modules(q)
+        cent = mods.mean(axis=1)
+        pairs = self._broad(mods, cent)
+        if pairs.shape[0]:
+            d, pi, pj = self._narrow(mods, pairs)
+            vi = closest_vertex_sets(mods[pairs[:, 0]], pi, self.feature_tol)
+            vj = closest_vertex_sets(mods[pairs[:, 1]], pj, self.feature_tol)
+        else:
+            d = np.zeros(0)
+            pi = pj = np.zeros((0, 3))
+            vi = vj = np.zeros((0, 4), dtype=bool)
+        pen = d <= self.d_min
+        vi[pen] = True
+        vj[pen] = True
+        beta = barrier(d, self.d_min, self.d_max, self.beta_max)
+        capped = (d < self.d_max) & (beta >= self.beta_max)
+        self.result = CollisionResult(
+            pairs=pairs,
+            distances=d,
+            points_i=pi,
+            points_j=pj,
+            vertices_i=vi,
+            vertices_j=vj,
+            n_penetrating=int(pen.sum()),
+            n_capped=int(capped.sum()),
+            d_max=self.d_max,
+        )
+        return self.result
+
+    def forces_from(self, q: np.ndarray, result: CollisionResult) -> np.ndarray:
+        """Per-vertex forces (4N, 3), N, for a :class:`CollisionResult` of the same ``q``."""
+        mods = self._modules(q)
+        out = np.zeros((4 * self.n_modules, 3))
+        act = result.active
+        if not np.any(act):
+            return out
+        pairs = result.pairs[act]
+        d = result.distances[act]
+        cent = mods.mean(axis=1)
+        u = cent[pairs[:, 0]] - cent[pairs[:, 1]]
+        un = np.linalg.norm(u, axis=1)
+        u[un < 1e-15] = (1.0, 0.0, 0.0)  # coincident centroids (deep overlap): any fixed axis
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        if self.direction == "witness":
+            # only for separated pairs: for overlaps, p_i − p_j points *into* the other body
+            w = result.points_i[act] - result.points_j[act]
+            wn = np.linalg.norm(w, axis=1)
+            use = (d > max(self.d_min, 0.0)) & (wn > 1e-12)
+            u[use] = w[use] / wn[use, None]
+        f = (self.gamma_beta * barrier(d, self.d_min, self.d_max, self.beta_max))[:, None] * u
+        for side, sign, mask in (
+            (0, 1.0, result.vertices_i[act]),
+            (1, -1.0, result.vertices_j[act]),
+        ):
+            share = mask / mask.sum(axis=1, keepdims=True)  # (K, 4): 1/|V_p| on the feature
+            idx = (4 * pairs[:, side, None] + np.arange(4)).ravel()
+            contrib = (sign * share[..., None] * f[:, None, :]).reshape(-1, 3)
+            for c in range(3):
+                out[:, c] += np.bincount(idx, weights=contrib[:, c], minlength=4 * self.n_modules)
+        return out
+
+    def forces(self, q: np.ndarray) -> np.ndarray:
+        """Self-collision forces (4N, 3), N, on vertices ``q`` (4N, 3), m; see :attr:`result`."""
+        return self.forces_from(q, self.detect(q))
+
+    @property
+    def min_distance(self) -> float:
+        """Smallest pair distance of the last :meth:`detect` / :meth:`forces`, m (inf if none)."""
+        return self.result.min_distance if self.result is not None else float("inf")
