@@ -598,3 +598,37 @@ def test_entry_point_process_drives_the_board_and_stops_on_sigint(tmp_path: Path
         node.destroy_node()
         rclpy.shutdown(context=ctx)
         emu.stop()
+
+
+def test_cli_estop_reset_status_talk_to_a_running_bridge(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import threading
+
+    r = NodeRig(tmp_path, watchdog_timeout_s=30.0, diagnostics_period_s=0.1)
+    from trussbot_ros.hardware_bridge import main
+
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            r.executor.spin_once(timeout_sec=0.02)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    try:
+        deadline = time.monotonic() + 3.0
+        while r.node.controller.link is not LinkState.READY and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert main(["status"]) == 0
+        assert "OK: connected" in capsys.readouterr().out
+        assert main(["estop"]) == 0
+        assert "latched" in capsys.readouterr().out
+        assert r.node.controller.estopped
+        assert main(["status"]) == 1  # WARN while latched
+        assert "emergency stop latched" in capsys.readouterr().out
+        assert main(["reset"]) == 0
+        assert not r.node.controller.estopped
+        assert main(["bogus"]) == 2
+    finally:
+        stop.set()
+        thread.join(timeout=2.0)
+        r.close()

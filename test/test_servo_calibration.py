@@ -157,3 +157,47 @@ def test_load_errors_name_the_file(tmp_path: Path) -> None:
     good = tmp_path / "good.yaml"
     good.write_text(yaml.safe_dump(cfg()))
     assert load_hardware_config(good).names == ["a", "b"]
+
+
+def test_check_command_prints_reach(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    from trussbot_ros.servo_calibration import main
+
+    assert main(["check", str(REPO_CONFIG)]) == 0
+    out = capsys.readouterr().out
+    assert "pair5_b" in out and "0.09753..0.10247" in out
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(cfg(tendons__0__direction=2)))
+    assert main(["check", str(bad)]) == 1
+    assert "direction" in capsys.readouterr().err
+
+
+def test_jog_drives_one_servo_within_limits(tmp_path: Path) -> None:
+    from firmata_emulator import FirmataEmulator
+
+    from trussbot_ros.servo_calibration import jog
+
+    out: list[str] = []
+    with FirmataEmulator(tmp_path / "ttyACM0") as emu:
+        rc = jog(str(emu.link_path), 5, pulse_min_us=1100, pulse_max_us=1900,
+                 lines=["+50", "-100", "1800", "5000", "oops", "d", "1600", "q"], out=out.append)
+        assert rc == 0
+        assert emu.wait_for(lambda e: e.state.pin_modes.get(5) == 0)  # detached at the end
+        _, messages, _, errors = emu.snapshot()
+    writes = [m[2] for m in messages if m[0] == "analog"]
+    assert writes == [1500, 1550, 1450, 1800, 1900, 1600]
+    assert errors == []
+    assert any("clamped from 5000" in line for line in out)
+    assert any("not understood" in line for line in out)
+
+
+def test_jog_refuses_unsafe_limits_and_silent_boards(tmp_path: Path) -> None:
+    from firmata_emulator import FirmataEmulator
+
+    from trussbot_ros.servo_calibration import jog
+
+    out: list[str] = []
+    assert jog("/nonexistent", 2, pulse_min_us=400, lines=[], out=out.append) == 2
+    with FirmataEmulator(tmp_path / "ttyACM0", answer_queries=False) as emu:
+        assert jog(str(emu.link_path), 2, lines=[], out=out.append, board_timeout_s=0.3) == 1
+        assert emu.snapshot()[0].pin_modes == {}
+    assert "StandardFirmata" in out[-1]

@@ -6,7 +6,8 @@ publishes ``joint_state_topic`` (sensor_msgs/JointState: tendon names, commanded
 rad) every control tick and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
 ``diagnostics_period_s`` and whenever the level changes.
 Services: ``~/emergency_stop`` and ``~/reset`` (std_srvs/Trigger).
-Run: ``ros2 run trussbot_ros hardware_bridge --ros-args -p port:=/dev/ttyACM0``.
+Run: ``ros2 run trussbot_ros hardware_bridge --ros-args -p port:=/dev/ttyACM0``;
+``hardware_bridge estop`` / ``reset`` / ``status`` talk to a running bridge (no ros2 CLI needed).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trussbot_msgs.msg import TendonCommand
@@ -157,9 +159,105 @@ class HardwareBridge(Node):
         self.controller.shutdown()
 
 
+def _client_node(name: str, argv: list[str]) -> tuple[Any, Node]:
+    ctx = rclpy.Context()
+    rclpy.init(args=argv, context=ctx)
+    return ctx, rclpy.create_node(name, context=ctx)
+
+
+def call_trigger(service: str, argv: list[str] | None = None, timeout_s: float = 5.0) -> tuple[bool, str]:
+    """Call a std_srvs/Trigger service once; returns (success, message)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx, node = _client_node("hardware_bridge_cli", argv or [])
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        client = node.create_client(Trigger, service)
+        deadline = time.monotonic() + timeout_s
+        while not client.service_is_ready():
+            if time.monotonic() > deadline:
+                return False, f"service {service} not available (is hardware_bridge running?)"
+            executor.spin_once(timeout_sec=0.05)
+        future = client.call_async(Trigger.Request())
+        while not future.done():
+            if time.monotonic() > deadline:
+                return False, f"no answer from {service} within {timeout_s} s"
+            executor.spin_once(timeout_sec=0.05)
+        result = future.result()
+        return bool(result.success), str(result.message)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def read_status(argv: list[str] | None = None, timeout_s: float = 3.0) -> DiagnosticStatus | None:
+    """Wait for one hardware_bridge status on /diagnostics (None if none arrives)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx, node = _client_node("hardware_bridge_status", argv or [])
+    found: list[DiagnosticStatus] = []
+    node.create_subscription(
+        DiagnosticArray, "/diagnostics",
+        lambda msg: found.extend(s for s in msg.status if s.name == DIAGNOSTIC_NAME), 10)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while not found and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        return found[-1] if found else None
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+_COMMANDS = {"estop": "emergency_stop", "reset": "reset", "status": ""}
+_USAGE = """usage: hardware_bridge [--ros-args ...]        run the bridge node
+       hardware_bridge estop [--node NAME]     latch the emergency stop of a running bridge
+       hardware_bridge reset [--node NAME]     release it (the bridge then holds position)
+       hardware_bridge status                  print the bridge's latest /diagnostics status"""
+
+
+def _run_command(user: list[str], argv: list[str]) -> int:
+    command = user[0]
+    node_name = "hardware_bridge"
+    if "--node" in user:
+        i = user.index("--node")
+        if i + 1 >= len(user):
+            print(_USAGE, file=sys.stderr)
+            return 2
+        node_name = user[i + 1].strip("/")
+    if command == "status":
+        status = read_status(argv)
+        if status is None:
+            print("no hardware_bridge status on /diagnostics (is it running?)", file=sys.stderr)
+            return 1
+        level = {0: "OK", 1: "WARN", 2: "ERROR"}.get(status.level[0], str(status.level[0]))
+        print(f"{level}: {status.message}")
+        for kv in status.values:
+            print(f"  {kv.key}: {kv.value}")
+        return 0 if status.level[0] == 0 else 1
+    ok, message = call_trigger(f"/{node_name}/{_COMMANDS[command]}", argv)
+    print(message, file=sys.stdout if ok else sys.stderr)
+    return 0 if ok else 1
+
+
 def main(args: list[str] | None = None) -> int:
-    """Entry point of ``ros2 run trussbot_ros hardware_bridge``."""
-    rclpy.init(args=args)
+    """Entry point of ``ros2 run trussbot_ros hardware_bridge`` (see ``_USAGE``)."""
+    argv = list(sys.argv[1:] if args is None else args)
+    user = remove_ros_args(args=["hardware_bridge", *argv])[1:]
+    if user and user[0] in ("-h", "--help"):
+        print(_USAGE)
+        return 0
+    if user and user[0] in _COMMANDS:
+        return _run_command(user, argv)
+    if user:
+        print(f"hardware_bridge: unknown argument {user[0]!r}\n{_USAGE}", file=sys.stderr)
+        return 2
+    rclpy.init(args=argv)
     node: HardwareBridge | None = None
     try:
         node = HardwareBridge()

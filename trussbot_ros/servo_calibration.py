@@ -11,12 +11,20 @@ Model (SI units; pulses in µs):
 
 A length outside that range is clamped to it (the caller warns); a pulse is always rounded to
 whole µs and clamped to ``[pulse_min_us, pulse_max_us]``.
+
+Command line (no ROS needed), used by the calibration procedure in ``docs/hardware.md``::
+
+    python -m trussbot_ros.servo_calibration check [FILE]         # validate, print reach per tendon
+    python -m trussbot_ros.servo_calibration jog --pin 2 [--port /dev/ttyACM0] [--min 1000 --max 2000]
 """
 
 from __future__ import annotations
 
+import argparse
 import math
-from collections.abc import Iterable, Mapping
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -293,3 +301,131 @@ def default_config_path() -> Path:
     except (ImportError, LookupError, OSError, ValueError):
         pass  # not installed through ament (PackageNotFoundError is a KeyError), or no index
     return Path(__file__).resolve().parent.parent / "config" / "hardware.yaml"
+
+
+# -- command line: check a file, jog one servo ----------------------------------------------
+
+def describe(config: HardwareConfig) -> str:
+    """A table of every tendon: pin, pulses, reach and the pulse at each end of it."""
+    rows = [f"{config.path or '<calibration>'}: {len(config.tendons)} tendons (lengths m, pulses µs)",
+            (f"{'name':<12}{'pin':>4}{'dir':>4}  {'pulse range':<11}  {'reach (min..max)':<19}"
+             f"{'at l0':>6}{'relaxed':>9}{'max rate':>10}")]
+    for t in config.tendons:
+        lo, hi = t.length_range
+        rows.append(
+            f"{t.name:<12}{t.pin:>4}{t.direction:>+4}  {t.pulse_min_us:>4}..{t.pulse_max_us:<5}  "
+            f"{lo:.5f}..{hi:.5f}  {t.length_to_pulse_us(t.length_at_zero_m):>5}"
+            f"{t.relaxed_length:>9.5f}{t.max_length_rate_m_s:>8.4f}/s")
+    return "\n".join(rows)
+
+
+def jog(
+    port: str,
+    pin: int,
+    *,
+    baud: int = 57600,
+    pulse_min_us: int = 1000,
+    pulse_max_us: int = 2000,
+    start_us: int = 1500,
+    lines: Iterable[str] | None = None,
+    out: Callable[[str], None] = print,
+    board_timeout_s: float = 3.0,
+) -> int:
+    """Drive one servo by hand to find its pulse range, angles and zero length.
+
+    Reads commands (``1500`` absolute µs, ``+10`` / ``-10`` relative, ``d`` detach, ``q`` quit)
+    from ``lines`` (default: the terminal); every pulse is clamped to [pulse_min_us, pulse_max_us].
+    """
+    from .firmata import FirmataBoard, FirmataError, VersionReport
+
+    for key, v in (("--min", pulse_min_us), ("--max", pulse_max_us)):
+        if not SERVO_LIB_MIN_PULSE_US <= v <= SERVO_MAX_PULSE_US:
+            out(f"{key} {v} µs is outside {SERVO_LIB_MIN_PULSE_US}..{SERVO_MAX_PULSE_US}")
+            return 2
+    if pulse_min_us >= pulse_max_us:
+        out("--min must be below --max")
+        return 2
+    board = FirmataBoard(port, baud)
+    try:
+        board.open()
+        board.request_version()
+        deadline = time.monotonic() + board_timeout_s
+        version = None
+        while version is None and time.monotonic() < deadline:
+            version = next((e for e in board.poll() if isinstance(e, VersionReport)), None)
+            time.sleep(0.01)
+        if version is None:
+            out(f"no Firmata answer on {port} within {board_timeout_s} s: is StandardFirmata loaded?")
+            return 1
+        out(f"{port}: Firmata {version.major}.{version.minor}; pin {pin}, pulses held to "
+            f"{pulse_min_us}..{pulse_max_us} µs. Commands: <µs>, +N, -N, d (detach), q (quit)")
+        board.configure_servo(pin, pulse_min_us, pulse_max_us)
+        pulse = board.write_servo_us(pin, start_us)
+        source: Iterator[str] = iter(lines) if lines is not None else _prompt(lambda: f"pin {pin} @ {pulse} µs> ")
+        for raw in source:
+            cmd = raw.strip().lower()
+            if not cmd:
+                continue
+            if cmd in ("q", "quit", "exit"):
+                break
+            if cmd in ("d", "detach"):
+                board.detach_servo(pin)
+                out(f"pin {pin} detached (no pulses); enter a pulse to re-attach")
+                continue
+            try:
+                wanted = pulse + int(cmd) if cmd[0] in "+-" else int(cmd)
+            except ValueError:
+                out(f"not understood: {raw.strip()!r}")
+                continue
+            if board.servo_range(pin) is None:
+                board.configure_servo(pin, pulse_min_us, pulse_max_us)
+            pulse = board.write_servo_us(pin, wanted)
+            note = "" if pulse == wanted else f" (clamped from {wanted})"
+            out(f"pin {pin} <- {pulse} µs{note}")
+        board.detach_servo(pin)
+        out(f"pin {pin} detached; last pulse {pulse} µs")
+        return 0
+    except FirmataError as exc:
+        out(f"serial error: {exc}")
+        return 1
+    finally:
+        board.close()
+
+
+def _prompt(prompt: Callable[[], str]) -> Iterator[str]:
+    while True:
+        try:
+            yield input(prompt())
+        except EOFError:
+            return
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m trussbot_ros.servo_calibration {check,jog} ...``"""
+    parser = argparse.ArgumentParser(prog="python -m trussbot_ros.servo_calibration",
+                                     description="Check config/hardware.yaml or jog one servo.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_check = sub.add_parser("check", help="validate a calibration file and print each tendon's reach")
+    p_check.add_argument("file", nargs="?", default=None, help="default: the installed hardware.yaml")
+    p_jog = sub.add_parser("jog", help="move one servo by hand (StandardFirmata board)")
+    p_jog.add_argument("--port", default="/dev/ttyACM0")
+    p_jog.add_argument("--baud", type=int, default=57600)
+    p_jog.add_argument("--pin", type=int, required=True)
+    p_jog.add_argument("--min", type=int, default=1000, dest="pulse_min", help="lowest pulse, µs")
+    p_jog.add_argument("--max", type=int, default=2000, dest="pulse_max", help="highest pulse, µs")
+    p_jog.add_argument("--start", type=int, default=1500, help="first pulse, µs")
+    args = parser.parse_args(argv)
+    if args.command == "check":
+        try:
+            config = load_hardware_config(args.file or default_config_path())
+        except CalibrationError as exc:
+            print(f"invalid: {exc}", file=sys.stderr)
+            return 1
+        print(describe(config))
+        return 0
+    return jog(args.port, args.pin, baud=args.baud, pulse_min_us=args.pulse_min,
+               pulse_max_us=args.pulse_max, start_us=args.start)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
