@@ -1,0 +1,1 @@
+"""TrussBot core: stiffness model, geometry, analysis and simulator (pure numpy/scipy)."""

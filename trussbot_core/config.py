@@ -1,0 +1,384 @@
+"""Configurations: named trusses and YAML files, validated, turned into a ``Scenario``.
+
+A YAML configuration (see ``config/*.yaml``)::
+
+    name: gripper
+    truss:
+      builder: chain          # chain | ring | two-chain
+      modules: 8
+      side: 0.0575            # m
+      remove_connections: []  # [[i, a, j, b], ...] taken out of the builder's pattern
+      add_connections: []     # [[i, a, j, b], ...] added to it
+      modules_per_turn: 14    # rigid helix member (chains); or psi_odd_deg
+    mass:
+      module: 0.025           # kg, every module
+      overrides: {3: 0.040}   # module index -> kg (motor, battery modules)
+    tendons:
+      - {name: close, a: [1, 2], b: [6, 1], length: 0.2, min_length: 0.01, max_length: 0.4}
+    params: {mu: 0.15}        # ModelParams overrides, SI
+    placement: {ground: true} # rest the truss on the ground plane
+    gait: {...}               # ring gait (see GaitPattern)
+    experiment: gripper       # which metrics scenarios.py computes
+
+Every error raises ``ConfigError`` naming the file, the field and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from . import geometry, springs
+from .params import BOOL_PARAMS, PARAM_NAMES, PARAM_RANGES, ModelParams
+from .topology import HARDWARE_SIDE, Tendon, Truss, chain, ring, two_chain
+
+#: Mass of a passive module, kg: six 1/8" x 1-3/8" spring-steel bars (π·1.5875²·34.925 mm³ ·
+#: 7.85 g/cm³ = 2.17 g each, 13.0 g) plus four printed corners (~3 g each): ≈ 25 g.
+PASSIVE_MODULE_MASS = 0.025
+#: Estimated extra mass of an actuated module (micro servo ≈ 9 g + printed mount ≈ 3 g), kg.
+MOTOR_EXTRA_MASS = 0.012
+#: Estimated extra mass of the battery module (small LiPo + mount), kg.
+BATTERY_EXTRA_MASS = 0.020
+
+
+
+def config_dir() -> Path:
+    """The shipped ``config/`` folder: the source tree's, else ``<prefix>/share/trussbot_ros/config``
+    of an installed package (found through AMENT_PREFIX_PATH or sys.prefix)."""
+    import os
+    import sys
+
+    candidates = [Path(__file__).resolve().parent.parent / "config"]
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [sys.prefix]
+    candidates += [Path(p) / "share" / "trussbot_ros" / "config" for p in prefixes]
+    for c in candidates:
+        if (c / "gripper.yaml").is_file():
+            return c
+    return candidates[0]
+
+
+CONFIG_DIR = config_dir()
+NAMED = {"gripper": "gripper.yaml", "two-chain": "two_chain.yaml", "ring": "ring31.yaml", "ring31": "ring31.yaml"}
+BUILDERS = ("chain", "ring", "two-chain")
+TOP_LEVEL_KEYS = {"name", "truss", "mass", "tendons", "params", "placement", "gait", "experiment", "description"}
+
+
+class ConfigError(ValueError):
+    """A configuration is invalid: the message names the file, the field and what is allowed."""
+
+    def __init__(self, source: str, field_name: str, message: str) -> None:
+        super().__init__(f"{source}: field '{field_name}': {message}")
+        self.source = source
+        self.field = field_name
+
+
+@dataclass(frozen=True)
+class GaitPattern:
+    """Ring gait: phases of tendons contracted together, each releasing as the next contracts.
+
+    ``phases``: tendon names per phase; ``contracted``/``released``: maximum lengths (m) per
+    tendon name; ``steps_per_phase``: simulation steps each phase lasts.
+    """
+
+    phases: tuple[tuple[str, ...], ...]
+    contracted: dict[str, float]
+    released: dict[str, float]
+    steps_per_phase: int
+
+    def targets(self, phase: int) -> dict[str, float]:
+        """Maximum length (m) of every gait tendon during ``phase`` (wraps around)."""
+        active = set(self.phases[phase % len(self.phases)])
+        names = sorted({n for p in self.phases for n in p})
+        return {n: (self.contracted[n] if n in active else self.released[n]) for n in names}
+
+
+@dataclass
+class Scenario:
+    """Everything one run needs: topology, parameters, initial vertices (4N, 3) m, gait."""
+
+    name: str
+    truss: Truss
+    params: ModelParams
+    q0: np.ndarray
+    gait: GaitPattern | None = None
+    experiment: str | None = None
+    source: str = "<builtin>"
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------------------------
+# geometry of the builders
+
+
+@lru_cache(maxsize=8)
+def _relaxed_ring_unit(n_modules: int) -> np.ndarray:
+    """Prestressed ring of side 1 (relaxed spring energy, edge/joint stiffness ratio 100/0.14)."""
+    start = geometry.bent_helix(n_modules, 1.0, geometry.equal_four_bar_psi(), twist_turns=1)
+    q, _, _ = springs.relax(ring(n_modules, 1.0), start, 100.0, 0.14, gtol=1e-6 * 0.14 / 100.0, max_iter=3000)
+    return q
+
+
+def ring_vertices(n_modules: int, side: float) -> np.ndarray:
+    """(4N, 3) prestressed ring (m): the equal-four-bar helix bent into a circle and relaxed.
+
+    Geometry is scale-free (all springs are quadratic), so it is relaxed at side 1 and scaled.
+    """
+    return _relaxed_ring_unit(n_modules) * side
+
+
+def place_on_ground(q: np.ndarray, height: float = 0.0, clearance: float = 1e-3) -> np.ndarray:
+    """Rotate ``q`` so its flattest direction is vertical, centre it in x/y, lowest point at
+    ``height + clearance`` (m)."""
+    centred = q - q.mean(axis=0)
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    frame = vt if np.linalg.det(vt) > 0 else vt * np.array([[1.0], [1.0], [-1.0]])
+    out = centred @ frame.T
+    out[:, 2] += height + clearance - out[:, 2].min()
+    return np.asarray(out)
+
+
+# ---------------------------------------------------------------------------------------------
+# validation helpers
+
+
+def _require(cond: bool, source: str, field_name: str, message: str) -> None:
+    if not cond:
+        raise ConfigError(source, field_name, message)
+
+
+def _number(value: Any, source: str, field_name: str, lo: float | None = None, hi: float | None = None, lo_inclusive: bool = True) -> float:
+    _require(isinstance(value, (int, float)) and not isinstance(value, bool), source, field_name, f"must be a number, got {value!r}")
+    v = float(value)
+    _require(math.isfinite(v), source, field_name, f"must be finite, got {value!r}")
+    if lo is not None:
+        ok = v >= lo if lo_inclusive else v > lo
+        _require(ok, source, field_name, f"must be {'>=' if lo_inclusive else '>'} {lo}, got {v}")
+    if hi is not None:
+        _require(v <= hi, source, field_name, f"must be <= {hi}, got {v}")
+    return v
+
+
+def _integer(value: Any, source: str, field_name: str, lo: int, hi: int) -> int:
+    _require(isinstance(value, int) and not isinstance(value, bool), source, field_name, f"must be an integer, got {value!r}")
+    _require(lo <= value <= hi, source, field_name, f"must be in [{lo}, {hi}], got {value}")
+    return int(value)
+
+
+def _mapping(value: Any, source: str, field_name: str, allowed: set[str]) -> dict[str, Any]:
+    if value is None:
+        return {}
+    _require(isinstance(value, dict), source, field_name, f"must be a mapping, got {type(value).__name__}")
+    unknown = sorted(set(map(str, value)) - allowed)
+    _require(not unknown, source, field_name, f"unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+    return dict(value)
+
+
+def _corner(value: Any, n_modules: int, source: str, field_name: str) -> tuple[int, int]:
+    _require(isinstance(value, (list, tuple)) and len(value) == 2, source, field_name, f"must be [module, corner], got {value!r}")
+    module = _integer(value[0], source, f"{field_name}[0] (module)", 0, n_modules - 1)
+    corner = _integer(value[1], source, f"{field_name}[1] (corner)", 0, 3)
+    return module, corner
+
+
+def _connection_list(value: Any, n_modules: int, source: str, field_name: str) -> list[tuple[int, int, int, int]]:
+    if value is None:
+        return []
+    _require(isinstance(value, list), source, field_name, "must be a list of [i, a, j, b]")
+    rows = []
+    for k, row in enumerate(value):
+        f = f"{field_name}[{k}]"
+        _require(isinstance(row, (list, tuple)) and len(row) == 4, source, f, f"must be [i, a, j, b], got {row!r}")
+        i, a = _corner(row[:2], n_modules, source, f)
+        j, b = _corner(row[2:], n_modules, source, f)
+        _require(i != j, source, f, f"joins module {i} to itself")
+        rows.append((i, a, j, b))
+    return rows
+
+
+def validate_connections(connections: np.ndarray, n_modules: int, source: str, field_name: str = "truss.connections") -> None:
+    """Each corner may join at most one other corner; indices in range; no self-joins."""
+    c = np.asarray(connections, dtype=np.int64).reshape(-1, 4)
+    _require(bool(np.all((c[:, [0, 2]] >= 0) & (c[:, [0, 2]] < n_modules))), source, field_name, f"module index outside [0, {n_modules - 1}]")
+    _require(bool(np.all((c[:, [1, 3]] >= 0) & (c[:, [1, 3]] <= 3))), source, field_name, "corner outside [0, 3]")
+    corners = np.concatenate([4 * c[:, 0] + c[:, 1], 4 * c[:, 2] + c[:, 3]])
+    values, counts = np.unique(corners, return_counts=True)
+    if np.any(counts > 1):
+        v = int(values[counts > 1][0])
+        raise ConfigError(source, field_name, f"corner {v % 4} of module {v // 4} is used by more than one connection (allowed: one)")
+
+
+# ---------------------------------------------------------------------------------------------
+# building
+
+
+def _build_truss(spec: dict[str, Any], source: str) -> tuple[Truss, np.ndarray]:
+    spec = _mapping(spec, source, "truss", {"builder", "modules", "side", "remove_connections", "add_connections", "modules_per_turn", "psi_odd_deg"})
+    builder = spec.get("builder", "chain")
+    _require(builder in BUILDERS, source, "truss.builder", f"must be one of {list(BUILDERS)}, got {builder!r}")
+    side = _number(spec.get("side", HARDWARE_SIDE), source, "truss.side", 0.0, 10.0, lo_inclusive=False)
+    default_modules = {"chain": 8, "ring": 31, "two-chain": 10}[builder]
+    lo = {"chain": 2, "ring": 5, "two-chain": 10}[builder]
+    n = _integer(spec.get("modules", default_modules), source, "truss.modules", lo, 100_000)
+    _require(builder != "two-chain" or n == 10, source, "truss.modules", "the two-chain builder has exactly 10 modules")
+    if builder == "chain":
+        truss = chain(n, side)
+    elif builder == "ring":
+        truss = ring(n, side)
+    else:
+        truss = two_chain(side)
+    if "psi_odd_deg" in spec:
+        psi = math.radians(_number(spec["psi_odd_deg"], source, "truss.psi_odd_deg", 22.3, 55.3))
+    else:
+        turns = _number(spec.get("modules_per_turn", 14.0), source, "truss.modules_per_turn", 11.5, 22.2)
+        psi = geometry.psi_odd_for_modules_per_turn(turns)
+    q = ring_vertices(n, side) if builder == "ring" else geometry.helix_chain_vertices(n, side, psi_odd=psi)
+
+    removed = _connection_list(spec.get("remove_connections"), n, source, "truss.remove_connections")
+    added = _connection_list(spec.get("add_connections"), n, source, "truss.add_connections")
+    conn = truss.connections
+    if removed:
+        keep = np.ones(len(conn), dtype=bool)
+        for k, r in enumerate(removed):
+            match = np.all(conn == np.array(r), axis=1) | np.all(conn == np.array([r[2], r[3], r[0], r[1]]), axis=1)
+            _require(bool(match.any()), source, f"truss.remove_connections[{k}]", f"{list(r)} is not a connection of the {builder} pattern")
+            keep &= ~match
+        conn = conn[keep]
+    if added:
+        conn = np.concatenate([conn, np.array(added, dtype=np.int64)])
+    validate_connections(conn, n, source, "truss.add_connections" if added else "truss.connections")
+    truss = replace(truss, connections=conn)
+    if added:  # close the new joints: relax the springs from the builder's geometry
+        q, _, _ = springs.relax(truss, q, 100.0, 0.14, gtol=1e-6 * 0.14 / 100.0, max_iter=3000)
+    return truss, q
+
+
+def _masses(spec: Any, n: int, source: str) -> np.ndarray:
+    spec = _mapping(spec, source, "mass", {"module", "overrides"})
+    m = _number(spec.get("module", PASSIVE_MODULE_MASS), source, "mass.module", 0.0, 100.0)
+    masses = np.full(n, m)
+    overrides = spec.get("overrides") or {}
+    _require(isinstance(overrides, dict), source, "mass.overrides", "must map module index to kg")
+    for key, value in overrides.items():
+        idx = _integer(key, source, f"mass.overrides[{key!r}] (module)", 0, n - 1)
+        masses[idx] = _number(value, source, f"mass.overrides[{key}]", 0.0, 100.0)
+    return masses
+
+
+def _tendons(spec: Any, truss: Truss, q: np.ndarray, source: str) -> tuple[Tendon, ...]:
+    if spec is None:
+        return ()
+    _require(isinstance(spec, list), source, "tendons", "must be a list of tendon mappings")
+    out: list[Tendon] = []
+    names: set[str] = set()
+    for k, item in enumerate(spec):
+        f = f"tendons[{k}]"
+        item = _mapping(item, source, f, {"name", "a", "b", "length", "min_length", "max_length"})
+        name = item.get("name")
+        _require(isinstance(name, str) and name.strip() != "", source, f"{f}.name", "must be a non-empty string")
+        _require(name not in names, source, f"{f}.name", f"duplicate tendon name {name!r}")
+        names.add(name)
+        a = _corner(item.get("a"), truss.n_modules, source, f"{f}.a")
+        b = _corner(item.get("b"), truss.n_modules, source, f"{f}.b")
+        _require(a != b, source, f"{f}.b", "a tendon needs two different corners")
+        rest = float(np.linalg.norm(q[truss.vertex(*a)] - q[truss.vertex(*b)]))
+        lo = _number(item.get("min_length", 0.0), source, f"{f}.min_length", 0.0, 100.0)
+        hi = _number(item.get("max_length", max(2.0 * rest, lo)), source, f"{f}.max_length", 0.0, 100.0, lo_inclusive=False)
+        _require(hi > lo, source, f"{f}.max_length", f"must be > min_length ({lo})")
+        length = _number(item.get("length", min(max(rest, lo), hi)), source, f"{f}.length", lo, hi)
+        out.append(Tendon(name=name, a=a, b=b, length=length, min_length=lo, max_length=hi))
+    return tuple(out)
+
+
+def _params(spec: Any, source: str) -> ModelParams:
+    spec = _mapping(spec, source, "params", set(PARAM_NAMES))
+    values: dict[str, Any] = {}
+    for key, value in spec.items():
+        if key in BOOL_PARAMS:
+            _require(isinstance(value, bool), source, f"params.{key}", f"must be true or false, got {value!r}")
+            values[key] = value
+        else:
+            lo, hi, inclusive = PARAM_RANGES[key]
+            values[key] = _number(value, source, f"params.{key}", lo, hi, inclusive)
+    p = ModelParams().with_overrides(**values)
+    _require(p.collision_d_max > p.collision_d_min, source, "params.collision_d_max", "must exceed collision_d_min")
+    _require(p.ground_d_max > p.ground_d_min, source, "params.ground_d_max", "must exceed ground_d_min")
+    return p
+
+
+def _gait(spec: Any, tendons: tuple[Tendon, ...], source: str) -> GaitPattern | None:
+    if spec is None:
+        return None
+    spec = _mapping(spec, source, "gait", {"phases", "contracted", "released", "steps_per_phase"})
+    by_name = {t.name: t for t in tendons}
+    phases = spec.get("phases")
+    _require(isinstance(phases, list) and len(phases) > 0, source, "gait.phases", "must be a non-empty list of lists of tendon names")
+    parsed: list[tuple[str, ...]] = []
+    for k, phase in enumerate(phases):
+        _require(isinstance(phase, list) and len(phase) > 0, source, f"gait.phases[{k}]", "must be a non-empty list of tendon names")
+        for name in phase:
+            _require(name in by_name, source, f"gait.phases[{k}]", f"unknown tendon {name!r}; known: {sorted(by_name)}")
+        parsed.append(tuple(phase))
+    used = sorted({n for p in parsed for n in p})
+
+    def lengths(key: str) -> dict[str, float]:
+        value = spec.get(key)
+        _require(isinstance(value, dict), source, f"gait.{key}", "must map tendon name to length (m)")
+        out = {}
+        for name in used:
+            _require(name in value, source, f"gait.{key}", f"missing tendon {name!r}")
+            t = by_name[name]
+            out[name] = _number(value[name], source, f"gait.{key}.{name}", t.min_length, t.max_length)
+        return out
+
+    steps = _integer(spec.get("steps_per_phase", 48), source, "gait.steps_per_phase", 1, 10**7)
+    return GaitPattern(phases=tuple(parsed), contracted=lengths("contracted"), released=lengths("released"), steps_per_phase=steps)
+
+
+def scenario_from_dict(data: Any, source: str = "<dict>", modules: int | None = None) -> Scenario:
+    """Validate a parsed YAML mapping and build its ``Scenario``."""
+    _require(isinstance(data, dict), source, "<top level>", "must be a mapping")
+    unknown = sorted(set(map(str, data)) - TOP_LEVEL_KEYS)
+    _require(not unknown, source, "<top level>", f"unknown key(s) {unknown}; allowed: {sorted(TOP_LEVEL_KEYS)}")
+    truss_spec = dict(data.get("truss") or {})
+    if modules is not None:
+        truss_spec["modules"] = modules
+    truss, q = _build_truss(truss_spec, source)
+    params = _params(data.get("params"), source)
+    truss = replace(truss, name=str(data.get("name", truss.name)), module_mass=_masses(data.get("mass"), truss.n_modules, source))
+    placement = _mapping(data.get("placement"), source, "placement", {"ground"})
+    if placement.get("ground", params.ground):
+        q = place_on_ground(q, params.ground_height, clearance=0.5 * params.ground_d_max)
+    truss = truss.with_tendons(_tendons(data.get("tendons"), truss, q, source))
+    gait = _gait(data.get("gait"), truss.tendons, source)
+    experiment = data.get("experiment")
+    _require(experiment in (None, "gripper", "two-chain", "ring"), source, "experiment", f"must be gripper, two-chain or ring, got {experiment!r}")
+    return Scenario(name=truss.name, truss=truss, params=params, q0=q, gait=gait, experiment=experiment, source=source)
+
+
+def load_yaml(path: str | Path) -> Any:
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(str(p), "<file>", "no such file")
+    try:
+        return yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(str(p), "<file>", f"not valid YAML: {exc}") from exc
+
+
+def load_scenario(name_or_path: str, modules: int | None = None) -> Scenario:
+    """A named configuration (``chain``, ``ring``, ``gripper``, ``two-chain``, ``ring31``) or a
+    YAML file. ``modules`` overrides the module count (chain / ring)."""
+    if name_or_path in ("chain", "ring") and (modules is not None or name_or_path == "chain"):
+        data = {"name": f"{name_or_path}{modules or 8}", "truss": {"builder": name_or_path, "modules": modules or 8}, "placement": {"ground": False}}
+        return scenario_from_dict(data, f"<{name_or_path}>")
+    if name_or_path in NAMED:
+        path = CONFIG_DIR / NAMED[name_or_path]
+    else:
+        path = Path(name_or_path)
+    return scenario_from_dict(load_yaml(path), str(path), modules)
