@@ -72,7 +72,7 @@ class FirmataEmulator:
         self._reset_parser()
 
     # -- lifecycle --------------------------------------------------------------------------
-    def start(self) -> FirmataEmulator:
+    def start(self) -> Self:
         self._plug(announce=False)
         return self
 

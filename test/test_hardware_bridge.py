@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 import yaml
-from firmata_emulator import FirmataEmulator
+from firmata_emulator import BoardState, FirmataEmulator
 
 from trussbot_ros.firmata import FirmataBoard
 from trussbot_ros.servo_calibration import HardwareConfig, parse_hardware_config
@@ -332,7 +332,7 @@ def test_unplug_and_replug(tmp_path: Path, reboot: bool) -> None:
         assert rig.emu.wait_for(lambda e: len(e.raw) >= written)
         state, messages, _, errors = rig.emu.snapshot()
         assert messages[:2] == [("report_version",), ("report_firmware",)]
-        first = {}
+        first: dict[int, int] = {}
         for m in messages:
             if m[0] in ("analog", "extended_analog"):
                 first.setdefault(m[1], m[2])
@@ -350,7 +350,7 @@ def test_board_restart_while_connected_reinitialises(rig: Rig) -> None:
     rig.ready()
     rig.tick(5)
     with rig.emu._lock:
-        rig.emu.state.__init__()  # the board rebooted: forgets every servo
+        rig.emu.state = BoardState()  # the board rebooted: forgets every servo
     rig.emu.send(bytes.fromhex("F9 02 05"))  # and announces itself, as StandardFirmata does
     rig.until(lambda: len(rig.emu.snapshot()[0].servo_configs) == 3)
     assert any("board restarted" in m for _, m in rig.logs)

@@ -198,9 +198,11 @@ def read_status(argv: list[str] | None = None, timeout_s: float = 3.0) -> Diagno
 
     ctx, node = _client_node("hardware_bridge_status", argv or [])
     found: list[DiagnosticStatus] = []
-    node.create_subscription(
-        DiagnosticArray, "/diagnostics",
-        lambda msg: found.extend(s for s in msg.status if s.name == DIAGNOSTIC_NAME), 10)
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        found.extend(s for s in msg.status if s.name == DIAGNOSTIC_NAME)
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     try:

@@ -47,6 +47,7 @@ class Board(Protocol):
     """What the controller needs from a board (implemented by ``firmata.FirmataBoard``)."""
 
     port: str
+    bytes_written: int
 
     @property
     def is_open(self) -> bool: ...
@@ -407,6 +408,7 @@ class ServoController:
             "watchdog": ("tripped: " + self.settings.watchdog_action) if self.watchdog_tripped else "ok",
             "last_setpoint_age_s": "never" if age is None else f"{age:.3f}",
             "last_error": self.last_error or "none",
+            "bytes_written": str(self.board.bytes_written),
         }
         values.update({k: str(v) for k, v in self.counters.items()})
         if self.link is LinkState.DISCONNECTED:
