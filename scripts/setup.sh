@@ -58,6 +58,9 @@ TOOLS=(
   # numpy 2.x works with the Jazzy wheels (their extensions are built against the numpy 2
   # ABI, which also covers 1.x); no numpy<2 pin needed.
   "numpy>=1.26,<3"
+  # Linters of the test extras: their default rule sets change between releases.
+  "ruff==0.17.7"
+  "mypy==2.4.1"
 )
 
 log() { printf '[setup] %3ds %s\n' "$((SECONDS - START))" "$*" >&2; }

@@ -34,7 +34,7 @@ def _claim_domain_id() -> int:
     start = os.getpid() % len(_DOMAIN_IDS)
     for k in range(len(_DOMAIN_IDS)):
         domain = _DOMAIN_IDS[(start + k) % len(_DOMAIN_IDS)]
-        f = open(lock_dir / f"{domain}.lock", "w")
+        f = open(lock_dir / f"{domain}.lock", "w")  # noqa: SIM115 (held open while the process runs)
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:

@@ -138,7 +138,7 @@ def test_colcon_build_workspace(tmp_path: Path, ros_env: dict[str, str]) -> None
            "--build-base", "build", "--install-base", "install",
            "--event-handlers", "console_direct-", "console_cohesion+", "desktop_notification-",
            "--cmake-args", "-DBUILD_TESTING=OFF", f"-DPython3_EXECUTABLE={sys.executable}"]
-    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
+    proc = subprocess.run(cmd, check=False, cwd=tmp_path, env=env, capture_output=True, text=True,
                           timeout=900, stdin=subprocess.DEVNULL)
     assert proc.returncode == 0, (
         f"colcon build failed ({proc.returncode}):\n{proc.stdout[-6000:]}\n{proc.stderr[-6000:]}")
@@ -166,6 +166,7 @@ def test_colcon_build_workspace(tmp_path: Path, ros_env: dict[str, str]) -> None
         print("ok")
     """)
     script = f'source "{install}/setup.bash" && exec python -c "$1"'
-    proc = subprocess.run(["bash", "-c", script, "bash", check], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    proc = subprocess.run(["bash", "-c", script, "bash", check], check=False, cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=120,
+                          stdin=subprocess.DEVNULL)
     assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), proc.stdout + proc.stderr
