@@ -1,0 +1,110 @@
+"""External and actuation forces (paper eq. 7, 12–15), each a small function on (V, 3) arrays.
+
+All positions in metres, forces in newtons. Self-collision (eq. 8–11) lives in ``collision``;
+its barrier β is reused here for the ground (eq. 13).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .collision import barrier, barrier_derivative
+
+
+@dataclass(frozen=True)
+class TendonForces:
+    """Result of :func:`tendon_forces`: ``forces`` (V, 3) N, ``tensions`` (T,) N,
+    ``lengths`` (T,) m (vertex-to-vertex), ``directions`` (T, 3) unit vectors a → b."""
+
+    forces: np.ndarray
+    tensions: np.ndarray
+    lengths: np.ndarray
+    directions: np.ndarray
+
+
+def tendon_forces(q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gamma_t: float) -> TendonForces:
+    """Eq. 7 as a one-sided spring: tension γ_t·(L − l_k) while L > l_k, else 0.
+
+    ``pairs`` (T, 2) vertex indices, ``max_lengths`` (T,) m, ``gamma_t`` N/m. The printed eq. 7
+    applies a constant γ_t along the tendon; with γ_t = 50 N/mm (kg-N-mm reading) a constant
+    force would be 50 N, so γ_t is read as the stiffness (length-control gain) of the tendon.
+    A slack tendon (L ≤ l_k) exerts nothing. Each end is pulled towards the other.
+    """
+    forces = np.zeros_like(q)
+    if len(pairs) == 0:
+        empty = np.zeros(0)
+        return TendonForces(forces, empty, empty, np.zeros((0, 3)))
+    d = q[pairs[:, 1]] - q[pairs[:, 0]]
+    lengths = np.linalg.norm(d, axis=1)
+    directions = d / np.maximum(lengths, 1e-15)[:, None]
+    tensions = gamma_t * np.maximum(lengths - max_lengths, 0.0)
+    f = tensions[:, None] * directions
+    np.add.at(forces, pairs[:, 0], f)
+    np.add.at(forces, pairs[:, 1], -f)
+    return TendonForces(forces, tensions, lengths, directions)
+
+
+def gravity_forces(module_mass: np.ndarray, g: float) -> np.ndarray:
+    """Eq. 12: each module's weight m·g split equally over its 4 corners, (4N, 3) N (−z)."""
+    forces = np.zeros((4 * len(module_mass), 3))
+    forces[:, 2] = -np.repeat(np.asarray(module_mass, dtype=float) / 4.0, 4) * g
+    return forces
+
+
+@dataclass(frozen=True)
+class GroundContact:
+    """Ground barrier at every vertex: ``normal`` (V,) N along +z, ``stiffness`` (V,) N/m
+    (−dN/dz ≥ 0, for the implicit step), ``in_contact`` (V,) bool (N > 0), ``heights`` (V,) m."""
+
+    normal: np.ndarray
+    stiffness: np.ndarray
+    in_contact: np.ndarray
+    heights: np.ndarray
+
+    def forces(self) -> np.ndarray:
+        out = np.zeros((len(self.normal), 3))
+        out[:, 2] = self.normal
+        return out
+
+
+def ground_contact(q: np.ndarray, gamma_n: float, d_min: float, d_max: float, height: float = 0.0) -> GroundContact:
+    """Eq. 13–14 with the repulsive barrier β of ``collision``: N = γ_n·β(d)·ẑ, d = z − height.
+
+    The printed β is ≤ 0 (attractive) and vanishes for d_min = 0; the corrected β grows without
+    bound (capped) as d → d_min and is zero with zero slope at d_max.
+    """
+    d = q[:, 2] - height
+    normal = gamma_n * barrier(d, d_min, d_max)
+    stiffness = -gamma_n * barrier_derivative(d, d_min, d_max)
+    return GroundContact(normal=normal, stiffness=stiffness, in_contact=normal > 0.0, heights=d)
+
+
+def tangential(v: np.ndarray) -> np.ndarray:
+    """The part of (V, 3) vectors perpendicular to the ground normal ẑ."""
+    out = v.copy()
+    out[:, 2] = 0.0
+    return out
+
+
+def coulomb_friction(expected_displacement: np.ndarray, holding_force: np.ndarray, normal: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 15 with friction opposing sliding (the printed sign adds it along the displacement).
+
+    For every vertex with a normal force: ``holding_force`` (V, 3) is the tangential force that
+    would keep the vertex from sliding (from the frictionless expected displacement); friction
+    is that force if its magnitude is ≤ μ|N| (stick), else μ|N| against the expected tangential
+    displacement (slip). Returns (friction (V, 3) N, sticking (V,) bool).
+    """
+    dq_t = tangential(expected_displacement)
+    f_t = tangential(holding_force)
+    limit = mu * np.abs(normal)
+    magnitude = np.linalg.norm(f_t, axis=1)
+    stick = (normal > 0.0) & (magnitude <= limit)
+    slip = (normal > 0.0) & ~stick
+    friction = np.zeros_like(expected_displacement)
+    friction[stick] = f_t[stick]
+    norm_dq = np.linalg.norm(dq_t[slip], axis=1)
+    direction = np.where(norm_dq[:, None] > 1e-15, -dq_t[slip] / np.maximum(norm_dq, 1e-300)[:, None], 0.0)
+    friction[slip] = limit[slip, None] * direction
+    return friction, stick

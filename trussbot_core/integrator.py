@@ -1,0 +1,371 @@
+"""The simulator: a linearly implicit overdamped step over the truss stiffness, then projection.
+
+One step of length dt (paper: 0.05 s) from vertices q (V, 3):
+
+1. Forces at the current geometry: internal springs F_int = −∇E(q) (edges and joints, so any
+   prestress is included), tendons (eq. 7), gravity (eq. 12), ground normal (eq. 13–14) and
+   self-collision (eq. 8–11).
+2. Displacement from the stiffness (eq. 6, F = K Δq), regularised so that K's zero modes (rigid
+   motions, mechanisms) are resisted by a viscous drag b (N·s/m per vertex coordinate):
+
+       (K(q) + H_t + H_n + H_c + S + (b/dt)·I) Δq = F_int + F_ext + F_fric
+
+   K(q) = AᵀCA plus the (non-negative part of the) geometric stiffness of stretched edges,
+   H_t/H_n/H_c the stiffness of taut tendons, ground and collision barriers (so stiff contacts
+   do not overshoot), S tangential "stick" springs k_f at sticking ground contacts. This is one
+   backward-Euler step of the overdamped dynamics b·q̇ = F(q) linearised at q: a first-order
+   method whose fixed points are exactly the static equilibria F = 0. The largest vertex
+   displacement is capped at ``max_step`` (trust region).
+3. Friction (eq. 15, sign corrected to oppose sliding): at every vertex with a normal force the
+   tangential force needed to hold it is found with stick springs; where it exceeds μ|N| the
+   vertex slips and receives μ|N| against its expected displacement instead (one re-solve).
+4. Projection: every module is replaced by the regular tetrahedron of side s closest to it in
+   the least-squares sense (batched Kabsch). This is the exact minimiser of Σ|p − p̂|² over
+   rigid placements, the infinitely-stiff-edge limit of the paper's spring-energy descent:
+   edge lengths are restored to machine precision; joints stay springs (they are compliant by
+   design: restoring them exactly would lock the ring).
+
+Divergence (non-finite state, a joint torn open by more than a side, runaway motion) raises
+``SimulationDiverged`` with the step and reason.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .collision import SelfCollision
+from .config import Scenario
+from .forces import coulomb_friction, gravity_forces, ground_contact, tangential, tendon_forces
+from .springs import spring_energy
+from .topology import MODULE_EDGES
+
+#: Tangential stiffness of a sticking ground contact, N/m (creep = force / k_f per step).
+STICK_STIFFNESS = 1e4
+
+
+class SimulationDiverged(RuntimeError):
+    """The state became non-finite or physically meaningless; the message says when and why."""
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """Diagnostics of one step. Lengths m, forces N, energy J."""
+
+    step: int
+    time: float
+    max_displacement: float
+    spring_energy: float
+    max_joint_gap: float
+    contacts: int
+    slipping: int
+    collision_pairs: int
+    min_collision_distance: float
+
+
+def regular_template(side: float) -> np.ndarray:
+    """(4, 3) regular tetrahedron of side ``side`` centred at the origin, positive orientation."""
+    t = np.array([[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]])
+    t *= side / (2.0 * np.sqrt(2.0))
+    if np.linalg.det(t[1:] - t[0]) < 0:
+        t = t[[1, 0, 2, 3]]
+    return t
+
+
+def module_orientations(q: np.ndarray) -> np.ndarray:
+    """(N,) ±1: sign of det(v1−v0, v2−v0, v3−v0) of every module of ``q`` (4N, 3)."""
+    m = q.reshape(-1, 4, 3)
+    return np.sign(np.linalg.det(m[:, 1:] - m[:, :1]))
+
+
+def project_modules(q: np.ndarray, templates: np.ndarray) -> np.ndarray:
+    """Closest rigid placement of each module's template, batched Kabsch.
+
+    ``q`` (4N, 3) m; ``templates`` (N, 4, 3) centred regular tetrahedra (with each module's
+    orientation). Returns (4N, 3): every edge exactly the template's.
+    """
+    m = q.reshape(-1, 4, 3)
+    centre = m.mean(axis=1, keepdims=True)
+    h = np.einsum("nki,nkj->nij", templates, m - centre)
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.einsum("nij,njk->nik", u, vt)))
+    u[:, :, 2] *= d[:, None]
+    rot = np.einsum("nij,njk->nik", u, vt)  # maps template rows: x_template @ rot
+    return np.asarray((np.einsum("nki,nij->nkj", templates, rot) + centre).reshape(-1, 3))
+
+
+class _Pattern:
+    """Fixed sparsity of the step matrix: 3×3 blocks for vertex pairs and vertex diagonals."""
+
+    def __init__(self, pairs: np.ndarray, n_vertices: int) -> None:
+        self.n = 3 * n_vertices
+        ax = np.arange(3)
+        i, j = pairs[:, 0], pairs[:, 1]
+        r = 3 * np.stack([i, i, j, j], axis=1)[:, :, None, None] + ax[None, None, :, None]
+        c = 3 * np.stack([i, j, i, j], axis=1)[:, :, None, None] + ax[None, None, None, :]
+        v = np.arange(n_vertices)
+        rd = 3 * v[:, None, None] + ax[None, :, None]
+        cd = 3 * v[:, None, None] + ax[None, None, :]
+        rows = np.concatenate([np.broadcast_to(r, (len(pairs), 4, 3, 3)).ravel(), np.broadcast_to(rd, (n_vertices, 3, 3)).ravel()])
+        cols = np.concatenate([np.broadcast_to(c, (len(pairs), 4, 3, 3)).ravel(), np.broadcast_to(cd, (n_vertices, 3, 3)).ravel()])
+        keys = rows.astype(np.int64) * self.n + cols
+        unique, self.inverse = np.unique(keys, return_inverse=True)
+        urow = unique // self.n
+        self.indices = (unique % self.n).astype(np.int32)
+        self.indptr = np.searchsorted(urow, np.arange(self.n + 1)).astype(np.int32)
+        self.n_pairs = len(pairs)
+        self.size = len(unique)
+
+    def matrix(self, pair_blocks: np.ndarray, diag_blocks: np.ndarray) -> sp.csc_matrix:
+        """Assemble Σ [[B, −B], [−B, B]] (pairs, (P, 3, 3)) + blockdiag(D) ((V, 3, 3)).
+
+        Symmetric, so the CSR arrays built here are also its CSC arrays."""
+        vals = np.concatenate([np.stack([pair_blocks, -pair_blocks, -pair_blocks, pair_blocks], axis=1).ravel(), diag_blocks.ravel()])
+        data = np.bincount(self.inverse, weights=vals, minlength=self.size)
+        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+
+
+def _pair_blocks(d: np.ndarray, stiffness: np.ndarray, rest: np.ndarray | None) -> np.ndarray:
+    """Spring Hessian blocks k·ûûᵀ + k·max(1 − rest/L, 0)·(I − ûûᵀ) for (P, 3) vectors ``d``."""
+    length = np.linalg.norm(d, axis=1)
+    u = d / np.maximum(length, 1e-15)[:, None]
+    outer = u[:, :, None] * u[:, None, :]
+    blocks = stiffness[:, None, None] * outer
+    if rest is not None:
+        geo = stiffness * np.maximum(1.0 - rest / np.maximum(length, 1e-15), 0.0)
+        blocks = blocks + geo[:, None, None] * (np.eye(3)[None] - outer)
+    return blocks
+
+
+class Simulator:
+    """Quasi-static tendon-driven truss simulation of one ``Scenario`` (see module docstring).
+
+    ``q`` (4N, 3) m is the current state; ``time`` s; ``steps``; tendons are commanded by name
+    through their maximum lengths l_k (m), clipped to each tendon's [min_length, max_length].
+    """
+
+    def __init__(self, scenario: Scenario, collision_backend: str = "coal") -> None:
+        self.scenario = scenario
+        self.truss = scenario.truss
+        self.params = scenario.params
+        self.tendon_names = self.truss.tendon_names
+        self._tendon_index = {n: k for k, n in enumerate(self.tendon_names)}
+        self._edges = self.truss.edges()
+        self._conns = self.truss.connection_pairs()
+        self._tendons = self.truss.tendon_pairs()
+        pairs = np.concatenate([self._edges, self._conns, self._tendons]).astype(np.int64)
+        self._pattern = _Pattern(pairs, self.truss.n_vertices)
+        self._limits = np.array([[t.min_length, t.max_length] for t in self.truss.tendons]).reshape(-1, 2)
+        orient = module_orientations(scenario.q0)
+        base = regular_template(self.truss.side)
+        mirrored = base[[1, 0, 2, 3]]
+        self._templates = np.where(orient[:, None, None] > 0, base[None], mirrored[None])
+        self._gravity = gravity_forces(self.truss.module_mass, self.params.gravity)
+        self._collision = (
+            SelfCollision(
+                self.truss.n_modules,
+                self.collision_exclusions(),
+                d_min=self.params.collision_d_min,
+                d_max=self.params.collision_d_max,
+                gamma_beta=self.params.gamma_beta,
+                backend=collision_backend,
+            )
+            if self.params.self_collision
+            else None
+        )
+        self.reset()
+
+    def collision_exclusions(self) -> np.ndarray:
+        """(P, 2) module pairs never tested for collision: those sharing a joint, and those that
+        touch in the assembled start configuration (e.g. the 2-DoF truss's modules 4 and 5,
+        whose removed joint leaves their free corners coincident). Touching by construction is
+        not a collision; a barrier there would blow them apart."""
+        joined = self.truss.connected_module_pairs()
+        probe = SelfCollision(self.truss.n_modules, joined, d_min=0.0, d_max=self.params.collision_d_max, backend="numpy")
+        res = probe.detect(self.scenario.q0)
+        touching = res.pairs[res.distances <= 1e-9 * self.truss.side] if len(res.pairs) else np.zeros((0, 2), np.int64)
+        return np.unique(np.sort(np.concatenate([joined, touching.reshape(-1, 2)]), axis=1), axis=0)
+
+    # -- state ----------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Back to the scenario's initial vertices and tendon lengths, time 0."""
+        self.q = project_modules(self.scenario.q0, self._templates)
+        self.time = 0.0
+        self.steps = 0
+        self._max_lengths = np.array([t.length for t in self.truss.tendons], dtype=float)
+        self._start_centroid = self.q.mean(axis=0)
+        self.last_info: StepInfo | None = None
+
+    def set_tendon_lengths(self, lengths: Mapping[str, float]) -> None:
+        """Set maximum lengths l_k (m) by tendon name; values are clipped to the tendon's limits.
+
+        Unknown names or non-finite values raise ValueError (nothing is changed)."""
+        updates = {}
+        for name, value in lengths.items():
+            if name not in self._tendon_index:
+                raise ValueError(f"unknown tendon {name!r}; known: {self.tendon_names}")
+            v = float(value)
+            if not np.isfinite(v):
+                raise ValueError(f"tendon {name!r}: length must be finite, got {value!r}")
+            k = self._tendon_index[name]
+            updates[k] = float(np.clip(v, *self._limits[k]))
+        for k, v in updates.items():
+            self._max_lengths[k] = v
+
+    def tendon_max_lengths(self) -> np.ndarray:
+        """(T,) current maximum lengths l_k, m."""
+        return self._max_lengths.copy()
+
+    def tendon_lengths(self) -> np.ndarray:
+        """(T,) actual vertex-to-vertex tendon lengths, m."""
+        p = self._tendons
+        return np.asarray(np.linalg.norm(self.q[p[:, 1]] - self.q[p[:, 0]], axis=1))
+
+    def tendon_tensions(self) -> np.ndarray:
+        """(T,) tendon tensions, N."""
+        return tendon_forces(self.q, self._tendons, self._max_lengths, self.params.gamma_t).tensions
+
+    # -- the step -------------------------------------------------------------------------------
+
+    def _system(self, q: np.ndarray, tendon_taut: np.ndarray, ground_k: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray]:
+        """Step matrix (3V, 3V) without friction springs, and its diagonal blocks (V, 3, 3)."""
+        p = self.params
+        d_e = q[self._edges[:, 0]] - q[self._edges[:, 1]]
+        e_blocks = _pair_blocks(d_e, np.full(len(d_e), p.k_edge), np.full(len(d_e), self.truss.side))
+        c_blocks = np.broadcast_to(p.k_joint * np.eye(3), (len(self._conns), 3, 3))
+        if len(self._tendons):
+            d_t = q[self._tendons[:, 1]] - q[self._tendons[:, 0]]
+            t_blocks = _pair_blocks(d_t, np.where(tendon_taut, p.gamma_t, 0.0), np.where(tendon_taut, self._max_lengths, np.inf))
+        else:
+            t_blocks = np.zeros((0, 3, 3))
+        diag = np.zeros((self.truss.n_vertices, 3, 3))
+        diag[:, [0, 1, 2], [0, 1, 2]] = p.drag / p.dt
+        diag[:, 2, 2] += ground_k
+        return self._pattern.matrix(np.concatenate([e_blocks, c_blocks, t_blocks]), diag), diag
+
+    def _collision_terms(self, q: np.ndarray) -> tuple[np.ndarray, sp.csc_matrix | None, int, float]:
+        if self._collision is None:
+            return np.zeros_like(q), None, 0, np.inf
+        forces = self._collision.forces(q)
+        res = self._collision.result
+        if res is None or len(res.pairs) == 0:
+            return forces, None, 0, np.inf
+        active = res.active
+        dmin = float(res.min_distance)
+        if not np.any(active):
+            return forces, None, 0, dmin
+        from .collision import barrier_derivative
+
+        rows, cols, vals = [], [], []
+        n = 3 * self.truss.n_vertices
+        cent = q.reshape(-1, 4, 3).mean(axis=1)
+        for k in np.flatnonzero(active):
+            i, j = res.pairs[k]
+            u = cent[i] - cent[j]
+            u /= max(np.linalg.norm(u), 1e-15)
+            kk = -self.params.gamma_beta * float(barrier_derivative(np.array([res.distances[k]]), self.params.collision_d_min, self.params.collision_d_max)[0])
+            wi = res.vertices_i[k] / max(res.vertices_i[k].sum(), 1)
+            wj = res.vertices_j[k] / max(res.vertices_j[k].sum(), 1)
+            idx = np.concatenate([4 * i + np.arange(4), 4 * j + np.arange(4)])
+            w = np.concatenate([wi, -wj])
+            jac = (w[:, None] * u[None, :]).ravel()
+            dof = (3 * idx[:, None] + np.arange(3)).ravel()
+            rows.append(np.repeat(dof, len(dof)))
+            cols.append(np.tile(dof, len(dof)))
+            vals.append(kk * np.outer(jac, jac).ravel())
+        mat = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+        return forces, mat, int(active.sum()), dmin
+
+    def step(self) -> StepInfo:
+        """Advance one time step ``params.dt``; returns diagnostics. Raises SimulationDiverged."""
+        p = self.params
+        q = self.q
+        energy, grad = spring_energy(self.truss, q, p.k_edge, p.k_joint)
+        tendons = tendon_forces(q, self._tendons, self._max_lengths, p.gamma_t)
+        force = -grad + tendons.forces + self._gravity
+        if p.ground:
+            ground = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height)
+            force = force + ground.forces()
+            ground_k = ground.stiffness
+        else:
+            ground = None
+            ground_k = np.zeros(len(q))
+        f_coll, h_coll, n_pairs, dmin = self._collision_terms(q)
+        force = force + f_coll
+        mat, _ = self._system(q, tendons.tensions > 0, ground_k)
+        if h_coll is not None:
+            mat = (mat + h_coll).tocsc()
+
+        contacts = ground.in_contact if (ground is not None and p.friction and p.mu > 0) else np.zeros(len(q), bool)
+        slipping = 0
+        if np.any(contacts):
+            dq, slipping = self._solve_with_friction(mat, force, contacts, ground.normal if ground is not None else np.zeros(len(q)))
+        else:
+            dq = spla.splu(mat).solve(force.ravel()).reshape(q.shape)
+
+        largest = float(np.max(np.linalg.norm(dq, axis=1)))
+        if not np.isfinite(largest):
+            raise SimulationDiverged(f"step {self.steps + 1}: non-finite displacement")
+        if largest > p.max_step:
+            dq *= p.max_step / largest
+        q_new = project_modules(q + dq, self._templates)
+        self._check(q_new)
+        self.q = q_new
+        self.steps += 1
+        self.time = self.steps * p.dt
+        gaps = np.linalg.norm(q_new[self._conns[:, 0]] - q_new[self._conns[:, 1]], axis=1)
+        self.last_info = StepInfo(
+            step=self.steps,
+            time=self.time,
+            max_displacement=min(largest, p.max_step),
+            spring_energy=energy,
+            max_joint_gap=float(gaps.max()) if len(gaps) else 0.0,
+            contacts=int(np.sum(contacts)),
+            slipping=slipping,
+            collision_pairs=n_pairs,
+            min_collision_distance=dmin,
+        )
+        return self.last_info
+
+    def _solve_with_friction(self, mat: sp.csc_matrix, force: np.ndarray, contacts: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, int]:
+        """Stick/slip active set (module docstring, item 3). Returns (Δq (V, 3), slipping count)."""
+        n_v = len(force)
+
+        def with_springs(mask: np.ndarray) -> sp.csc_matrix:
+            diag = np.zeros(3 * n_v)
+            diag[0::3] = np.where(mask, STICK_STIFFNESS, 0.0)
+            diag[1::3] = diag[0::3]
+            return (mat + sp.diags(diag, format="csc")).tocsc()
+
+        dq = spla.splu(with_springs(contacts)).solve(force.ravel()).reshape(force.shape)
+        holding = -STICK_STIFFNESS * tangential(dq)
+        friction, stick = coulomb_friction(dq, holding, np.where(contacts, normal, 0.0), self.params.mu)
+        slip = contacts & ~stick
+        if not np.any(slip):
+            return dq, 0
+        slip_force = np.where(slip[:, None], friction, 0.0)
+        dq = spla.splu(with_springs(stick)).solve((force + slip_force).ravel()).reshape(force.shape)
+        return dq, int(slip.sum())
+
+    def _check(self, q: np.ndarray) -> None:
+        side = self.truss.side
+        if not np.all(np.isfinite(q)):
+            raise SimulationDiverged(f"step {self.steps + 1}: non-finite vertex positions")
+        if len(self._conns):
+            gap = float(np.max(np.linalg.norm(q[self._conns[:, 0]] - q[self._conns[:, 1]], axis=1)))
+            if gap > side:
+                raise SimulationDiverged(f"step {self.steps + 1}: a joint opened to {gap:.4g} m (> one side {side} m): the truss came apart")
+        drift = float(np.max(np.linalg.norm(q - self._start_centroid, axis=1)))
+        if drift > 1e3 * side * max(1, self.truss.n_modules):
+            raise SimulationDiverged(f"step {self.steps + 1}: vertices ran away ({drift:.3g} m from the start)")
+
+    def edge_errors(self) -> np.ndarray:
+        """(N, 6) |edge length − side| of the current state, m."""
+        m = self.q.reshape(-1, 4, 3)
+        d = m[:, MODULE_EDGES[:, 0]] - m[:, MODULE_EDGES[:, 1]]
+        return np.asarray(np.abs(np.linalg.norm(d, axis=2) - self.truss.side))
