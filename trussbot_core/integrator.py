@@ -38,7 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .collision import SelfCollision
+from .collision import SelfCollision, barrier_derivative
 from .config import Scenario
 from .forces import coulomb_friction, gravity_forces, ground_contact, tangential, tendon_forces
 from .springs import spring_energy
@@ -96,6 +96,12 @@ def project_modules(q: np.ndarray, templates: np.ndarray) -> np.ndarray:
     u[:, :, 2] *= d[:, None]
     rot = np.einsum("nij,njk->nik", u, vt)  # maps template rows: x_template @ rot
     return np.asarray((np.einsum("nki,nij->nkj", templates, rot) + centre).reshape(-1, 3))
+
+
+def factorize(mat: sp.spmatrix) -> spla.SuperLU:
+    """Sparse LU of the symmetric positive definite step matrix (minimum-degree ordering on
+    AᵀA+A, symmetric mode, no pivoting: about twice as fast as SuperLU's defaults here)."""
+    return spla.splu(sp.csc_matrix(mat), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
 
 
 class _Pattern:
@@ -232,8 +238,8 @@ class Simulator:
 
     # -- the step -------------------------------------------------------------------------------
 
-    def _system(self, q: np.ndarray, tendon_taut: np.ndarray, ground_k: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray]:
-        """Step matrix (3V, 3V) without friction springs, and its diagonal blocks (V, 3, 3)."""
+    def _system(self, q: np.ndarray, tendon_taut: np.ndarray, ground_k: np.ndarray, stick: np.ndarray) -> sp.csc_matrix:
+        """Step matrix (3V, 3V); ``stick`` (V,) bool adds tangential stick springs."""
         p = self.params
         d_e = q[self._edges[:, 0]] - q[self._edges[:, 1]]
         e_blocks = _pair_blocks(d_e, np.full(len(d_e), p.k_edge), np.full(len(d_e), self.truss.side))
@@ -246,7 +252,9 @@ class Simulator:
         diag = np.zeros((self.truss.n_vertices, 3, 3))
         diag[:, [0, 1, 2], [0, 1, 2]] = p.drag / p.dt
         diag[:, 2, 2] += ground_k
-        return self._pattern.matrix(np.concatenate([e_blocks, c_blocks, t_blocks]), diag), diag
+        diag[:, 0, 0] += np.where(stick, STICK_STIFFNESS, 0.0)
+        diag[:, 1, 1] += np.where(stick, STICK_STIFFNESS, 0.0)
+        return self._pattern.matrix(np.concatenate([e_blocks, c_blocks, t_blocks]), diag)
 
     def _collision_terms(self, q: np.ndarray) -> tuple[np.ndarray, sp.csc_matrix | None, int, float]:
         if self._collision is None:
@@ -259,26 +267,23 @@ class Simulator:
         dmin = float(res.min_distance)
         if not np.any(active):
             return forces, None, 0, dmin
-        from .collision import barrier_derivative
-
-        rows, cols, vals = [], [], []
-        n = 3 * self.truss.n_vertices
+        k = np.flatnonzero(active)
+        pairs = res.pairs[k]
         cent = q.reshape(-1, 4, 3).mean(axis=1)
-        for k in np.flatnonzero(active):
-            i, j = res.pairs[k]
-            u = cent[i] - cent[j]
-            u /= max(np.linalg.norm(u), 1e-15)
-            kk = -self.params.gamma_beta * float(barrier_derivative(np.array([res.distances[k]]), self.params.collision_d_min, self.params.collision_d_max)[0])
-            wi = res.vertices_i[k] / max(res.vertices_i[k].sum(), 1)
-            wj = res.vertices_j[k] / max(res.vertices_j[k].sum(), 1)
-            idx = np.concatenate([4 * i + np.arange(4), 4 * j + np.arange(4)])
-            w = np.concatenate([wi, -wj])
-            jac = (w[:, None] * u[None, :]).ravel()
-            dof = (3 * idx[:, None] + np.arange(3)).ravel()
-            rows.append(np.repeat(dof, len(dof)))
-            cols.append(np.tile(dof, len(dof)))
-            vals.append(kk * np.outer(jac, jac).ravel())
-        mat = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+        u = cent[pairs[:, 0]] - cent[pairs[:, 1]]
+        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-15)
+        stiff = -self.params.gamma_beta * barrier_derivative(res.distances[k], self.params.collision_d_min, self.params.collision_d_max)
+        wi = res.vertices_i[k] / np.maximum(res.vertices_i[k].sum(axis=1, keepdims=True), 1)
+        wj = res.vertices_j[k] / np.maximum(res.vertices_j[k].sum(axis=1, keepdims=True), 1)
+        w = np.concatenate([wi, -wj], axis=1)  # (K, 8) weights of the 8 corners
+        idx = np.concatenate([4 * pairs[:, [0]] + np.arange(4), 4 * pairs[:, [1]] + np.arange(4)], axis=1)
+        jac = (w[:, :, None] * u[:, None, :]).reshape(len(k), 24)  # d(gap)/dq on 24 dofs
+        dof = (3 * idx[:, :, None] + np.arange(3)).reshape(len(k), 24)
+        vals = stiff[:, None, None] * jac[:, :, None] * jac[:, None, :]
+        rows = np.broadcast_to(dof[:, :, None], vals.shape).ravel()
+        cols = np.broadcast_to(dof[:, None, :], vals.shape).ravel()
+        n = 3 * self.truss.n_vertices
+        mat = sp.csc_matrix((vals.ravel(), (rows, cols)), shape=(n, n))
         return forces, mat, int(active.sum()), dmin
 
     def step(self) -> StepInfo:
@@ -297,16 +302,16 @@ class Simulator:
             ground_k = np.zeros(len(q))
         f_coll, h_coll, n_pairs, dmin = self._collision_terms(q)
         force = force + f_coll
-        mat, _ = self._system(q, tendons.tensions > 0, ground_k)
+        contacts = ground.in_contact if (ground is not None and p.friction and p.mu > 0) else np.zeros(len(q), bool)
+        mat = self._system(q, tendons.tensions > 0, ground_k, contacts)
         if h_coll is not None:
             mat = (mat + h_coll).tocsc()
-
-        contacts = ground.in_contact if (ground is not None and p.friction and p.mu > 0) else np.zeros(len(q), bool)
+        lu = factorize(mat)
         slipping = 0
         if np.any(contacts):
-            dq, slipping = self._solve_with_friction(mat, force, contacts, ground.normal if ground is not None else np.zeros(len(q)))
+            dq, slipping = self._solve_with_friction(lu, force, contacts, ground.normal if ground is not None else np.zeros(len(q)))
         else:
-            dq = spla.splu(mat).solve(force.ravel()).reshape(q.shape)
+            dq = lu.solve(force.ravel()).reshape(q.shape)
 
         largest = float(np.max(np.linalg.norm(dq, axis=1)))
         if not np.isfinite(largest):
@@ -332,24 +337,27 @@ class Simulator:
         )
         return self.last_info
 
-    def _solve_with_friction(self, mat: sp.csc_matrix, force: np.ndarray, contacts: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, int]:
-        """Stick/slip active set (module docstring, item 3). Returns (Δq (V, 3), slipping count)."""
+    def _solve_with_friction(self, lu: spla.SuperLU, force: np.ndarray, contacts: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, int]:
+        """Stick/slip active set (module docstring, item 3) given the LU of the step matrix with
+        stick springs at every contact. Returns (Δq (V, 3), slipping count)."""
         n_v = len(force)
-
-        def with_springs(mask: np.ndarray) -> sp.csc_matrix:
-            diag = np.zeros(3 * n_v)
-            diag[0::3] = np.where(mask, STICK_STIFFNESS, 0.0)
-            diag[1::3] = diag[0::3]
-            return (mat + sp.diags(diag, format="csc")).tocsc()
-
-        dq = spla.splu(with_springs(contacts)).solve(force.ravel()).reshape(force.shape)
+        dq = lu.solve(force.ravel()).reshape(force.shape)
         holding = -STICK_STIFFNESS * tangential(dq)
         friction, stick = coulomb_friction(dq, holding, np.where(contacts, normal, 0.0), self.params.mu)
         slip = contacts & ~stick
         if not np.any(slip):
             return dq, 0
         slip_force = np.where(slip[:, None], friction, 0.0)
-        dq = spla.splu(with_springs(stick)).solve((force + slip_force).ravel()).reshape(force.shape)
+        rhs = (force + slip_force).ravel()
+        # Releasing the stick springs of the slipping vertices is a low-rank change of the
+        # factorized matrix: (A − k_f·UUᵀ)⁻¹ by the Woodbury identity, reusing A's LU.
+        dofs = (3 * np.flatnonzero(slip)[:, None] + np.array([0, 1])).ravel()
+        unit = np.zeros((3 * n_v, len(dofs)))
+        unit[dofs, np.arange(len(dofs))] = 1.0
+        a_inv_u = lu.solve(unit)
+        x0 = lu.solve(rhs)
+        capacitance = np.eye(len(dofs)) / STICK_STIFFNESS - a_inv_u[dofs]
+        dq = (x0 + a_inv_u @ np.linalg.solve(capacitance, x0[dofs])).reshape(force.shape)
         return dq, int(slip.sum())
 
     def _check(self, q: np.ndarray) -> None:
