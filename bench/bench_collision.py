@@ -89,7 +89,7 @@ def helix(n: int, modules_per_turn: float = 14.0) -> np.ndarray | None:
         from trussbot_core.geometry import helix_chain_vertices
 
         return np.asarray(helix_chain_vertices(n, SIDE, modules_per_turn=modules_per_turn))
-    except Exception:  # noqa: BLE001 - optional configuration, geometry may be absent/changed
+    except Exception:
         return None
 
 

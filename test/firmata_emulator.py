@@ -14,6 +14,7 @@ degrees, anything else as µs clamped to the configured range.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import threading
@@ -106,10 +107,8 @@ class FirmataEmulator:
             self._thread = None
         for fd in (self._master, self._slave):
             if fd is not None:
-                try:
+                with contextlib.suppress(OSError):
                     os.close(fd)
-                except OSError:
-                    pass
         self._master = self._slave = None
         if self.link_path.is_symlink():
             self.link_path.unlink()

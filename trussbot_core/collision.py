@@ -523,6 +523,7 @@ class SelfCollision:
         direction: str = "centroid",
         beta_max: float = DEFAULT_BETA_MAX,
         feature_tol: float = FEATURE_TOLERANCE,
+        margin: float = 0.0,
     ) -> None:
         if n_modules < 1:
             raise ValueError(f"n_modules must be >= 1, got {n_modules}")
@@ -544,6 +545,11 @@ class SelfCollision:
         self.backend = backend
         self.direction = cast(Direction, direction)
         self.feature_tol = float(feature_tol)
+        if margin < 0.0:
+            raise ValueError(f"margin must be >= 0, got {margin}")
+        #: extra broad-phase reach, m: pairs up to d_max + margin apart get distances (no force
+        #: beyond d_max), so a caller can limit a step before a pair crosses the barrier range.
+        self.margin = float(margin)
         self._excluded = np.unique(_pair_keys(ex, n_modules))
         self._narrow: NarrowPhase = _BACKENDS[backend]()
         self.result: CollisionResult | None = None
@@ -559,13 +565,13 @@ class SelfCollision:
         return q.reshape(self.n_modules, 4, 3)
 
     def cutoff(self, q: np.ndarray) -> float:
-        """Broad-phase centroid cutoff 2R + d_max, m; R = largest centroid–corner distance."""
+        """Broad-phase centroid cutoff 2R + d_max + margin, m; R = largest centroid–corner distance."""
         mods = self._modules(q)
         return self._cutoff(mods, mods.mean(axis=1))
 
     def _cutoff(self, mods: np.ndarray, cent: np.ndarray) -> float:
         radius = float(np.sqrt(np.max(np.sum((mods - cent[:, None]) ** 2, axis=-1))))
-        return 2.0 * radius + max(self.d_max, 0.0)
+        return 2.0 * radius + max(self.d_max, 0.0) + self.margin
 
     def broad_phase(self, q: np.ndarray) -> np.ndarray:
         """Candidate pairs (K, 2), i < j, lexicographically sorted: centroid distance ≤

@@ -377,8 +377,5 @@ def load_scenario(name_or_path: str, modules: int | None = None) -> Scenario:
     if name_or_path in ("chain", "ring") and (modules is not None or name_or_path == "chain"):
         data = {"name": f"{name_or_path}{modules or 8}", "truss": {"builder": name_or_path, "modules": modules or 8}, "placement": {"ground": False}}
         return scenario_from_dict(data, f"<{name_or_path}>")
-    if name_or_path in NAMED:
-        path = CONFIG_DIR / NAMED[name_or_path]
-    else:
-        path = Path(name_or_path)
+    path = CONFIG_DIR / NAMED[name_or_path] if name_or_path in NAMED else Path(name_or_path)
     return scenario_from_dict(load_yaml(path), str(path), modules)

@@ -88,23 +88,22 @@ def tangential(v: np.ndarray) -> np.ndarray:
     return out
 
 
-def coulomb_friction(expected_displacement: np.ndarray, holding_force: np.ndarray, normal: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 15 with friction opposing sliding (the printed sign adds it along the displacement).
+def coulomb_friction(holding_force: np.ndarray, normal: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 15 with friction opposing sliding (as printed it adds along the displacement).
 
-    For every vertex with a normal force: ``holding_force`` (V, 3) is the tangential force that
-    would keep the vertex from sliding (from the frictionless expected displacement); friction
-    is that force if its magnitude is ≤ μ|N| (stick), else μ|N| against the expected tangential
-    displacement (slip). Returns (friction (V, 3) N, sticking (V,) bool).
+    ``holding_force`` (V, 3): for each vertex with a normal force (``normal`` (V,) N), the
+    tangential force that keeps it at its contact anchor, obtained from the expected
+    displacement of a step in which the vertex sticks. Coulomb's law: if its magnitude is
+    ≤ μ|N| the vertex sticks and friction is that force; otherwise it slips and friction is
+    μ|N| along it, i.e. against the sliding. Returns (friction (V, 3) N, sticking (V,) bool).
     """
-    dq_t = tangential(expected_displacement)
     f_t = tangential(holding_force)
     limit = mu * np.abs(normal)
     magnitude = np.linalg.norm(f_t, axis=1)
-    stick = (normal > 0.0) & (magnitude <= limit)
-    slip = (normal > 0.0) & ~stick
-    friction = np.zeros_like(expected_displacement)
+    touching = normal > 0.0
+    stick = touching & (magnitude <= limit)
+    slip = touching & ~stick
+    friction = np.zeros_like(f_t)
     friction[stick] = f_t[stick]
-    norm_dq = np.linalg.norm(dq_t[slip], axis=1)
-    direction = np.where(norm_dq[:, None] > 1e-15, -dq_t[slip] / np.maximum(norm_dq, 1e-300)[:, None], 0.0)
-    friction[slip] = limit[slip, None] * direction
+    friction[slip] = f_t[slip] * (limit[slip] / np.maximum(magnitude[slip], 1e-300))[:, None]
     return friction, stick

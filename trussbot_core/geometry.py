@@ -130,10 +130,9 @@ def _theta_for_psi(psi_odd: float) -> float:
             values.append(np.nan)
     vals = np.array(values)
     for k in range(len(grid) - 1):
-        if np.isfinite(vals[k]) and np.isfinite(vals[k + 1]) and vals[k] * vals[k + 1] < 0:
-            # the branch on which θ and ψ increase together; the other is its mirror image
-            if vals[k + 1] > vals[k]:
-                return float(brentq(lambda t: _psi_odd(chain_points(3, 1.0, t)) - psi_odd, grid[k], grid[k + 1], xtol=1e-15))
+        # the branch on which θ and ψ increase together; the other is its mirror image
+        if np.isfinite(vals[k]) and np.isfinite(vals[k + 1]) and vals[k] < 0 < vals[k + 1]:
+            return float(brentq(lambda t: _psi_odd(chain_points(3, 1.0, t)) - psi_odd, grid[k], grid[k + 1], xtol=1e-15))
     raise ValueError(f"no rigid chain has psi_odd = {np.degrees(psi_odd):.3f} deg")
 
 

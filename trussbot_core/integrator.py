@@ -2,31 +2,39 @@
 
 One step of length dt (paper: 0.05 s) from vertices q (V, 3):
 
-1. Forces at the current geometry: internal springs F_int = −∇E(q) (edges and joints, so any
-   prestress is included), tendons (eq. 7), gravity (eq. 12), ground normal (eq. 13–14) and
-   self-collision (eq. 8–11).
-2. Displacement from the stiffness (eq. 6, F = K Δq), regularised so that K's zero modes (rigid
-   motions, mechanisms) are resisted by a viscous drag b (N·s/m per vertex coordinate):
+1. Forces at the current geometry: joint springs −∇E (so any prestress is included), tendons
+   (eq. 7), gravity (eq. 12), ground normal (eq. 13–14), self-collision (eq. 8–11), and
+   ``external_forces``.
+2. Displacement from the stiffness (eq. 6, F = K Δq) in the limit of rigid edges: the paper's
+   edges (100 N/mm) are ~700× stiffer than its joints, so each module moves rigidly,
+   Δq = J ξ with ξ (6N,) = a small translation and rotation per module and J (3V, 6N) the
+   rigid-motion Jacobian (δp = δt + δθ × (p − c)). Edge springs then store no energy
+   (JᵀK_edge J = 0) and ξ solves the reduced system
 
-       (K(q) + H_t + H_n + H_c + S + (b/dt)·I) Δq = F_int + F_ext + F_fric
+       Jᵀ (K_joint + H_t + H_n + H_c + S + (b/dt)·I) J ξ = Jᵀ (F + F_fric)
 
-   K(q) = AᵀCA plus the (non-negative part of the) geometric stiffness of stretched edges,
-   H_t/H_n/H_c the stiffness of taut tendons, ground and collision barriers (so stiff contacts
-   do not overshoot), S tangential "stick" springs k_f at sticking ground contacts. This is one
-   backward-Euler step of the overdamped dynamics b·q̇ = F(q) linearised at q: a first-order
-   method whose fixed points are exactly the static equilibria F = 0. The largest vertex
-   displacement is capped at ``max_step`` (trust region).
-3. Friction (eq. 15, sign corrected to oppose sliding): at every vertex with a normal force the
-   tangential force needed to hold it is found with stick springs; where it exceeds μ|N| the
-   vertex slips and receives μ|N| against its expected displacement instead (one re-solve).
-4. Projection: every module is replaced by the regular tetrahedron of side s closest to it in
-   the least-squares sense (batched Kabsch). This is the exact minimiser of Σ|p − p̂|² over
-   rigid placements, the infinitely-stiff-edge limit of the paper's spring-energy descent:
-   edge lengths are restored to machine precision; joints stay springs (they are compliant by
-   design: restoring them exactly would lock the ring).
+   K_joint = AᵀCA of the connection rows (eq. 5), H_t the stiffness of taut tendons (with their
+   tension's geometric term), H_n/H_c of the ground and collision barriers (so stiff contacts do
+   not overshoot), S the tangential stick springs of friction, and b (``drag``, N·s/m per vertex
+   coordinate) a viscous drag that makes K's zero modes (rigid motions, mechanisms) move at a
+   finite rate. This is one backward-Euler step of the overdamped dynamics b·q̇ = F(q),
+   linearised at q: first order in dt, with the static equilibria F = 0 as fixed points. The
+   largest vertex displacement is capped at ``max_step`` (trust region).
+3. Friction (eq. 15, sign corrected to oppose sliding): a vertex that touches the ground gets a
+   contact anchor (its tangential position when contact began) and a tangential stick spring
+   k_f to it, solved implicitly with everything else. If the spring force after the step, the
+   tangential force needed to hold the vertex, exceeds μ|N|, the vertex slips: its spring is
+   replaced by the force μ|N| against the sliding (a Woodbury low-rank re-solve with the same
+   LU) and its anchor moves with it. Sticking vertices therefore do not creep.
+4. Update and projection: each module is moved by its exact rigid motion (rotation by the
+   Rodrigues formula), then replaced by the regular tetrahedron of side s closest to it in the
+   least-squares sense (batched Kabsch, the exact minimiser of Σ|p − p̂|² over rigid placements),
+   which removes round-off: edge lengths hold to machine precision. Joints stay springs (they
+   are compliant by design: closing them exactly would lock the ring).
 
-Divergence (non-finite state, a joint torn open by more than a side, runaway motion) raises
-``SimulationDiverged`` with the step and reason.
+The sparse LU of the reduced matrix (6N × 6N) uses a minimum-degree ordering; the friction
+re-solve reuses it (low-rank update) instead of refactorizing. Divergence (non-finite state, a
+joint torn open by more than a side, runaway motion) raises ``SimulationDiverged``.
 """
 
 from __future__ import annotations
@@ -40,7 +48,7 @@ import scipy.sparse.linalg as spla
 
 from .collision import SelfCollision, barrier_derivative
 from .config import Scenario
-from .forces import coulomb_friction, gravity_forces, ground_contact, tangential, tendon_forces
+from .forces import coulomb_friction, gravity_forces, ground_contact, tendon_forces
 from .springs import spring_energy
 from .topology import MODULE_EDGES
 
@@ -104,6 +112,40 @@ def factorize(mat: sp.spmatrix) -> spla.SuperLU:
     return spla.splu(sp.csc_matrix(mat), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
 
 
+def rigid_jacobian(q: np.ndarray) -> sp.csr_matrix:
+    """J (3V, 6N): vertex velocities of per-module rigid motions (δt, δθ), δp = δt + δθ × (p − c)."""
+    n_mod = len(q) // 4
+    r = q - np.repeat(q.reshape(-1, 4, 3).mean(axis=1), 4, axis=0)
+    blocks = np.zeros((len(q), 3, 6))
+    blocks[:, [0, 1, 2], [0, 1, 2]] = 1.0
+    # δθ × r = −[r]× δθ
+    blocks[:, 0, 4], blocks[:, 0, 5] = r[:, 2], -r[:, 1]
+    blocks[:, 1, 3], blocks[:, 1, 5] = -r[:, 2], r[:, 0]
+    blocks[:, 2, 3], blocks[:, 2, 4] = r[:, 1], -r[:, 0]
+    v = np.arange(len(q))
+    rows = np.broadcast_to((3 * v)[:, None, None] + np.arange(3)[None, :, None], blocks.shape).ravel()
+    cols = np.broadcast_to((6 * (v // 4))[:, None, None] + np.arange(6)[None, None, :], blocks.shape).ravel()
+    return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(3 * len(q), 6 * n_mod))
+
+
+def move_modules(q: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """Apply per-module rigid motions ``xi`` (6N,) = (δt, δθ) exactly: rotate each module about
+    its centroid by |δθ| (Rodrigues) and translate it by δt. Returns (4N, 3)."""
+    m = q.reshape(-1, 4, 3)
+    centre = m.mean(axis=1, keepdims=True)
+    x = xi.reshape(-1, 6)
+    theta = x[:, 3:]
+    angle = np.linalg.norm(theta, axis=1)
+    axis = theta / np.maximum(angle, 1e-300)[:, None]
+    k = np.zeros((len(x), 3, 3))
+    k[:, 0, 1], k[:, 0, 2] = -axis[:, 2], axis[:, 1]
+    k[:, 1, 0], k[:, 1, 2] = axis[:, 2], -axis[:, 0]
+    k[:, 2, 0], k[:, 2, 1] = -axis[:, 1], axis[:, 0]
+    rot = np.eye(3)[None] + np.sin(angle)[:, None, None] * k + (1 - np.cos(angle))[:, None, None] * (k @ k)
+    moved = np.einsum("nij,nkj->nki", rot, m - centre) + centre + x[:, None, :3]
+    return np.asarray(moved.reshape(-1, 3))
+
+
 class _Pattern:
     """Fixed sparsity of the step matrix: 3×3 blocks for vertex pairs and vertex diagonals."""
 
@@ -163,7 +205,7 @@ class Simulator:
         self._edges = self.truss.edges()
         self._conns = self.truss.connection_pairs()
         self._tendons = self.truss.tendon_pairs()
-        pairs = np.concatenate([self._edges, self._conns, self._tendons]).astype(np.int64)
+        pairs = np.concatenate([self._conns, self._tendons]).astype(np.int64)
         self._pattern = _Pattern(pairs, self.truss.n_vertices)
         self._limits = np.array([[t.min_length, t.max_length] for t in self.truss.tendons]).reshape(-1, 2)
         orient = module_orientations(scenario.q0)
@@ -179,6 +221,7 @@ class Simulator:
                 d_max=self.params.collision_d_max,
                 gamma_beta=self.params.gamma_beta,
                 backend=collision_backend,
+                margin=2.0 * self.params.max_step,
             )
             if self.params.self_collision
             else None
@@ -206,6 +249,9 @@ class Simulator:
         self._max_lengths = np.array([t.length for t in self.truss.tendons], dtype=float)
         self._start_centroid = self.q.mean(axis=0)
         self.last_info: StepInfo | None = None
+        #: (V, 3) N, user loads added to every step's forces (e.g. a push or a payload).
+        self.external_forces = np.zeros_like(self.q)
+        self._anchors = np.full((len(self.q), 2), np.nan)
 
     def set_tendon_lengths(self, lengths: Mapping[str, float]) -> None:
         """Set maximum lengths l_k (m) by tendon name; values are clipped to the tendon's limits.
@@ -239,10 +285,8 @@ class Simulator:
     # -- the step -------------------------------------------------------------------------------
 
     def _system(self, q: np.ndarray, tendon_taut: np.ndarray, ground_k: np.ndarray, stick: np.ndarray) -> sp.csc_matrix:
-        """Step matrix (3V, 3V); ``stick`` (V,) bool adds tangential stick springs."""
+        """Vertex-space stiffness (3V, 3V) without edges; ``stick`` (V,) adds stick springs."""
         p = self.params
-        d_e = q[self._edges[:, 0]] - q[self._edges[:, 1]]
-        e_blocks = _pair_blocks(d_e, np.full(len(d_e), p.k_edge), np.full(len(d_e), self.truss.side))
         c_blocks = np.broadcast_to(p.k_joint * np.eye(3), (len(self._conns), 3, 3))
         if len(self._tendons):
             d_t = q[self._tendons[:, 1]] - q[self._tendons[:, 0]]
@@ -254,7 +298,7 @@ class Simulator:
         diag[:, 2, 2] += ground_k
         diag[:, 0, 0] += np.where(stick, STICK_STIFFNESS, 0.0)
         diag[:, 1, 1] += np.where(stick, STICK_STIFFNESS, 0.0)
-        return self._pattern.matrix(np.concatenate([e_blocks, c_blocks, t_blocks]), diag)
+        return self._pattern.matrix(np.concatenate([c_blocks, t_blocks]), diag)
 
     def _collision_terms(self, q: np.ndarray) -> tuple[np.ndarray, sp.csc_matrix | None, int, float]:
         if self._collision is None:
@@ -286,13 +330,27 @@ class Simulator:
         mat = sp.csc_matrix((vals.ravel(), (rows, cols)), shape=(n, n))
         return forces, mat, int(active.sum()), dmin
 
+    def _collision_step_limit(self, dq: np.ndarray) -> float:
+        """Largest fraction (≤ 1) of ``dq`` that closes no candidate pair's gap by more than half
+        (conservative advancement: a pair cannot jump through the barrier range in one step)."""
+        res = self._collision.result if self._collision is not None else None
+        if res is None or len(res.pairs) == 0:
+            return 1.0
+        motion = np.linalg.norm(dq, axis=1).reshape(-1, 4).max(axis=1)
+        closing = motion[res.pairs[:, 0]] + motion[res.pairs[:, 1]]
+        gap = res.distances - self.params.collision_d_min
+        limits = np.where(closing > 0, 0.5 * np.maximum(gap, 0.0) / np.maximum(closing, 1e-300), np.inf)
+        return float(min(1.0, limits.min()))
+
     def step(self) -> StepInfo:
         """Advance one time step ``params.dt``; returns diagnostics. Raises SimulationDiverged."""
         p = self.params
         q = self.q
+        if not np.all(np.isfinite(q)):
+            raise SimulationDiverged(f"step {self.steps + 1}: the state holds non-finite vertex positions")
         energy, grad = spring_energy(self.truss, q, p.k_edge, p.k_joint)
         tendons = tendon_forces(q, self._tendons, self._max_lengths, p.gamma_t)
-        force = -grad + tendons.forces + self._gravity
+        force = -grad + tendons.forces + self._gravity + self.external_forces
         if p.ground:
             ground = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height)
             force = force + ground.forces()
@@ -305,20 +363,23 @@ class Simulator:
         contacts = ground.in_contact if (ground is not None and p.friction and p.mu > 0) else np.zeros(len(q), bool)
         mat = self._system(q, tendons.tensions > 0, ground_k, contacts)
         if h_coll is not None:
-            mat = (mat + h_coll).tocsc()
-        lu = factorize(mat)
+            mat = mat + h_coll
+        jac = rigid_jacobian(q)
+        lu = factorize(jac.T @ mat @ jac)
         slipping = 0
         if np.any(contacts):
-            dq, slipping = self._solve_with_friction(lu, force, contacts, ground.normal if ground is not None else np.zeros(len(q)))
+            xi, slipping = self._solve_with_friction(lu, jac, q, force, contacts, ground.normal if ground is not None else np.zeros(len(q)))
         else:
-            dq = lu.solve(force.ravel()).reshape(q.shape)
-
+            self._anchors[:] = np.nan
+            xi = lu.solve(jac.T @ force.ravel())
+        dq = (jac @ xi).reshape(q.shape)
         largest = float(np.max(np.linalg.norm(dq, axis=1)))
         if not np.isfinite(largest):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite displacement")
-        if largest > p.max_step:
-            dq *= p.max_step / largest
-        q_new = project_modules(q + dq, self._templates)
+        scale = min(1.0, p.max_step / largest) if largest > 0 else 1.0
+        scale *= self._collision_step_limit(scale * dq)
+        xi *= scale
+        q_new = project_modules(move_modules(q, xi), self._templates)
         self._check(q_new)
         self.q = q_new
         self.steps += 1
@@ -327,7 +388,7 @@ class Simulator:
         self.last_info = StepInfo(
             step=self.steps,
             time=self.time,
-            max_displacement=min(largest, p.max_step),
+            max_displacement=float(np.max(np.linalg.norm(q_new - q, axis=1))),
             spring_energy=energy,
             max_joint_gap=float(gaps.max()) if len(gaps) else 0.0,
             contacts=int(np.sum(contacts)),
@@ -337,28 +398,35 @@ class Simulator:
         )
         return self.last_info
 
-    def _solve_with_friction(self, lu: spla.SuperLU, force: np.ndarray, contacts: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, int]:
-        """Stick/slip active set (module docstring, item 3) given the LU of the step matrix with
-        stick springs at every contact. Returns (Δq (V, 3), slipping count)."""
-        n_v = len(force)
-        dq = lu.solve(force.ravel()).reshape(force.shape)
-        holding = -STICK_STIFFNESS * tangential(dq)
-        friction, stick = coulomb_friction(dq, holding, np.where(contacts, normal, 0.0), self.params.mu)
+    def _solve_with_friction(
+        self, lu: spla.SuperLU, jac: sp.csr_matrix, q: np.ndarray, force: np.ndarray, contacts: np.ndarray, normal: np.ndarray
+    ) -> tuple[np.ndarray, int]:
+        """Stick/slip active set (module docstring, item 3) given the LU of the reduced matrix
+        with stick springs at every contact. Updates the anchors. Returns (ξ (6N,), slipping)."""
+        self._anchors[~contacts] = np.nan
+        new = contacts & np.isnan(self._anchors[:, 0])
+        self._anchors[new] = q[new, :2]
+        pull = np.zeros_like(force)
+        pull[contacts, :2] = STICK_STIFFNESS * (self._anchors[contacts] - q[contacts, :2])
+        xi = lu.solve(jac.T @ (force + pull).ravel())
+        moved = q + (jac @ xi).reshape(q.shape)
+        holding = np.zeros_like(force)
+        holding[contacts, :2] = STICK_STIFFNESS * (self._anchors[contacts] - moved[contacts, :2])
+        friction, stick = coulomb_friction(holding, np.where(contacts, normal, 0.0), self.params.mu)
         slip = contacts & ~stick
         if not np.any(slip):
-            return dq, 0
-        slip_force = np.where(slip[:, None], friction, 0.0)
-        rhs = (force + slip_force).ravel()
-        # Releasing the stick springs of the slipping vertices is a low-rank change of the
-        # factorized matrix: (A − k_f·UUᵀ)⁻¹ by the Woodbury identity, reusing A's LU.
+            return xi, 0
+        # Slipping vertices: spring released, force μ|N| against the sliding instead. Releasing
+        # the springs is a low-rank change, A − k_f·UᵣUᵣᵀ with Uᵣ = JᵀU: Woodbury, same LU.
+        rhs = jac.T @ (force + np.where(stick[:, None], pull, 0.0) + np.where(slip[:, None], friction, 0.0)).ravel()
         dofs = (3 * np.flatnonzero(slip)[:, None] + np.array([0, 1])).ravel()
-        unit = np.zeros((3 * n_v, len(dofs)))
-        unit[dofs, np.arange(len(dofs))] = 1.0
-        a_inv_u = lu.solve(unit)
+        u_red = jac[dofs].T.toarray()  # (6N, s)
+        a_inv_u = lu.solve(u_red)
         x0 = lu.solve(rhs)
-        capacitance = np.eye(len(dofs)) / STICK_STIFFNESS - a_inv_u[dofs]
-        dq = (x0 + a_inv_u @ np.linalg.solve(capacitance, x0[dofs])).reshape(force.shape)
-        return dq, int(slip.sum())
+        capacitance = np.eye(len(dofs)) / STICK_STIFFNESS - u_red.T @ a_inv_u
+        xi = x0 + a_inv_u @ np.linalg.solve(capacitance, u_red.T @ x0)
+        self._anchors[slip] = (q + (jac @ xi).reshape(q.shape))[slip, :2]
+        return xi, int(slip.sum())
 
     def _check(self, q: np.ndarray) -> None:
         side = self.truss.side

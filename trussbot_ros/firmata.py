@@ -17,6 +17,7 @@ pin immediately before bytes are written, so no caller can put a pulse outside i
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from collections.abc import Callable
@@ -258,10 +259,8 @@ class FirmataBoard:
         ser, self._serial = self._serial, None
         self._servo_ranges.clear()
         if ser is not None:
-            try:
+            with contextlib.suppress(serial.SerialException, OSError):
                 ser.close()
-            except (serial.SerialException, OSError):
-                pass
 
     def _write(self, data: bytes) -> None:
         if self._serial is None:

@@ -1,0 +1,60 @@
+"""Force functions (paper eq. 7, 12–15) against hand computations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from trussbot_core.forces import coulomb_friction, gravity_forces, ground_contact, tendon_forces
+
+
+def test_slack_tendon_exerts_nothing() -> None:
+    q = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    res = tendon_forces(q, np.array([[0, 1]]), np.array([0.1 + 1e-9]), gamma_t=5e4)
+    assert np.all(res.forces == 0.0)
+    assert res.tensions[0] == 0.0
+    assert res.lengths[0] == pytest.approx(0.1)
+
+
+def test_taut_tendon_pulls_ends_together_with_its_stiffness() -> None:
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(5, 3))
+    pairs = np.array([[0, 3], [1, 4]])
+    lengths = np.linalg.norm(q[pairs[:, 1]] - q[pairs[:, 0]], axis=1)
+    max_lengths = lengths - np.array([0.01, 0.02])
+    res = tendon_forces(q, pairs, max_lengths, gamma_t=5e4)
+    np.testing.assert_allclose(res.tensions, 5e4 * np.array([0.01, 0.02]))
+    u = (q[3] - q[0]) / lengths[0]
+    np.testing.assert_allclose(res.forces[0], 5e4 * 0.01 * u)  # towards the other end
+    np.testing.assert_allclose(res.forces.sum(axis=0), 0.0, atol=1e-9)  # internal force
+    assert np.all(res.forces[2] == 0.0)
+
+
+def test_gravity_splits_each_module_weight_over_its_corners() -> None:
+    masses = np.array([0.025, 0.05])
+    f = gravity_forces(masses, 9.81)
+    assert f.shape == (8, 3)
+    np.testing.assert_allclose(f[:4, 2].sum(), -0.025 * 9.81)
+    np.testing.assert_allclose(f[4:, 2], -0.05 * 9.81 / 4)
+    assert np.all(f[:, :2] == 0.0)
+
+
+def test_ground_barrier_is_repulsive_and_grows_towards_the_plane() -> None:
+    z = np.array([5e-3, 2e-3, 1.5e-3, 1e-3, 0.5e-3, 0.1e-3])
+    q = np.column_stack([np.zeros_like(z), np.zeros_like(z), z])
+    g = ground_contact(q, gamma_n=0.7, d_min=0.0, d_max=2e-3)
+    assert g.normal[0] == 0.0 and g.normal[1] == 0.0  # beyond / at d_max
+    assert np.all(np.diff(g.normal[1:]) > 0)  # increases as the vertex sinks
+    assert g.normal[3] == pytest.approx(0.7 * ((2e-3 - 1e-3) / 1e-3) ** 2)
+    assert np.all(g.stiffness >= 0.0)
+    assert list(g.in_contact) == [False, False, True, True, True, True]
+
+
+def test_friction_sticks_below_mu_n_and_opposes_sliding_above() -> None:
+    normal = np.array([1.0, 1.0, 0.0])
+    holding = np.array([[0.1, 0.0, 0.0], [0.0, -0.5, 0.3], [1.0, 0.0, 0.0]])
+    friction, stick = coulomb_friction(holding, normal, mu=0.15)
+    assert list(stick) == [True, False, False]
+    np.testing.assert_allclose(friction[0], [0.1, 0.0, 0.0])  # static: exactly what holds it
+    np.testing.assert_allclose(friction[1], [0.0, -0.15, 0.0])  # kinetic: μ|N| along the hold
+    assert np.all(friction[2] == 0.0)  # no normal force, no friction

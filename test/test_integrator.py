@@ -1,0 +1,225 @@
+"""Simulator physics: projection, tendons, ground, friction, collision, time-step convergence."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import scipy.sparse.linalg as spla
+
+from trussbot_core.config import Scenario, load_scenario, scenario_from_dict
+from trussbot_core.geometry import edge_lengths
+from trussbot_core.integrator import (
+    SimulationDiverged,
+    Simulator,
+    factorize,
+    module_orientations,
+    project_modules,
+    regular_template,
+)
+from trussbot_core.params import ModelParams
+from trussbot_core.topology import HARDWARE_SIDE, Truss
+
+SIDE = HARDWARE_SIDE
+MODULE_WEIGHT = 0.025 * 9.81
+
+
+def face_down_module(side: float = SIDE) -> np.ndarray:
+    """(4, 3) regular tetrahedron resting on its face (0, 1, 2), that face horizontal."""
+    t = regular_template(side)
+    n = np.cross(t[1] - t[0], t[2] - t[0])
+    n /= np.linalg.norm(n)
+    z = np.array([0.0, 0.0, 1.0])
+    v, c = np.cross(n, z), float(n @ z)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    rot = np.eye(3) + vx + vx @ vx / (1 + c)
+    out = t @ rot.T
+    assert out[3, 2] > out[:3, 2].max()  # the free corner points up
+    return out
+
+
+def loose_modules(offsets: list[list[float]], **params: object) -> Scenario:
+    """Unconnected modules (face down) at the given x/y/z offsets (m)."""
+    n = len(offsets)
+    truss = Truss(name="loose", n_modules=n, side=SIDE, connections=np.zeros((0, 4), np.int64), module_mass=np.full(n, 0.025))
+    base = face_down_module()
+    q = np.concatenate([base + np.array(o) for o in offsets])
+    q[:, 2] += 1.2e-3 - q[:, 2].min()
+    return Scenario(name="loose", truss=truss, params=ModelParams(**params), q0=q)  # type: ignore[arg-type]
+
+
+def test_projection_restores_edges_and_keeps_orientation() -> None:
+    q0 = load_scenario("chain", modules=6).q0
+    rng = np.random.default_rng(0)
+    noisy = q0 + rng.normal(scale=2e-3, size=q0.shape)
+    orient = module_orientations(q0)
+    templates = np.where(orient[:, None, None] > 0, regular_template(SIDE)[None], regular_template(SIDE)[[1, 0, 2, 3]][None])
+    q = project_modules(noisy, templates)
+    assert np.max(np.abs(edge_lengths(q) - SIDE)) < 1e-6 * SIDE
+    np.testing.assert_array_equal(module_orientations(q), orient)
+    # the closest placement: the projection of an exact module is the module itself
+    np.testing.assert_allclose(project_modules(q0, templates), q0, atol=1e-12)
+
+
+def test_every_step_keeps_edges_to_1e6_side() -> None:
+    sim = Simulator(load_scenario("two-chain"))
+    sim.set_tendon_lengths({"right": 0.03})
+    for _ in range(40):
+        sim.step()
+        assert np.max(sim.edge_errors()) < 1e-6 * SIDE
+
+
+def test_slack_tendons_change_nothing() -> None:
+    """Tendons longer than their end-point distance exert no force: the run equals one without tendons."""
+    with_tendons = load_scenario("two-chain")
+    without = replace(with_tendons, truss=with_tendons.truss.with_tendons(()))
+    a, b = Simulator(with_tendons), Simulator(without)
+    a.set_tendon_lengths({"left": 0.14, "right": 0.14})
+    for _ in range(30):
+        a.step()
+        b.step()
+    assert np.all(a.tendon_tensions() == 0.0)
+    np.testing.assert_allclose(a.q, b.q, atol=1e-12)
+
+
+def test_contracting_a_tendon_shortens_it_to_its_maximum_length() -> None:
+    sim = Simulator(load_scenario("gripper"))
+    start = sim.tendon_lengths()[0]
+    sim.set_tendon_lengths({"close": 0.8 * start})
+    for _ in range(100):
+        sim.step()
+    length, tension = sim.tendon_lengths()[0], sim.tendon_tensions()[0]
+    # a one-sided spring of 50 N/mm: stretched beyond l_k only by tension / gamma_t
+    assert length == pytest.approx(0.8 * start + tension / sim.params.gamma_t, rel=1e-6)
+    assert length < 0.81 * start
+
+
+def test_commands_are_validated_and_clipped() -> None:
+    sim = Simulator(load_scenario("gripper"))
+    with pytest.raises(ValueError, match="unknown tendon"):
+        sim.set_tendon_lengths({"nope": 0.1})
+    with pytest.raises(ValueError, match="finite"):
+        sim.set_tendon_lengths({"close": float("nan")})
+    sim.set_tendon_lengths({"close": -1.0})
+    assert sim.tendon_max_lengths()[0] == sim.truss.tendons[0].min_length
+
+
+def test_a_dropped_truss_comes_to_rest_on_the_ground_without_sinking() -> None:
+    sc = scenario_from_dict({"truss": {"builder": "chain", "modules": 4}}, "<test>")
+    sc.q0[:, 2] += 0.02  # 2 cm above the floor
+    sim = Simulator(sc)
+    lowest = []
+    for _ in range(300):
+        sim.step()
+        lowest.append(sim.q[:, 2].min())
+    assert min(lowest) > sim.params.ground_d_min  # never through the plane
+    q = sim.q.copy()
+    for _ in range(20):
+        info = sim.step()
+    assert info.contacts >= 3
+    assert np.max(np.abs(sim.q - q)) < 1e-6  # at rest (sticking contacts do not creep)
+    # the ground carries the weight: total normal force = total weight
+    from trussbot_core.forces import ground_contact
+
+    p = sim.params
+    normal = ground_contact(sim.q, p.gamma_n, p.ground_d_min, p.ground_d_max).normal.sum()
+    assert normal == pytest.approx(4 * MODULE_WEIGHT, rel=1e-3)
+
+
+@pytest.mark.parametrize("fraction", [0.5, 0.8])
+def test_friction_holds_a_resting_module_under_a_small_push(fraction: float) -> None:
+    sim = Simulator(loose_modules([[0, 0, 0]], self_collision=False))
+    for _ in range(60):
+        sim.step()
+    sim.external_forces[:, 0] = fraction * sim.params.mu * MODULE_WEIGHT / 4
+    for _ in range(50):
+        sim.step()
+    q = sim.q.copy()
+    for _ in range(50):
+        sim.step()
+    assert np.max(np.abs(sim.q - q)) < 1e-7  # no sliding, no creep
+    assert sim.last_info is not None and sim.last_info.slipping == 0
+
+
+def test_friction_gives_way_above_mu_n() -> None:
+    sim = Simulator(loose_modules([[0, 0, 0]], self_collision=False))
+    for _ in range(60):
+        sim.step()
+    sim.external_forces[:, 0] = 1.3 * sim.params.mu * MODULE_WEIGHT / 4
+    x = sim.q[:, 0].mean()
+    for _ in range(100):
+        sim.step()
+    moved = sim.q[:, 0].mean() - x
+    assert moved > 1e-3  # slides along the push
+    assert sim.last_info is not None and sim.last_info.slipping >= 3
+
+
+def test_two_modules_pushed_together_never_interpenetrate() -> None:
+    sim = Simulator(loose_modules([[0, 0, 0], [SIDE + 0.01, 0.0, 0.0]], ground=False, gravity=0.0))
+    sim.external_forces[4:, 0] = -2.0 / 4  # 2 N on module 1 towards module 0
+    sim.external_forces[:4, 0] = 2.0 / 4
+    distances = []
+    for _ in range(300):
+        info = sim.step()
+        distances.append(info.min_collision_distance)
+    assert np.isfinite(distances[-1])
+    assert min(distances) > 0.0
+    # they end pressed at the barrier's balance: γ_β β(d) = 2 N inside (0, d_max)
+    assert distances[-1] < sim.params.collision_d_max
+
+
+def test_halving_dt_changes_a_short_trajectory_by_under_one_percent() -> None:
+    def run(dt: float) -> tuple[np.ndarray, np.ndarray]:
+        sc = load_scenario("gripper")
+        sc.params = replace(sc.params, dt=dt)
+        sim = Simulator(sc)
+        sim.set_tendon_lengths({"close": 0.06})
+        for _ in range(round(2.0 / dt)):
+            sim.step()
+        return sim.q, sc.q0
+
+    q_coarse, q0 = run(0.05)
+    q_fine, _ = run(0.025)
+    q_finer, _ = run(0.0125)
+    travel = np.max(np.abs(q_fine - q0))
+    assert travel > 5e-3
+    assert np.max(np.abs(q_coarse - q_fine)) < 0.01 * travel
+    # and the difference shrinks as dt does (a convergent first-order method)
+    assert np.max(np.abs(q_fine - q_finer)) < np.max(np.abs(q_coarse - q_fine))
+
+
+def test_woodbury_friction_solve_equals_a_direct_solve() -> None:
+    """The low-rank re-solve for slipping contacts equals factorizing the reduced matrix."""
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(1)
+    a = sp.random(30, 30, density=0.2, random_state=1)
+    mat = (a @ a.T + 30 * sp.identity(30)).tocsc()
+    lu = factorize(mat)
+    dofs = np.array([3, 4, 10])
+    k = 12.0
+    reduced = (mat - sp.csc_matrix((np.full(3, k), (dofs, dofs)), shape=(30, 30))).tocsc()
+    rhs = rng.normal(size=30)
+    unit = np.zeros((30, 3))
+    unit[dofs, np.arange(3)] = 1.0
+    a_inv_u = lu.solve(unit)
+    x0 = lu.solve(rhs)
+    x = x0 + a_inv_u @ np.linalg.solve(np.eye(3) / k - a_inv_u[dofs], x0[dofs])
+    np.testing.assert_allclose(x, spla.spsolve(reduced, rhs), rtol=1e-10)
+
+
+def test_divergence_is_detected_not_propagated() -> None:
+    sim = Simulator(load_scenario("gripper"))
+    sim.q = sim.q.copy()
+    sim.q[0] = np.nan
+    with pytest.raises(SimulationDiverged, match="step 1"):
+        sim.step()
+
+
+def test_a_torn_truss_is_reported() -> None:
+    sim = Simulator(load_scenario("gripper"))
+    sim.q = sim.q.copy()
+    sim.q[:4] += np.array([1.0, 0.0, 0.0])  # pull module 0 off the chain by 1 m
+    with pytest.raises(SimulationDiverged, match="came apart"):
+        sim.step()
