@@ -13,12 +13,12 @@ from trussbot_core.geometry import edge_lengths
 from trussbot_core.integrator import (
     SimulationDiverged,
     Simulator,
-    factorize,
     module_orientations,
     project_modules,
     regular_template,
 )
 from trussbot_core.params import ModelParams
+from trussbot_core.reduced import factorize_sparse as factorize
 from trussbot_core.topology import HARDWARE_SIDE, Truss
 
 SIDE = HARDWARE_SIDE

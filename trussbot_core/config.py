@@ -279,8 +279,8 @@ def _tendons(spec: Any, truss: Truss, q: np.ndarray, source: str) -> tuple[Tendo
     for k, item in enumerate(spec):
         f = f"tendons[{k}]"
         item = _mapping(item, source, f, {"name", "a", "b", "length", "min_length", "max_length"})
-        name = item.get("name")
-        _require(isinstance(name, str) and name.strip() != "", source, f"{f}.name", "must be a non-empty string")
+        name = str(item.get("name") or "")
+        _require(isinstance(item.get("name"), str) and name.strip() != "", source, f"{f}.name", "must be a non-empty string")
         _require(name not in names, source, f"{f}.name", f"duplicate tendon name {name!r}")
         names.add(name)
         a = _corner(item.get("a"), truss.n_modules, source, f"{f}.a")

@@ -43,12 +43,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .collision import SelfCollision, barrier_derivative
 from .config import Scenario
 from .forces import coulomb_friction, gravity_forces, ground_contact, tendon_forces
+from .reduced import Factorization, ReducedAssembler, RigidFrame, cross
 from .springs import spring_energy
 from .topology import MODULE_EDGES
 
@@ -58,6 +57,13 @@ STICK_STIFFNESS = 1e4
 
 class SimulationDiverged(RuntimeError):
     """The state became non-finite or physically meaningless; the message says when and why."""
+
+
+@dataclass(frozen=True)
+class _CollisionTerms:
+    pairs: np.ndarray  # (K, 2) module pairs
+    gradients: np.ndarray  # (K, 12) reduced gap gradients
+    stiffness: np.ndarray  # (K,) N/m
 
 
 @dataclass(frozen=True)
@@ -106,28 +112,6 @@ def project_modules(q: np.ndarray, templates: np.ndarray) -> np.ndarray:
     return np.asarray((np.einsum("nki,nij->nkj", templates, rot) + centre).reshape(-1, 3))
 
 
-def factorize(mat: sp.spmatrix) -> spla.SuperLU:
-    """Sparse LU of the symmetric positive definite step matrix (minimum-degree ordering on
-    AᵀA+A, symmetric mode, no pivoting: about twice as fast as SuperLU's defaults here)."""
-    return spla.splu(sp.csc_matrix(mat), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-
-
-def rigid_jacobian(q: np.ndarray) -> sp.csr_matrix:
-    """J (3V, 6N): vertex velocities of per-module rigid motions (δt, δθ), δp = δt + δθ × (p − c)."""
-    n_mod = len(q) // 4
-    r = q - np.repeat(q.reshape(-1, 4, 3).mean(axis=1), 4, axis=0)
-    blocks = np.zeros((len(q), 3, 6))
-    blocks[:, [0, 1, 2], [0, 1, 2]] = 1.0
-    # δθ × r = −[r]× δθ
-    blocks[:, 0, 4], blocks[:, 0, 5] = r[:, 2], -r[:, 1]
-    blocks[:, 1, 3], blocks[:, 1, 5] = -r[:, 2], r[:, 0]
-    blocks[:, 2, 3], blocks[:, 2, 4] = r[:, 1], -r[:, 0]
-    v = np.arange(len(q))
-    rows = np.broadcast_to((3 * v)[:, None, None] + np.arange(3)[None, :, None], blocks.shape).ravel()
-    cols = np.broadcast_to((6 * (v // 4))[:, None, None] + np.arange(6)[None, None, :], blocks.shape).ravel()
-    return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(3 * len(q), 6 * n_mod))
-
-
 def move_modules(q: np.ndarray, xi: np.ndarray) -> np.ndarray:
     """Apply per-module rigid motions ``xi`` (6N,) = (δt, δθ) exactly: rotate each module about
     its centroid by |δθ| (Rodrigues) and translate it by δt. Returns (4N, 3)."""
@@ -144,37 +128,6 @@ def move_modules(q: np.ndarray, xi: np.ndarray) -> np.ndarray:
     rot = np.eye(3)[None] + np.sin(angle)[:, None, None] * k + (1 - np.cos(angle))[:, None, None] * (k @ k)
     moved = np.einsum("nij,nkj->nki", rot, m - centre) + centre + x[:, None, :3]
     return np.asarray(moved.reshape(-1, 3))
-
-
-class _Pattern:
-    """Fixed sparsity of the step matrix: 3×3 blocks for vertex pairs and vertex diagonals."""
-
-    def __init__(self, pairs: np.ndarray, n_vertices: int) -> None:
-        self.n = 3 * n_vertices
-        ax = np.arange(3)
-        i, j = pairs[:, 0], pairs[:, 1]
-        r = 3 * np.stack([i, i, j, j], axis=1)[:, :, None, None] + ax[None, None, :, None]
-        c = 3 * np.stack([i, j, i, j], axis=1)[:, :, None, None] + ax[None, None, None, :]
-        v = np.arange(n_vertices)
-        rd = 3 * v[:, None, None] + ax[None, :, None]
-        cd = 3 * v[:, None, None] + ax[None, None, :]
-        rows = np.concatenate([np.broadcast_to(r, (len(pairs), 4, 3, 3)).ravel(), np.broadcast_to(rd, (n_vertices, 3, 3)).ravel()])
-        cols = np.concatenate([np.broadcast_to(c, (len(pairs), 4, 3, 3)).ravel(), np.broadcast_to(cd, (n_vertices, 3, 3)).ravel()])
-        keys = rows.astype(np.int64) * self.n + cols
-        unique, self.inverse = np.unique(keys, return_inverse=True)
-        urow = unique // self.n
-        self.indices = (unique % self.n).astype(np.int32)
-        self.indptr = np.searchsorted(urow, np.arange(self.n + 1)).astype(np.int32)
-        self.n_pairs = len(pairs)
-        self.size = len(unique)
-
-    def matrix(self, pair_blocks: np.ndarray, diag_blocks: np.ndarray) -> sp.csc_matrix:
-        """Assemble Σ [[B, −B], [−B, B]] (pairs, (P, 3, 3)) + blockdiag(D) ((V, 3, 3)).
-
-        Symmetric, so the CSR arrays built here are also its CSC arrays."""
-        vals = np.concatenate([np.stack([pair_blocks, -pair_blocks, -pair_blocks, pair_blocks], axis=1).ravel(), diag_blocks.ravel()])
-        data = np.bincount(self.inverse, weights=vals, minlength=self.size)
-        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
 
 def _pair_blocks(d: np.ndarray, stiffness: np.ndarray, rest: np.ndarray | None) -> np.ndarray:
@@ -206,7 +159,7 @@ class Simulator:
         self._conns = self.truss.connection_pairs()
         self._tendons = self.truss.tendon_pairs()
         pairs = np.concatenate([self._conns, self._tendons]).astype(np.int64)
-        self._pattern = _Pattern(pairs, self.truss.n_vertices)
+        self._assembler = ReducedAssembler(pairs, self.truss.n_modules)
         self._limits = np.array([[t.min_length, t.max_length] for t in self.truss.tendons]).reshape(-1, 2)
         orient = module_orientations(scenario.q0)
         base = regular_template(self.truss.side)
@@ -284,8 +237,10 @@ class Simulator:
 
     # -- the step -------------------------------------------------------------------------------
 
-    def _system(self, q: np.ndarray, tendon_taut: np.ndarray, ground_k: np.ndarray, stick: np.ndarray) -> sp.csc_matrix:
-        """Vertex-space stiffness (3V, 3V) without edges; ``stick`` (V,) adds stick springs."""
+    def _factorize(
+        self, frame: RigidFrame, q: np.ndarray, tendon_taut: np.ndarray, ground_k: np.ndarray, stick: np.ndarray, collision: _CollisionTerms | None
+    ) -> Factorization:
+        """Factorization of the reduced step matrix Jᵀ(K_joint + H_t + H_n + H_c + S + b/dt)J."""
         p = self.params
         c_blocks = np.broadcast_to(p.k_joint * np.eye(3), (len(self._conns), 3, 3))
         if len(self._tendons):
@@ -298,9 +253,12 @@ class Simulator:
         diag[:, 2, 2] += ground_k
         diag[:, 0, 0] += np.where(stick, STICK_STIFFNESS, 0.0)
         diag[:, 1, 1] += np.where(stick, STICK_STIFFNESS, 0.0)
-        return self._pattern.matrix(np.concatenate([c_blocks, t_blocks]), diag)
+        rank_one = None if collision is None else (collision.pairs, collision.gradients, collision.stiffness)
+        return self._assembler.assemble(frame, np.concatenate([c_blocks, t_blocks]), diag, rank_one)
 
-    def _collision_terms(self, q: np.ndarray) -> tuple[np.ndarray, sp.csc_matrix | None, int, float]:
+    def _collision_terms(self, q: np.ndarray, frame: RigidFrame) -> tuple[np.ndarray, _CollisionTerms | None, int, float]:
+        """Barrier forces (V, 3) and their stiffness as rank-one terms k·g gᵀ in reduced
+        coordinates, g = ∂(gap along û)/∂ξ of the two modules (12,)."""
         if self._collision is None:
             return np.zeros_like(q), None, 0, np.inf
         forces = self._collision.forces(q)
@@ -319,16 +277,12 @@ class Simulator:
         stiff = -self.params.gamma_beta * barrier_derivative(res.distances[k], self.params.collision_d_min, self.params.collision_d_max)
         wi = res.vertices_i[k] / np.maximum(res.vertices_i[k].sum(axis=1, keepdims=True), 1)
         wj = res.vertices_j[k] / np.maximum(res.vertices_j[k].sum(axis=1, keepdims=True), 1)
-        w = np.concatenate([wi, -wj], axis=1)  # (K, 8) weights of the 8 corners
-        idx = np.concatenate([4 * pairs[:, [0]] + np.arange(4), 4 * pairs[:, [1]] + np.arange(4)], axis=1)
-        jac = (w[:, :, None] * u[:, None, :]).reshape(len(k), 24)  # d(gap)/dq on 24 dofs
-        dof = (3 * idx[:, :, None] + np.arange(3)).reshape(len(k), 24)
-        vals = stiff[:, None, None] * jac[:, :, None] * jac[:, None, :]
-        rows = np.broadcast_to(dof[:, :, None], vals.shape).ravel()
-        cols = np.broadcast_to(dof[:, None, :], vals.shape).ravel()
-        n = 3 * self.truss.n_vertices
-        mat = sp.csc_matrix((vals.ravel(), (rows, cols)), shape=(n, n))
-        return forces, mat, int(active.sum()), dmin
+        r = frame.r.reshape(-1, 4, 3)
+        # gap rate = Σ_a wi_a û·δp_a − Σ_b wj_b û·δp_b; per module: û·δt + (Σ w r × û)·δθ
+        lever_i = cross(np.einsum("ka,kac->kc", wi, r[pairs[:, 0]]), u)
+        lever_j = cross(np.einsum("ka,kac->kc", wj, r[pairs[:, 1]]), u)
+        grads = np.concatenate([u, lever_i, -u, -lever_j], axis=1)
+        return forces, _CollisionTerms(pairs, grads, stiff), int(active.sum()), dmin
 
     def _collision_step_limit(self, dq: np.ndarray) -> float:
         """Largest fraction (≤ 1) of ``dq`` that closes no candidate pair's gap by more than half
@@ -358,21 +312,18 @@ class Simulator:
         else:
             ground = None
             ground_k = np.zeros(len(q))
-        f_coll, h_coll, n_pairs, dmin = self._collision_terms(q)
+        frame = RigidFrame(q)
+        f_coll, coll_terms, n_pairs, dmin = self._collision_terms(q, frame)
         force = force + f_coll
         contacts = ground.in_contact if (ground is not None and p.friction and p.mu > 0) else np.zeros(len(q), bool)
-        mat = self._system(q, tendons.tensions > 0, ground_k, contacts)
-        if h_coll is not None:
-            mat = mat + h_coll
-        jac = rigid_jacobian(q)
-        lu = factorize(jac.T @ mat @ jac)
+        lu = self._factorize(frame, q, tendons.tensions > 0, ground_k, contacts, coll_terms)
         slipping = 0
         if np.any(contacts):
-            xi, slipping = self._solve_with_friction(lu, jac, q, force, contacts, ground.normal if ground is not None else np.zeros(len(q)))
+            xi, slipping = self._solve_with_friction(lu, frame, q, force, contacts, ground.normal if ground is not None else np.zeros(len(q)))
         else:
             self._anchors[:] = np.nan
-            xi = lu.solve(jac.T @ force.ravel())
-        dq = (jac @ xi).reshape(q.shape)
+            xi = lu.solve(frame.reduce_forces(force))
+        dq = frame.expand(xi)
         largest = float(np.max(np.linalg.norm(dq, axis=1)))
         if not np.isfinite(largest):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite displacement")
@@ -399,17 +350,17 @@ class Simulator:
         return self.last_info
 
     def _solve_with_friction(
-        self, lu: spla.SuperLU, jac: sp.csr_matrix, q: np.ndarray, force: np.ndarray, contacts: np.ndarray, normal: np.ndarray
+        self, lu: Factorization, frame: RigidFrame, q: np.ndarray, force: np.ndarray, contacts: np.ndarray, normal: np.ndarray
     ) -> tuple[np.ndarray, int]:
-        """Stick/slip active set (module docstring, item 3) given the LU of the reduced matrix
+        """Stick/slip active set (module docstring, item 3) given the factorized reduced matrix
         with stick springs at every contact. Updates the anchors. Returns (ξ (6N,), slipping)."""
         self._anchors[~contacts] = np.nan
         new = contacts & np.isnan(self._anchors[:, 0])
         self._anchors[new] = q[new, :2]
         pull = np.zeros_like(force)
         pull[contacts, :2] = STICK_STIFFNESS * (self._anchors[contacts] - q[contacts, :2])
-        xi = lu.solve(jac.T @ (force + pull).ravel())
-        moved = q + (jac @ xi).reshape(q.shape)
+        xi = lu.solve(frame.reduce_forces(force + pull))
+        moved = q + frame.expand(xi)
         holding = np.zeros_like(force)
         holding[contacts, :2] = STICK_STIFFNESS * (self._anchors[contacts] - moved[contacts, :2])
         friction, stick = coulomb_friction(holding, np.where(contacts, normal, 0.0), self.params.mu)
@@ -417,15 +368,16 @@ class Simulator:
         if not np.any(slip):
             return xi, 0
         # Slipping vertices: spring released, force μ|N| against the sliding instead. Releasing
-        # the springs is a low-rank change, A − k_f·UᵣUᵣᵀ with Uᵣ = JᵀU: Woodbury, same LU.
-        rhs = jac.T @ (force + np.where(stick[:, None], pull, 0.0) + np.where(slip[:, None], friction, 0.0)).ravel()
-        dofs = (3 * np.flatnonzero(slip)[:, None] + np.array([0, 1])).ravel()
-        u_red = jac[dofs].T.toarray()  # (6N, s)
+        # the springs is a low-rank change, A − k_f·UᵣUᵣᵀ with Uᵣ = JᵀU: Woodbury, same factors.
+        rhs = frame.reduce_forces(force + np.where(stick[:, None], pull, 0.0) + np.where(slip[:, None], friction, 0.0))
+        vertices = np.repeat(np.flatnonzero(slip), 2)
+        axes = np.tile([0, 1], int(slip.sum()))
+        u_red = frame.rows(vertices, axes)  # (6N, s)
         a_inv_u = lu.solve(u_red)
         x0 = lu.solve(rhs)
-        capacitance = np.eye(len(dofs)) / STICK_STIFFNESS - u_red.T @ a_inv_u
+        capacitance = np.eye(len(vertices)) / STICK_STIFFNESS - u_red.T @ a_inv_u
         xi = x0 + a_inv_u @ np.linalg.solve(capacitance, u_red.T @ x0)
-        self._anchors[slip] = (q + (jac @ xi).reshape(q.shape))[slip, :2]
+        self._anchors[slip] = (q + frame.expand(xi))[slip, :2]
         return xi, int(slip.sum())
 
     def _check(self, q: np.ndarray) -> None:

@@ -1,0 +1,62 @@
+"""Rigid-module reduced algebra against explicit dense Jacobians."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from trussbot_core import reduced
+from trussbot_core.reduced import ReducedAssembler, RigidFrame
+
+
+def explicit_jacobian(frame: RigidFrame) -> np.ndarray:
+    """J (3V, 6N) column by column from ``expand`` of unit module motions."""
+    n = 6 * frame.n_modules
+    return np.column_stack([frame.expand(np.eye(n)[k]).ravel() for k in range(n)])
+
+
+def test_jacobian_is_the_rigid_motion_of_each_module() -> None:
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(12, 3))
+    frame = RigidFrame(q)
+    xi = rng.normal(size=18)
+    x = xi.reshape(3, 6)
+    expected = np.repeat(x[:, :3], 4, axis=0) + np.cross(np.repeat(x[:, 3:], 4, axis=0), frame.r)
+    np.testing.assert_allclose(frame.expand(xi), expected, atol=1e-14)
+    jac = explicit_jacobian(frame)
+    f = rng.normal(size=(12, 3))
+    np.testing.assert_allclose(frame.reduce_forces(f), jac.T @ f.ravel(), atol=1e-13)
+    verts, axes = np.array([1, 7, 7]), np.array([0, 1, 2])
+    np.testing.assert_allclose(frame.rows(verts, axes), jac[3 * verts + axes].T, atol=1e-14)
+
+
+@pytest.mark.parametrize("dense", [True, False])
+def test_assembled_matrix_equals_jt_h_j(dense: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(reduced, "DENSE_MAX", 10**6 if dense else 0)
+    rng = np.random.default_rng(1)
+    n_mod = 5
+    q = rng.normal(size=(4 * n_mod, 3))
+    frame = RigidFrame(q)
+    pairs = np.array([[2, 5], [7, 9], [3, 17], [12, 19]])
+    blocks = rng.normal(size=(4, 3, 3))
+    blocks = blocks @ blocks.transpose(0, 2, 1)
+    diag = np.broadcast_to(3.0 * np.eye(3), (4 * n_mod, 3, 3)).copy()
+    g = rng.normal(size=(2, 12))
+    k = np.array([2.0, 0.5])
+    mod_pairs = np.array([[0, 3], [1, 4]])
+    # explicit vertex-space H, then JᵀHJ
+    h = np.zeros((12 * n_mod, 12 * n_mod))
+    for (a, b), blk in zip(pairs, blocks, strict=True):
+        for (u, v), sgn in (((a, a), 1), ((b, b), 1), ((a, b), -1), ((b, a), -1)):
+            h[3 * u : 3 * u + 3, 3 * v : 3 * v + 3] += sgn * blk
+    h += np.kron(np.eye(4 * n_mod), 3.0 * np.eye(3))
+    jac = explicit_jacobian(frame)
+    expected = jac.T @ h @ jac
+    for (i, j), gi, ki in zip(mod_pairs, g, k, strict=True):
+        dofs = np.concatenate([6 * i + np.arange(6), 6 * j + np.arange(6)])
+        expected[np.ix_(dofs, dofs)] += ki * np.outer(gi, gi)
+    assembler = ReducedAssembler(pairs, n_mod)
+    assert assembler.dense is dense
+    fac = assembler.assemble(frame, blocks, diag, (mod_pairs, g, k))
+    rhs = rng.normal(size=6 * n_mod)
+    np.testing.assert_allclose(fac.solve(rhs), np.linalg.solve(expected, rhs), rtol=1e-9, atol=1e-12)
