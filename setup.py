@@ -29,6 +29,7 @@ setup(
         "coal>=3.0",
         "rosbags>=0.10",
         "pyserial>=3.5",
+        "threadpoolctl>=3.1",
     ],
     extras_require={
         "test": ["pytest>=7", "mcap>=1.1", "mcap-ros2-support>=0.5", "python-fcl>=0.7", "ruff", "mypy"],
@@ -38,7 +39,6 @@ setup(
     maintainer_email="dev@trussbot.invalid",
     description="TrussBot stiffness model, simulator and ROS 2 nodes",
     license="BSD-3-Clause",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "trussbot = trussbot_core.cli:main",

@@ -41,8 +41,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from .collision import SelfCollision, barrier_derivative
 from .config import Scenario
@@ -79,6 +81,11 @@ class StepInfo:
     slipping: int
     collision_pairs: int
     min_collision_distance: float
+
+
+@lru_cache(maxsize=1)
+def _blas_controller() -> ThreadpoolController:
+    return ThreadpoolController()
 
 
 def regular_template(side: float) -> np.ndarray:
@@ -149,8 +156,9 @@ class Simulator:
     through their maximum lengths l_k (m), clipped to each tendon's [min_length, max_length].
     """
 
-    def __init__(self, scenario: Scenario, collision_backend: str = "coal") -> None:
+    def __init__(self, scenario: Scenario, collision_backend: str = "coal", blas_threads: int | None = 1) -> None:
         self.scenario = scenario
+        self.blas_threads = blas_threads
         self.truss = scenario.truss
         self.params = scenario.params
         self.tendon_names = self.truss.tendon_names
@@ -297,7 +305,16 @@ class Simulator:
         return float(min(1.0, limits.min()))
 
     def step(self) -> StepInfo:
-        """Advance one time step ``params.dt``; returns diagnostics. Raises SimulationDiverged."""
+        """Advance one time step ``params.dt``; returns diagnostics. Raises SimulationDiverged.
+
+        BLAS runs single-threaded inside the step (``blas_threads``): its matrices are small,
+        and on a loaded 2-core machine a multi-threaded BLAS made the ring step 2.5× slower."""
+        if self.blas_threads is None:
+            return self._step()
+        with _blas_controller().limit(limits=self.blas_threads, user_api="blas"):
+            return self._step()
+
+    def _step(self) -> StepInfo:
         p = self.params
         q = self.q
         if not np.all(np.isfinite(q)):
