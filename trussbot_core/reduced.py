@@ -19,8 +19,9 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-#: Reduced systems up to this many unknowns (≈ 100 modules) use dense Cholesky.
-DENSE_MAX = 600
+#: Reduced systems up to this many unknowns (40 modules) use dense Cholesky: measured crossover
+#: with the sparse LU on this 2-core machine (bench/bench_sim.py).
+DENSE_MAX = 240
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

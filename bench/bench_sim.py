@@ -1,0 +1,199 @@
+"""Simulator benchmarks: the paper's runs, a dense reference step, and cost against N.
+
+    .venv/bin/python bench/bench_sim.py [--quick] [--max-modules 1000] [--json out.json]
+
+Prints three tables:
+1. the paper's runs — gripper 2311 steps, ring 1200 steps (gait on) — wall time and steps/s,
+   against the paper's MATLAB timings (25 s, 196.7 s on an i7-6700) and against a
+   straightforward dense reference step of the same model run in this process (vertex-space
+   12N system with the edge springs, dense numpy solve, then projection);
+2. per-step cost against N (chains of N modules lying on the ground, gravity, friction,
+   collision and two tendons on), with the fitted exponent of cost ∝ N^p;
+3. what a step spends its time on (profile of the ring).
+Timings are wall-clock, best of a few repeats; ratios are taken within the same process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import pstats
+import time
+from dataclasses import replace
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from trussbot_core.config import Scenario, load_scenario, scenario_from_dict
+from trussbot_core.forces import gravity_forces, ground_contact, tendon_forces
+from trussbot_core.integrator import Simulator, project_modules
+from trussbot_core.springs import spring_energy, spring_hessian
+
+PAPER_SECONDS = {"gripper": (2311, 25.0), "ring": (1200, 196.7)}
+
+
+class DenseReference:
+    """The model stepped the straightforward way: dense vertex-space (K + H_t + H_n + b/dt) Δq = F.
+
+    Same forces as ``Simulator`` except self-collision and friction (left out: it is a cost
+    baseline for the linear algebra the paper's formulation implies, not a second simulator).
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.sim = Simulator(scenario)  # for templates, tendons and initial state
+        self.truss = scenario.truss
+        self.p = scenario.params
+        self.q = self.sim.q.copy()
+        self.gravity = gravity_forces(self.truss.module_mass, self.p.gravity)
+
+    def step(self) -> None:
+        p, q = self.p, self.q
+        _, grad = spring_energy(self.truss, q, p.k_edge, p.k_joint)
+        pairs = self.truss.tendon_pairs()
+        t = tendon_forces(q, pairs, self.sim.tendon_max_lengths(), p.gamma_t)
+        g = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max)
+        force = -grad + t.forces + self.gravity + (g.forces() if p.ground else 0.0)
+        h = spring_hessian(self.truss, q, p.k_edge, p.k_joint).toarray()
+        h += np.eye(len(h)) * (p.drag / p.dt)
+        h[2::3, 2::3] += np.diag(g.stiffness)
+        for k, (a, b) in enumerate(pairs):
+            if t.tensions[k] > 0:
+                u = t.directions[k]
+                blk = p.gamma_t * np.outer(u, u)
+                for i, j, sgn in ((a, a, 1), (b, b, 1), (a, b, -1), (b, a, -1)):
+                    h[3 * i : 3 * i + 3, 3 * j : 3 * j + 3] += sgn * blk
+        dq = np.linalg.solve(h, force.ravel()).reshape(q.shape)
+        largest = np.max(np.linalg.norm(dq, axis=1))
+        if largest > p.max_step:
+            dq *= p.max_step / largest
+        self.q = project_modules(q + dq, self.sim._templates)
+
+
+def timed(fn, repeats: int = 3) -> float:  # type: ignore[no-untyped-def]
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return float(best)
+
+
+def run_gait(sim: Simulator, steps: int) -> None:
+    gait = sim.scenario.gait
+    for k in range(steps):
+        if gait is not None and k % gait.steps_per_phase == 0:
+            sim.set_tendon_lengths(gait.targets(k // gait.steps_per_phase))
+        sim.step()
+
+
+def run_gripper(sim: Simulator, steps: int) -> None:
+    close = sim.truss.tendons[0]
+    for k in range(steps):
+        if k == 0:
+            sim.set_tendon_lengths({close.name: 0.7 * close.length})
+        if k == steps // 2:
+            sim.set_tendon_lengths({close.name: close.length})
+        sim.step()
+
+
+def paper_runs(quick: bool) -> list[dict[str, float | str]]:
+    rows: list[dict[str, float | str]] = []
+    for name, runner in (("gripper", run_gripper), ("ring", run_gait)):
+        steps, matlab = PAPER_SECONDS[name]
+        scenario = load_scenario(name)
+
+        def ours(scenario: Scenario = scenario, runner=runner, steps: int = steps) -> None:  # type: ignore[no-untyped-def]
+            runner(Simulator(scenario), steps)
+
+        wall = timed(ours, repeats=1 if quick else 3)
+        ref = DenseReference(scenario)
+        ref_steps = 20 if quick else 60
+        ref_wall = timed(lambda ref=ref, n=ref_steps: [ref.step() for _ in range(n)], repeats=1) / ref_steps * steps
+        rows.append(
+            {
+                "run": name,
+                "steps": steps,
+                "wall_s": wall,
+                "steps_per_s": steps / wall,
+                "matlab_s": matlab,
+                "speedup_vs_matlab": matlab / wall,
+                "dense_reference_s": ref_wall,
+                "speedup_vs_dense": ref_wall / wall,
+            }
+        )
+    return rows
+
+
+def chain_on_ground(n: int) -> Scenario:
+    data = {
+        "name": f"chain{n}",
+        "truss": {"builder": "chain", "modules": n},
+        "tendons": [
+            {"name": "t0", "a": [1, 1], "b": [min(6, n - 1), 2]},
+            {"name": "t1", "a": [n - 2, 2], "b": [max(n - 7, 0), 1]},
+        ],
+    }
+    return scenario_from_dict(data, f"<chain{n}>")
+
+
+def scaling(max_modules: int, quick: bool) -> tuple[list[dict[str, float]], float]:
+    sizes = [n for n in (31, 100, 300, 1000, 2000) if n <= max_modules]
+    rows = []
+    for n in sizes:
+        sc = chain_on_ground(n)
+        sim = Simulator(sc)
+        sim.set_tendon_lengths({t.name: 0.8 * t.length for t in sc.truss.tendons})
+        for _ in range(5):  # settle onto the ground, warm caches
+            sim.step()
+        steps = 20 if quick else max(20, int(4000 / n))
+        wall = timed(lambda sim=sim, steps=steps: [sim.step() for _ in range(steps)], repeats=2) / steps
+        rows.append({"modules": n, "ms_per_step": 1e3 * wall, "us_per_module_step": 1e6 * wall / n})
+    ns = np.array([r["modules"] for r in rows], float)
+    ts = np.array([r["ms_per_step"] for r in rows], float)
+    exponent = float(np.polyfit(np.log(ns), np.log(ts), 1)[0]) if len(ns) > 1 else float("nan")
+    return rows, exponent
+
+
+def profile_ring(steps: int = 200) -> str:
+    sim = Simulator(load_scenario("ring"))
+    prof = cProfile.Profile()
+    prof.enable()
+    run_gait(sim, steps)
+    prof.disable()
+    out = io.StringIO()
+    pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(12)
+    return out.getvalue()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="fewer repeats and steps")
+    ap.add_argument("--max-modules", type=int, default=1000)
+    ap.add_argument("--json", help="also write the tables to this file")
+    ap.add_argument("--profile", action="store_true")
+    args = ap.parse_args()
+    with threadpool_limits(1, user_api="blas"):
+        rows = paper_runs(args.quick)
+        print("| run | steps | wall s | steps/s | MATLAB s (i7-6700) | × MATLAB | dense reference s | × dense |")
+        print("|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            print(
+                f"| {r['run']} | {r['steps']} | {r['wall_s']:.2f} | {r['steps_per_s']:.0f} | {r['matlab_s']} | "
+                f"{r['speedup_vs_matlab']:.0f} | {r['dense_reference_s']:.1f} | {r['speedup_vs_dense']:.1f} |"
+            )
+        scale, exponent = scaling(args.max_modules, args.quick)
+        print("\n| modules | ms / step | µs / (module·step) |\n|---|---|---|")
+        for s in scale:
+            print(f"| {s['modules']} | {s['ms_per_step']:.2f} | {s['us_per_module_step']:.1f} |")
+        print(f"\nfitted cost ∝ N^{exponent:.2f}")
+        if args.profile:
+            print(profile_ring())
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"paper_runs": rows, "scaling": scale, "exponent": exponent}, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()
