@@ -16,6 +16,7 @@ that circle is the one free parameter: the four-bar mode. ``psi_odd`` (the angle
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -118,17 +119,22 @@ def four_bar_angles(points: np.ndarray) -> np.ndarray:
     return np.asarray(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=1)
+def _psi_grid() -> tuple[np.ndarray, np.ndarray]:
+    """ψ_odd on a grid of seed angles θ (scale-free), NaN where the chain cannot be built."""
+    grid = np.linspace(-np.pi, np.pi, 721)
+    values = np.full(len(grid), np.nan)
+    for k, t in enumerate(grid):
+        with contextlib.suppress(ValueError):
+            values[k] = _psi_odd(chain_points(3, 1.0, float(t)))
+    return grid, values
+
+
+@lru_cache(maxsize=256)
 def _theta_for_psi(psi_odd: float) -> float:
     """Seed angle θ that gives window 0 the four-bar angle ``psi_odd`` (scale-free)."""
-    grid = np.linspace(-np.pi, np.pi, 721)
-    values = []
-    for t in grid:
-        try:
-            values.append(_psi_odd(chain_points(3, 1.0, float(t))) - psi_odd)
-        except ValueError:
-            values.append(np.nan)
-    vals = np.array(values)
+    grid, psi = _psi_grid()
+    vals = psi - psi_odd
     for k in range(len(grid) - 1):
         # the branch on which θ and ψ increase together; the other is its mirror image
         if np.isfinite(vals[k]) and np.isfinite(vals[k + 1]) and vals[k] < 0 < vals[k + 1]:
