@@ -39,7 +39,7 @@ joint torn open by more than a side, runaway motion) raises ``SimulationDiverged
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -52,6 +52,10 @@ from .forces import coulomb_friction, gravity_forces, ground_contact, tendon_for
 from .reduced import Factorization, ReducedAssembler, RigidFrame, cross
 from .springs import spring_energy
 from .topology import MODULE_EDGES
+
+#: Above this many released stick springs the friction re-solve refactorizes instead of a
+#: Woodbury update (whose cost grows with the rank).
+WOODBURY_MAX_RANK = 24
 
 #: Tangential stiffness of a sticking ground contact, N/m (creep = force / k_f per step).
 STICK_STIFFNESS = 1e4
@@ -336,7 +340,11 @@ class Simulator:
         lu = self._factorize(frame, q, tendons.tensions > 0, ground_k, contacts, coll_terms)
         slipping = 0
         if np.any(contacts):
-            xi, slipping = self._solve_with_friction(lu, frame, q, force, contacts, ground.normal if ground is not None else np.zeros(len(q)))
+            def refactor(stick: np.ndarray) -> Factorization:
+                return self._factorize(frame, q, tendons.tensions > 0, ground_k, stick, coll_terms)
+
+            normal = ground.normal if ground is not None else np.zeros(len(q))
+            xi, slipping = self._solve_with_friction(lu, refactor, frame, q, force, contacts, normal)
         else:
             self._anchors[:] = np.nan
             xi = lu.solve(frame.reduce_forces(force))
@@ -367,7 +375,14 @@ class Simulator:
         return self.last_info
 
     def _solve_with_friction(
-        self, lu: Factorization, frame: RigidFrame, q: np.ndarray, force: np.ndarray, contacts: np.ndarray, normal: np.ndarray
+        self,
+        lu: Factorization,
+        refactor: Callable[[np.ndarray], Factorization],
+        frame: RigidFrame,
+        q: np.ndarray,
+        force: np.ndarray,
+        contacts: np.ndarray,
+        normal: np.ndarray,
     ) -> tuple[np.ndarray, int]:
         """Stick/slip active set (module docstring, item 3) given the factorized reduced matrix
         with stick springs at every contact. Updates the anchors. Returns (ξ (6N,), slipping)."""
@@ -385,8 +400,13 @@ class Simulator:
         if not np.any(slip):
             return xi, 0
         # Slipping vertices: spring released, force μ|N| against the sliding instead. Releasing
-        # the springs is a low-rank change, A − k_f·UᵣUᵣᵀ with Uᵣ = JᵀU: Woodbury, same factors.
+        # the springs is a low-rank change, A − k_f·UᵣUᵣᵀ with Uᵣ = JᵀU: Woodbury, same factors;
+        # for many slipping vertices a fresh factorization is cheaper.
         rhs = frame.reduce_forces(force + np.where(stick[:, None], pull, 0.0) + np.where(slip[:, None], friction, 0.0))
+        if 2 * int(slip.sum()) > WOODBURY_MAX_RANK:
+            xi = refactor(stick).solve(rhs)
+            self._anchors[slip] = (q + frame.expand(xi))[slip, :2]
+            return xi, int(slip.sum())
         vertices = np.repeat(np.flatnonzero(slip), 2)
         axes = np.tile([0, 1], int(slip.sum()))
         u_red = frame.rows(vertices, axes)  # (6N, s)
