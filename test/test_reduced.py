@@ -60,3 +60,30 @@ def test_assembled_matrix_equals_jt_h_j(dense: bool, monkeypatch: pytest.MonkeyP
     fac = assembler.assemble(frame, blocks, diag, (mod_pairs, g, k))
     rhs = rng.normal(size=6 * n_mod)
     np.testing.assert_allclose(fac.solve(rhs), np.linalg.solve(expected, rhs), rtol=1e-9, atol=1e-12)
+
+
+def test_reused_factorization_across_steps_matches_fresh_ones() -> None:
+    """A 60-module chain in free space (sparse path): steps that reuse the previous LU as a
+    CG preconditioner give the same trajectory as steps that factorize afresh."""
+    from dataclasses import replace
+
+    from trussbot_core.config import scenario_from_dict
+    from trussbot_core.integrator import Simulator
+    from trussbot_core.reduced import StaleFactorization
+
+    data = {"truss": {"builder": "chain", "modules": 60}, "tendons": [{"name": "t", "a": [1, 1], "b": [6, 2]}]}
+    runs = []
+    for reuse in (False, True):
+        sc = scenario_from_dict(data, "<test>")
+        sc.params = replace(sc.params, ground=False, gravity=0.0)
+        sim = Simulator(sc)
+        assert not sim._assembler.dense
+        sim._assembler.reuse = reuse
+        sim.set_tendon_lengths({"t": 0.7 * sc.truss.tendons[0].length})
+        for _ in range(8):
+            sim.step()
+        runs.append(sim.q)
+        if reuse:
+            stale = sim._assembler._stale
+            assert isinstance(stale, StaleFactorization) and stale.age > 0 and stale.iterations > 0
+    np.testing.assert_allclose(runs[1], runs[0], atol=1e-9)

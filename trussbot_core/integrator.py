@@ -250,7 +250,14 @@ class Simulator:
     # -- the step -------------------------------------------------------------------------------
 
     def _factorize(
-        self, frame: RigidFrame, q: np.ndarray, tendon_taut: np.ndarray, ground_k: np.ndarray, stick: np.ndarray, collision: _CollisionTerms | None
+        self,
+        frame: RigidFrame,
+        q: np.ndarray,
+        tendon_taut: np.ndarray,
+        ground_k: np.ndarray,
+        stick: np.ndarray,
+        collision: _CollisionTerms | None,
+        reuse: bool = True,
     ) -> Factorization:
         """Factorization of the reduced step matrix Jᵀ(K_joint + H_t + H_n + H_c + S + b/dt)J."""
         p = self.params
@@ -266,7 +273,7 @@ class Simulator:
         diag[:, 0, 0] += np.where(stick, STICK_STIFFNESS, 0.0)
         diag[:, 1, 1] += np.where(stick, STICK_STIFFNESS, 0.0)
         rank_one = None if collision is None else (collision.pairs, collision.gradients, collision.stiffness)
-        return self._assembler.assemble(frame, np.concatenate([c_blocks, t_blocks]), diag, rank_one)
+        return self._assembler.assemble(frame, np.concatenate([c_blocks, t_blocks]), diag, rank_one, reuse=reuse)
 
     def _collision_terms(self, q: np.ndarray, frame: RigidFrame) -> tuple[np.ndarray, _CollisionTerms | None, int, float]:
         """Barrier forces (V, 3) and their stiffness as rank-one terms k·g gᵀ in reduced
@@ -337,11 +344,15 @@ class Simulator:
         f_coll, coll_terms, n_pairs, dmin = self._collision_terms(q, frame)
         force = force + f_coll
         contacts = ground.in_contact if (ground is not None and p.friction and p.mu > 0) else np.zeros(len(q), bool)
-        lu = self._factorize(frame, q, tendons.tensions > 0, ground_k, contacts, coll_terms)
+        # Across steps the matrix changes little unless ground contacts switch stick springs:
+        # reuse the last LU (as CG preconditioner) only in steps without contacts. Measured on
+        # 300/1000-module chains: 0–25 % less per step in free space (noisy, loaded machine),
+        # 10–20 % more with friction, where every step toggles stick springs.
+        lu = self._factorize(frame, q, tendons.tensions > 0, ground_k, contacts, coll_terms, reuse=not np.any(contacts))
         slipping = 0
         if np.any(contacts):
             def refactor(stick: np.ndarray) -> Factorization:
-                return self._factorize(frame, q, tendons.tensions > 0, ground_k, stick, coll_terms)
+                return self._factorize(frame, q, tendons.tensions > 0, ground_k, stick, coll_terms, reuse=False)
 
             normal = ground.normal if ground is not None else np.zeros(len(q))
             xi, slipping = self._solve_with_friction(lu, refactor, frame, q, force, contacts, normal)

@@ -111,9 +111,11 @@ class ReducedAssembler:
     extra rank-one terms (collisions) can be added per call.
     """
 
-    def __init__(self, pairs: np.ndarray, n_modules: int) -> None:
+    def __init__(self, pairs: np.ndarray, n_modules: int, reuse: bool = True) -> None:
         self.n = 6 * n_modules
         self.dense = self.n <= DENSE_MAX
+        self.reuse = reuse
+        self._stale: StaleFactorization | None = None
         self.pairs = pairs
         mi, mj = pairs[:, 0] // 4, pairs[:, 1] // 4
         modules = np.arange(n_modules)
@@ -139,8 +141,10 @@ class ReducedAssembler:
         pair_blocks: np.ndarray,
         diag_blocks: np.ndarray,
         rank_one: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        reuse: bool = True,
     ) -> Factorization:
-        """Factorization of JᵀHJ. ``pair_blocks`` (P, 3, 3) N/m for ``pairs``; ``diag_blocks``
+        """Factorization of JᵀHJ (``reuse``: may be a stale LU + CG, see ``StaleFactorization``;
+        pass False for one-off matrices so they do not displace the step's cached LU). ``pair_blocks`` (P, 3, 3) N/m for ``pairs``; ``diag_blocks``
         (V, 3, 3) N/m; ``rank_one`` = (module pairs (K, 2), g (K, 12) reduced gradients, k (K,)
         N/m) adds k·g gᵀ on the two modules' 12 unknowns."""
         a, b = self.pairs[:, 0], self.pairs[:, 1]
@@ -158,8 +162,56 @@ class ReducedAssembler:
         data = np.bincount(self._inverse, weights=vals, minlength=self._size)
         sparse = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
         if rank_one is not None:
-            sparse = sparse + _rank_one_sparse(self.n, *rank_one)
-        return factorize_sparse(sparse)
+            sparse = (sparse + _rank_one_sparse(self.n, *rank_one)).tocsc()
+        return self._reusing(sparse) if (self.reuse and reuse) else factorize_sparse(sparse)
+
+    def _reusing(self, mat: sp.csc_matrix) -> Factorization:
+        """Reuse the last sparse LU across steps as a preconditioner (see ``StaleFactorization``)."""
+        if self._stale is None or self._stale.age >= REFACTOR_EVERY or self._stale.failed:
+            self._stale = StaleFactorization(mat, factorize_sparse(mat))
+        else:
+            self._stale = StaleFactorization(mat, self._stale.lu, self._stale.age + 1)
+        return self._stale
+
+
+#: A reused factorization is renewed after this many steps even if it still converges.
+REFACTOR_EVERY = 10
+#: Conjugate-gradient iterations allowed with a stale factorization before refactorizing.
+STALE_MAX_ITER = 12
+
+
+class StaleFactorization:
+    """Solves ``mat x = b`` with the LU of a nearby earlier matrix as CG preconditioner.
+
+    Between steps the reduced matrix changes little (geometry moves by < 2 mm per step), so a
+    few preconditioned CG iterations (each one sparse product + one triangular solve pair)
+    replace a new factorization. If CG does not reach ``rtol`` within ``STALE_MAX_ITER``
+    iterations the matrix is factorized afresh (``failed`` then tells the assembler).
+    """
+
+    def __init__(self, mat: sp.csc_matrix, lu: spla.SuperLU, age: int = 0, rtol: float = 1e-10) -> None:
+        self.mat, self.lu, self.age, self.rtol = mat, lu, age, rtol
+        self.failed = False
+        self.iterations = 0
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        if self.age == 0:
+            return np.asarray(self.lu.solve(rhs))
+        if rhs.ndim == 2:
+            return np.column_stack([self.solve(rhs[:, k]) for k in range(rhs.shape[1])])
+        op = spla.LinearOperator(self.mat.shape, matvec=self.lu.solve, dtype=float)
+        count = [0]
+
+        def tick(_: np.ndarray) -> None:
+            count[0] += 1
+
+        x, info = spla.cg(self.mat, rhs, x0=self.lu.solve(rhs), rtol=self.rtol, atol=0.0, maxiter=STALE_MAX_ITER, M=op, callback=tick)
+        self.iterations += count[0]
+        if info == 0:
+            return np.asarray(x)
+        self.failed = True
+        self.lu, self.age = factorize_sparse(self.mat), 0
+        return np.asarray(self.lu.solve(rhs))
 
 
 def _rank_one_dofs(pairs: np.ndarray) -> np.ndarray:
