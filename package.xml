@@ -24,9 +24,10 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <exec_depend>python3-trimesh-pip</exec_depend>
-  <exec_depend>python3-coal-pip</exec_depend>
-  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- coal (GJK distances) is released for Jazzy as the ROS package "coal". trimesh, rosbags
+       and threadpoolctl have no rosdep keys: `pip install trimesh rosbags threadpoolctl`
+       (they are declared in setup.py; scripts/setup.sh installs everything from PyPI). -->
+  <exec_depend>coal</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_copyright</test_depend>
