@@ -1,0 +1,187 @@
+"""Bags: trussbot_core.bag (offline writer through rosbags) and the bag_recorder node stopped by
+SIGTERM / SIGINT as a subprocess. Every bag is read back with rosbags AND the mcap reader."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from trussbot_core import bag as tbag
+from trussbot_core.config import load_scenario
+from trussbot_core.integrator import Simulator
+from trussbot_ros.conversions import pointcloud2_xyz
+
+
+def read_rosbags(path: Path) -> dict[str, list]:
+    from rosbags.highlevel import AnyReader
+
+    out: dict[str, list] = {}
+    with AnyReader([path], default_typestore=tbag.typestore()) as reader:
+        for conn, _t, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    return out
+
+
+def read_mcap(path: Path) -> dict[str, list]:
+    from mcap_ros2.reader import read_ros2_messages
+
+    files = sorted(path.glob("*.mcap"))
+    assert len(files) == 1, files
+    out: dict[str, list] = {}
+    for m in read_ros2_messages(str(files[0])):
+        out.setdefault(m.channel.topic, []).append(m.ros_msg)
+    return out
+
+
+def metadata(path: Path) -> dict:
+    return yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+
+
+@pytest.fixture(scope="module")
+def gripper():
+    return load_scenario("gripper")
+
+
+# ------------------------------------------------------------------------ offline writer
+def test_run_bag_writer_streams_a_run(tmp_path: Path, gripper) -> None:
+    sim = Simulator(gripper)
+    qs, times = [], []
+    with tbag.RunBagWriter(tmp_path / "run", gripper, markers_every=2) as bag:
+        bag.add_command(0.0, ["close"], [0.03])
+        sim.set_tendon_lengths({"close": 0.03})
+        for _ in range(5):
+            sim.step()
+            bag.add_step(sim)
+            qs.append(sim.q.copy())
+            times.append(sim.time)
+    meta = metadata(tmp_path / "run")
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    assert meta["message_count"] == 1 + 5 + 5 + 3
+    for reader in (read_rosbags, read_mcap):
+        msgs = reader(tmp_path / "run")
+        assert {t: len(v) for t, v in msgs.items()} == {
+            "/tendon_cmd": 1, "/truss/vertices": 5, "/tendon_state": 5, "/truss/markers": 3}
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs["/truss/vertices"]]
+        np.testing.assert_allclose(stamps, times)   # simulation time
+        np.testing.assert_allclose(pointcloud2_xyz(msgs["/truss/vertices"][-1]), qs[-1], atol=1e-6)
+        state = msgs["/tendon_state"][-1]
+        assert list(state.names) == ["close", "open"]
+        np.testing.assert_allclose(state.max_lengths, sim.tendon_max_lengths())
+        np.testing.assert_allclose(state.tensions, sim.tendon_tensions())
+        assert list(msgs["/tendon_cmd"][0].names) == ["close"]
+        assert [m.ns for m in msgs["/truss/markers"][0].markers] == ["edges", "faces", "tendons"]
+
+
+def test_interrupted_run_leaves_a_readable_bag(tmp_path: Path, gripper) -> None:
+    sim = Simulator(gripper)
+    with pytest.raises(KeyboardInterrupt), tbag.RunBagWriter(tmp_path / "cut", gripper) as bag:
+        for k in range(10):
+            sim.step()
+            bag.add_step(sim)
+            if k == 3:
+                raise KeyboardInterrupt
+    assert len(read_rosbags(tmp_path / "cut")["/truss/vertices"]) == 4
+    assert len(read_mcap(tmp_path / "cut")["/truss/vertices"]) == 4
+
+
+def test_write_run_bag_from_arrays(tmp_path: Path, gripper) -> None:
+    q = np.stack([gripper.q0 + 0.001 * k for k in range(3)])
+    path = tbag.write_run_bag(tmp_path / "arr", gripper, [0.0, 0.05, 0.1], q, markers_every=0)
+    msgs = read_rosbags(path)
+    assert set(msgs) == {"/truss/vertices", "/tendon_state"}
+    np.testing.assert_allclose(pointcloud2_xyz(msgs["/truss/vertices"][2]), q[2], atol=1e-6)
+    np.testing.assert_allclose(msgs["/tendon_state"][0].max_lengths, [t.length for t in gripper.truss.tendons])
+    with pytest.raises(tbag.BagError, match="same length"):
+        tbag.write_run_bag(tmp_path / "bad", gripper, [0.0], q)
+
+
+def test_sqlite3_storage(tmp_path: Path, gripper) -> None:
+    tbag.write_run_bag(tmp_path / "sq", gripper, [0.0], gripper.q0[None], storage="sqlite3")
+    assert metadata(tmp_path / "sq")["storage_identifier"] == "sqlite3"
+    assert len(read_rosbags(tmp_path / "sq")["/truss/vertices"]) == 1
+
+
+def test_writer_refuses_existing_path_and_unknown_storage(tmp_path: Path, gripper) -> None:
+    (tmp_path / "exists").mkdir()
+    with pytest.raises(tbag.BagError, match="exists"):
+        tbag.RunBagWriter(tmp_path / "exists", gripper)
+    with pytest.raises(tbag.BagError, match="storage"):
+        tbag.RunBagWriter(tmp_path / "new", gripper, storage="csv")
+
+
+def test_typestore_matches_the_generated_messages() -> None:
+    import trussbot_msgs.msg
+
+    store = tbag.typestore()
+    for name in ("TendonCommand", "TendonState", "GaitStatus", "CommandStatus"):
+        _, fields = store.fielddefs[f"trussbot_msgs/msg/{name}"]
+        assert [f[0] for f in fields] == list(getattr(trussbot_msgs.msg, name).get_fields_and_field_types())
+
+
+# ---------------------------------------------------------------- bag_recorder subprocess
+def _wait_subscribed(node, topics: list[str], timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not all(any(i.node_name == "bag_recorder" for i in node.get_subscriptions_info_by_topic(t))
+                  for t in topics):
+        assert time.monotonic() < deadline, "bag_recorder did not subscribe"
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_recorder_stopped_by_signal_leaves_a_readable_bag(tmp_path: Path, ros_env, rclpy_context, sig) -> None:
+    import rclpy
+    from trussbot_msgs.msg import TendonCommand
+
+    from trussbot_ros import conversions as conv
+
+    out = tmp_path / "rec"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "trussbot_ros.bag_recorder", "--ros-args", "-p", f"output:={out}",
+         "-p", "topics:=[/tendon_cmd,/truss/vertices,/not_published]", "-p", "discovery_period:=0.1"],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    node = rclpy.create_node("bag_test_publisher", context=rclpy_context)
+    try:
+        cmd_pub = node.create_publisher(TendonCommand, "/tendon_cmd", 10)
+        from sensor_msgs.msg import PointCloud2
+
+        cloud_pub = node.create_publisher(PointCloud2, "/truss/vertices", 10)
+        _wait_subscribed(node, ["/tendon_cmd", "/truss/vertices"])
+        f = conv.RclpyMessages()
+        sent = [TendonCommand(names=["a", "b"], lengths=[0.01 * k, 0.2]) for k in range(50)]
+        q = np.arange(12, dtype=float).reshape(4, 3) * 0.01
+        for k, msg in enumerate(sent):
+            cmd_pub.publish(msg)
+            if k % 10 == 0:
+                cloud_pub.publish(conv.pointcloud2(f, q + k, k))
+            time.sleep(0.002)
+        time.sleep(1.0)   # delivery (reliable QoS, depth 1000 at the recorder)
+        proc.send_signal(sig)
+        output, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        node.destroy_node()
+    assert proc.returncode == 0, output.decode(errors="replace")
+    assert b"bag closed: 55 messages on 2 topics" in output, output.decode(errors="replace")
+    meta = metadata(out)
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap" and meta["message_count"] == 55
+    for reader in (read_rosbags, read_mcap):
+        msgs = reader(out)
+        assert len(msgs["/tendon_cmd"]) == 50 and len(msgs["/truss/vertices"]) == 5
+        assert [list(m.lengths) for m in msgs["/tendon_cmd"]] == [list(m.lengths) for m in sent]
+        np.testing.assert_allclose(pointcloud2_xyz(msgs["/truss/vertices"][4]), q + 40, atol=1e-5)
+
+
+def test_recorder_refuses_an_existing_output(tmp_path: Path, ros_env) -> None:
+    (tmp_path / "exists").mkdir()
+    proc = subprocess.run(
+        [sys.executable, "-m", "trussbot_ros.bag_recorder", "--ros-args", "-p", f"output:={tmp_path / 'exists'}"],
+        env=ros_env, capture_output=True, text=True, timeout=60, check=False, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2 and "exists already" in proc.stderr
