@@ -2,6 +2,19 @@
 
 Rows of R and A: first the 6N module edges (one row each), then 3 rows per connection (one per
 axis, eq. 2 and 5). Columns: the 12N coordinates of ``q.reshape(-1)`` (vertex-major, x y z).
+
+Two zero counts (docs/analysis.md):
+
+- **Rigidity nullity** dim null(R), read from the singular values of A (augmented matrix, no
+  squaring): exact zeros ~1e-19, the softest bending singular value of a chain ~5e-8 at 4,000
+  modules. This is the robust DoF count at every size.
+- **Zero modes of K**: eigenvalues below :func:`zero_mode_tolerance` = 10 ε ‖K‖_∞ (≈ 1.4e-9 N/m
+  with the paper's stiffnesses). A chain's softest bending eigenvalue falls like N⁻⁴
+  (2.1e-6 N/m at 100 modules, 2.0e-10 at 1,000), so it drops below that tolerance near
+  600 modules and K then reports more than 9 zero modes: the eigenvalues themselves stay
+  accurate (Rayleigh–Ritz on C^½A, ~1e-20 N/m), but no matrix-level tolerance on K can call a
+  7.9e-13 N/m mode (4,000 modules) non-zero, because rounding K's entries moves its
+  eigenvalues by ~ε‖K‖ ≈ 1.4e-10 N/m.
 """
 
 from __future__ import annotations
@@ -14,8 +27,8 @@ import scipy.sparse.linalg as spla
 
 from .topology import Truss
 
-#: Eigenvalues of K below this fraction of the joint stiffness count as zero modes.
-ZERO_MODE_RTOL = 1e-8
+#: Eigenvalues of K below ``ZERO_MODE_EPS_FACTOR · ε · ‖K‖_∞`` count as zero modes.
+ZERO_MODE_EPS_FACTOR = 10.0
 
 
 def _edge_rows(truss: Truss, q: np.ndarray, normalise: bool) -> sp.csr_matrix:
@@ -92,57 +105,120 @@ def welded(truss: Truss, q: np.ndarray) -> np.ndarray:
     return np.asarray((sums / counts[:, None])[label])
 
 
-def _shift_invert_eigsh(mat: sp.spmatrix, k: int, sigma: float) -> tuple[np.ndarray, np.ndarray]:
-    """k eigenpairs of symmetric ``mat`` nearest ``sigma`` (sorted ascending), via splu + eigsh."""
+def _shift_invert_eigsh(
+    mat: sp.spmatrix, k: int, sigma: float, deflate: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """k eigenpairs of symmetric ``mat`` nearest ``sigma`` (sorted ascending), via splu + eigsh.
+
+    With ``deflate`` (n, d), orthonormal columns spanning an invariant subspace of ``mat`` (e.g.
+    its null space), the operator is P (mat − σI)⁻¹ P with P = I − ZZᵀ: that subspace is left out
+    of the search, so a large (near-)zero cluster cannot crowd out the wanted eigenvalues.
+    """
     n = mat.shape[0]
     lu = spla.splu((mat - sigma * sp.identity(n, format="csc")).tocsc())
-    op = spla.LinearOperator((n, n), matvec=lu.solve, dtype=float)
-    ncv = min(n - 1, max(2 * k + 1, 40))
     v0 = np.random.default_rng(0).standard_normal(n)
+    if deflate is None:
+        matvec = lu.solve
+    else:
+        z = np.asarray(deflate, dtype=float)
+
+        def project(x: np.ndarray) -> np.ndarray:
+            return np.asarray(x - z @ (z.T @ x))
+
+        def matvec(x: np.ndarray) -> np.ndarray:
+            return project(lu.solve(project(np.asarray(x, dtype=float).reshape(-1))))
+
+        v0 = project(v0)
+    op = spla.LinearOperator((n, n), matvec=matvec, dtype=float)
+    ncv = min(n - 1, max(2 * k + 1, 40))
     mu, vec = spla.eigsh(op, k=k, which="LM", tol=1e-13, ncv=ncv, v0=v0)
     w = sigma + 1.0 / mu
     order = np.argsort(w)
     return w[order], vec[:, order]
 
 
-def _smallest_eigenpairs(mat: sp.spmatrix, k: int, shift: float) -> tuple[np.ndarray, np.ndarray]:
-    """k smallest eigenpairs of a symmetric PSD sparse matrix (shift-invert at −shift)."""
-    n = mat.shape[0]
-    k = min(k, n - 1)
-    if n <= DENSE_LIMIT:
-        w, v = np.linalg.eigh(mat.toarray())
-        return w[:k], v[:, :k]
-    return _shift_invert_eigsh(mat, k, -shift)
-
-
 #: Systems up to this size are solved densely (exact reference, and faster than ARPACK).
 DENSE_LIMIT = 600
 
+#: Extra eigenpairs computed beyond the requested ones and dropped after Rayleigh–Ritz: they keep
+#: the wanted upper end of the spectrum converged.
+GUARD_MODES = 4
 
-def rigidity_nullity(truss: Truss, q: np.ndarray, sv_tol: float = 1e-9, max_modes: int = 256) -> int:
-    """dim null(R) at the welded geometry.
 
-    R's edge rows are normalised (A; the null space is unchanged), so singular values are
-    scale-free. Rank is read from the augmented matrix H = [[0, A], [Aᵀ, 0]], whose eigenvalues
-    are ±σ_i(A) plus |rows − cols| extra zeros: unlike AᵀA it does not square the small singular
-    values, so exact zeros (~1e-15) stay well apart from the very soft bending modes of long
-    chains (σ ~ 1e-7 at 1,000 modules). Zero eigenvalues of H = nullity(A) + nullity(Aᵀ).
-    """
-    a = adjacency_matrix(truss, welded(truss, q))
+def _null_space(a: sp.csr_matrix, sv_tol: float, max_modes: int) -> np.ndarray:
+    """Orthonormal basis (cols, d) of the right null space of ``a`` (singular values ≤ ``sv_tol``)."""
     rows, cols = a.shape
     if rows + cols <= DENSE_LIMIT:
-        sv = np.linalg.svd(a.toarray(), compute_uv=False)
-        return int(cols - np.sum(sv > sv_tol))
+        _, sv, vt = np.linalg.svd(a.toarray(), full_matrices=True)
+        rank = int(np.sum(sv > sv_tol))
+        return np.ascontiguousarray(vt[rank:].T)
     h = sp.bmat([[None, a], [a.T, None]]).tocsc()
-    k = 24
+    n = rows + cols
+    k = min(24, n - 2)
     while True:
-        w, _ = _shift_invert_eigsh(h, k, sigma=1e-5)
-        zeros = int(np.sum(np.abs(w) < sv_tol))
-        if zeros < k or k >= max_modes:
+        # The shift sits far below sv_tol, so the k eigenvalues nearest to it are the exact zeros
+        # first and only then the smallest singular values; a shift near the soft bending
+        # singular values of a long chain (~1e-6 at 1,000 modules) would return those instead.
+        w, x = _shift_invert_eigsh(h, k, sigma=0.1 * sv_tol)
+        zero = np.abs(w) < sv_tol
+        if int(zero.sum()) < k or k >= n - 2:
             break
-        k *= 2
-    rank = (rows + cols - zeros) // 2
-    return int(cols - rank)
+        if k >= max_modes:
+            raise RuntimeError(f"null space larger than max_modes={max_modes}")
+        k = min(2 * k, n - 2)
+    # The zero eigenvectors of H are [u; v] with Aᵀu = 0 and Av = 0 (a direct sum), so their v-parts
+    # span null(A): singular values 1 on null(A), 0 on the null(Aᵀ) (self-stress) part.
+    u, s, _ = np.linalg.svd(x[rows:, zero], full_matrices=False)
+    return np.ascontiguousarray(u[:, s > 0.5])
+
+
+def rigidity_null_space(truss: Truss, q: np.ndarray, sv_tol: float = 1e-9, max_modes: int = 512) -> np.ndarray:
+    """Orthonormal basis (12N, d) of null(R) at the welded geometry: the infinitesimal rigid motions.
+
+    R's edge rows are normalised (A; the null space is unchanged), so singular values are
+    scale-free. The null space is read from the augmented matrix H = [[0, A], [Aᵀ, 0]], whose
+    eigenvalues are ±σ_i(A) plus |rows − cols| extra zeros: unlike AᵀA it does not square the
+    small singular values, so exact zeros (~1e-19) stay far apart from the soft bending modes of
+    long chains (σ ≈ 7.7e-7 at 1,000 modules, 4.8e-8 at 4,000; they fall like N⁻², and reach
+    ``sv_tol`` only near 3e4 modules). Dense SVD for small systems.
+    """
+    return _null_space(adjacency_matrix(truss, welded(truss, q)), sv_tol, max_modes)
+
+
+def rigidity_nullity(truss: Truss, q: np.ndarray, sv_tol: float = 1e-9, max_modes: int = 512) -> int:
+    """dim null(R) at the welded geometry (the paper's DoF count); see :func:`rigidity_null_space`."""
+    return int(rigidity_null_space(truss, q, sv_tol, max_modes).shape[1])
+
+
+def zero_mode_tolerance(stiff: sp.spmatrix) -> float:
+    """Threshold (N/m) below which an eigenvalue of K counts as zero: 10 ε ‖K‖_∞.
+
+    ‖K‖_∞ (largest absolute row sum, ≥ ‖K‖₂) is ≈ 6.2 k_edge for the standard truss, so with the
+    paper's stiffnesses the tolerance is ≈ 1.4e-9 N/m. It is the matrix-level resolution of K:
+    rounding K's entries perturbs its eigenvalues by up to ~ε‖K‖, so a backward-stable eigensolver
+    working on K (numpy's ``eigh`` gives ~1e-10 N/m for the exact zeros) cannot tell smaller
+    eigenvalues from zero. Chains of 4..40 modules have exactly 9 eigenvalues below it and their
+    10th eigenvalue ≥ 8.4e-5 N/m, > 1e4 × the tolerance. Limitation: a chain's softest bending
+    eigenvalue falls like N⁻⁴ (≈ 2.1e-6 N/m · (100/N)⁴), so from ≈ 600 modules on it is below the
+    tolerance and the zero count of K exceeds the rigidity nullity; use :func:`rigidity_nullity`
+    as the DoF count (docs/analysis.md).
+    """
+    norm = float(abs(stiff).sum(axis=1).max()) if stiff.shape[0] else 0.0
+    return ZERO_MODE_EPS_FACTOR * float(np.finfo(float).eps) * norm
+
+
+def _rayleigh_ritz(a: sp.spmatrix, c_sqrt: np.ndarray, basis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenpairs of K = AᵀCA within span(``basis``), ascending, in square-root form.
+
+    The eigenvalues are the squared singular values of C^½ A Q (Q an orthonormal basis of the
+    span): no cancellation, so the exact zeros come out ~1e-20 N/m and soft modes keep their
+    relative accuracy far below ε‖K‖. Ritz values never undershoot the true eigenvalues.
+    """
+    qb, _ = np.linalg.qr(basis)
+    b = c_sqrt[:, None] * np.asarray(a @ qb)
+    _, sv, vt = np.linalg.svd(b, full_matrices=False)
+    order = np.argsort(sv)
+    return np.asarray(sv[order] ** 2), np.asarray(qb @ vt[order].T)
 
 
 @dataclass(frozen=True)
@@ -164,13 +240,50 @@ class ModeAnalysis:
 
 
 def stiffness_modes(
-    truss: Truss, q: np.ndarray, k_edge: float, k_joint: float, k: int = 12, zero_rtol: float = ZERO_MODE_RTOL
+    truss: Truss,
+    q: np.ndarray,
+    k_edge: float,
+    k_joint: float,
+    k: int = 12,
+    zero_tol: float | None = None,
+    null_basis: np.ndarray | None = None,
 ) -> ModeAnalysis:
-    """The ``k`` lowest eigenpairs of K by shift-invert (dense eigh for small systems)."""
+    """The ``k`` lowest eigenpairs of K at the welded geometry, split into zero and soft modes.
+
+    Systems with 12N ≤ ``DENSE_LIMIT``: dense ``eigh``. Larger ones: the null space of R
+    (``null_basis`` if given, else :func:`rigidity_null_space`), which is K's null space, plus
+    shift-invert on its complement with a shift far below the softest modes; without the
+    deflation the zero cluster either stalls ARPACK (shift below the soft modes) or makes
+    convergence crawl (shift above them: > 6 min at 4,000 modules). Both paths end with a
+    Rayleigh–Ritz step in square-root form (:func:`_rayleigh_ritz`). ``zero_tol`` (N/m)
+    defaults to :func:`zero_mode_tolerance`; see there for its N⁻⁴ limitation on long chains.
+    """
     qw = welded(truss, q)
-    stiff = stiffness_matrix(truss, qw, k_edge, k_joint)
-    w, v = _smallest_eigenpairs(stiff, k, shift=1e-8 * k_joint)
-    tol = zero_rtol * k_joint
+    a = adjacency_matrix(truss, qw)
+    c = spring_constants(truss, k_edge, k_joint)
+    stiff = (a.T @ sp.diags(c) @ a).tocsr()
+    tol = zero_mode_tolerance(stiff) if zero_tol is None else float(zero_tol)
+    n = stiff.shape[0]
+    k = min(k, n)
+    if n <= DENSE_LIMIT:
+        _, vecs = np.linalg.eigh(stiff.toarray())
+        basis = vecs[:, :k]
+    else:
+        z = rigidity_null_space(truss, q) if null_basis is None else np.asarray(null_basis, dtype=float)
+        extra = min(max(k - z.shape[1], 0) + GUARD_MODES, n - z.shape[1] - 2)
+        scale = float(np.finfo(float).eps) * float(abs(stiff).sum(axis=1).max())
+        shift = 1e-2 * scale
+        while True:
+            try:
+                _, soft = _shift_invert_eigsh(stiff, extra, -shift, deflate=z)
+                break
+            except RuntimeError:  # numerically singular factor: move the shift up
+                if shift >= 1e3 * scale:
+                    raise
+                shift *= 1e2
+        basis = np.hstack([z, soft])
+    w, v = _rayleigh_ritz(a, np.sqrt(c), basis)
+    w, v = w[:k], v[:, :k]
     zero = v[:, w < tol]
     rigid = rigid_body_modes(qw)
     # principal angles between the zero space and the rigid motions: cosines ≈ 1 are rigid
