@@ -111,10 +111,16 @@ def _psi_odd(points: np.ndarray) -> float:
 
 
 def four_bar_angles(points: np.ndarray) -> np.ndarray:
-    """ψ of every window with two full neighbours: angle a[2w]–a[2w+2]–a[2w+4], rad, shape (W,)."""
-    centre = points[_OFFSET + 2 : -2 : 2]
-    u = points[_OFFSET : -4 : 2][: len(centre)] - centre
-    v = points[_OFFSET + 4 :: 2][: len(centre)] - centre
+    """ψ_w of every complete window {w..w+3}, w = 0..N−4: angle a[2w]–a[2w+2]–a[2w+4], rad, (N−3,).
+
+    ``points`` is a ``chain_points`` array (2N+3 rows). (a[2N−2] is the free corner v2 of the last
+    module, not a joint of a window, so the angle centred at a[2N−4] is not included.)
+    """
+    n_windows = (len(points) - _OFFSET) // 2 - 3
+    k = _OFFSET + 2 * np.arange(max(n_windows, 0))
+    centre = points[k + 2]
+    u = points[k] - centre
+    v = points[k + 4] - centre
     cos = np.einsum("ij,ij->i", u, v) / np.sqrt(np.einsum("ij,ij->i", u, u) * np.einsum("ij,ij->i", v, v))
     return np.asarray(np.arccos(np.clip(cos, -1.0, 1.0)))
 
@@ -210,7 +216,7 @@ def equal_four_bar_psi() -> float:
     """ψ (rad) at which odd and even windows are equal (ψ_odd = ψ_even)."""
 
     def diff(psi: float) -> float:
-        angles = four_bar_angles(chain_points(4, 1.0, _theta_for_psi(psi)))
+        angles = four_bar_angles(chain_points(5, 1.0, _theta_for_psi(psi)))
         return float(angles[0] - angles[1])
 
     return float(brentq(diff, np.radians(30.0), np.radians(75.0), xtol=1e-15))
