@@ -194,8 +194,10 @@ def _connection_list(value: Any, n_modules: int, source: str, field_name: str) -
     for k, row in enumerate(value):
         f = f"{field_name}[{k}]"
         _require(isinstance(row, (list, tuple)) and len(row) == 4, source, f, f"must be [i, a, j, b], got {row!r}")
-        i, a = _corner(row[:2], n_modules, source, f)
-        j, b = _corner(row[2:], n_modules, source, f)
+        i = _integer(row[0], source, f"{f}[0] (module i)", 0, n_modules - 1)
+        a = _integer(row[1], source, f"{f}[1] (corner a)", 0, 3)
+        j = _integer(row[2], source, f"{f}[2] (module j)", 0, n_modules - 1)
+        b = _integer(row[3], source, f"{f}[3] (corner b)", 0, 3)
         _require(i != j, source, f, f"joins module {i} to itself")
         rows.append((i, a, j, b))
     return rows
@@ -322,6 +324,7 @@ def _gait(spec: Any, tendons: tuple[Tendon, ...], source: str) -> GaitPattern | 
     for k, phase in enumerate(phases):
         _require(isinstance(phase, list) and len(phase) > 0, source, f"gait.phases[{k}]", "must be a non-empty list of tendon names")
         for name in phase:
+            _require(isinstance(name, str), source, f"gait.phases[{k}]", f"tendon names must be strings, got {name!r}")
             _require(name in by_name, source, f"gait.phases[{k}]", f"unknown tendon {name!r}; known: {sorted(by_name)}")
         parsed.append(tuple(phase))
     used = sorted({n for p in parsed for n in p})
@@ -345,14 +348,18 @@ def scenario_from_dict(data: Any, source: str = "<dict>", modules: int | None = 
     _require(isinstance(data, dict), source, "<top level>", "must be a mapping")
     unknown = sorted(set(map(str, data)) - TOP_LEVEL_KEYS)
     _require(not unknown, source, "<top level>", f"unknown key(s) {unknown}; allowed: {sorted(TOP_LEVEL_KEYS)}")
-    truss_spec = dict(data.get("truss") or {})
+    raw_truss = data.get("truss")
+    _require(raw_truss is None or isinstance(raw_truss, dict), source, "truss", f"must be a mapping, got {type(raw_truss).__name__}")
+    truss_spec = dict(raw_truss or {})
     if modules is not None:
         truss_spec["modules"] = modules
     truss, q = _build_truss(truss_spec, source)
     params = _params(data.get("params"), source)
     truss = replace(truss, name=str(data.get("name", truss.name)), module_mass=_masses(data.get("mass"), truss.n_modules, source))
     placement = _mapping(data.get("placement"), source, "placement", {"ground"})
-    if placement.get("ground", params.ground):
+    on_ground = placement.get("ground", params.ground)
+    _require(isinstance(on_ground, bool), source, "placement.ground", f"must be true or false, got {on_ground!r}")
+    if on_ground:
         q = place_on_ground(q, params.ground_height, clearance=0.5 * params.ground_d_max)
     truss = truss.with_tendons(_tendons(data.get("tendons"), truss, q, source))
     gait = _gait(data.get("gait"), truss.tendons, source)
@@ -366,9 +373,14 @@ def load_yaml(path: str | Path) -> Any:
     if not p.is_file():
         raise ConfigError(str(p), "<file>", "no such file")
     try:
-        return yaml.safe_load(p.read_text())
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(str(p), "<file>", f"cannot be read as UTF-8 text: {exc}") from exc
+    try:
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(str(p), "<file>", f"not valid YAML: {exc}") from exc
+        detail = " ".join(str(exc).split())  # one line: yaml's message spans several
+        raise ConfigError(str(p), "<file>", f"not valid YAML: {detail}") from exc
 
 
 def load_scenario(name_or_path: str, modules: int | None = None) -> Scenario:
