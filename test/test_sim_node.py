@@ -1,0 +1,277 @@
+"""sim_node in-process (a Context per test): topics, parameters, services, the in-process
+actuation stage (bad /tendon_cmd rejected while it keeps running), following /tendon_setpoint,
+divergence handling, real-time pacing; and the ring's achievable real-time factor."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from ros_harness import Harness
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import PointCloud2
+from std_srvs.srv import SetBool, Trigger
+from trussbot_msgs.msg import CommandStatus, TendonCommand, TendonState
+from visualization_msgs.msg import MarkerArray
+
+from trussbot_core.config import config_dir, load_scenario
+from trussbot_core.integrator import SimulationDiverged
+from trussbot_ros.conversions import pointcloud2_xyz
+from trussbot_ros.sim_node import PARAMETERS, SimNode
+
+
+@pytest.fixture(scope="module")
+def gripper():
+    return load_scenario("gripper")
+
+
+@pytest.fixture
+def h(rclpy_context):
+    harness = Harness(rclpy_context)
+    yield harness
+    harness.close()
+
+
+def make_node(h: Harness, scenario=None, **params) -> SimNode:
+    """A SimNode on the test's executor. The default rate factor (4, gripper: 80 steps/s) keeps
+    each timer callback to about one step, so the probe (same single-threaded executor, one
+    message per subscription per wait cycle) sees every message."""
+    params.setdefault("rate_factor", 4.0)
+    params.setdefault("stats_period", 0.0)
+    overrides = [Parameter(k, value=v) for k, v in params.items()]
+    return h.add(SimNode(scenario=scenario, context=h.ctx, parameter_overrides=overrides))
+
+
+def listen_all(h: Harness) -> dict[str, list]:
+    return {"vertices": h.listen(PointCloud2, "/truss/vertices"), "markers": h.listen(MarkerArray, "/truss/markers"),
+            "state": h.listen(TendonState, "/tendon_state"), "status": h.listen(CommandStatus, "/tendon_cmd_status"),
+            "clock": h.listen(Clock, "/clock", best_effort=True)}
+
+
+def t_of(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+# ------------------------------------------------------------------------------- topics
+def test_publishes_vertices_markers_state_and_clock(h: Harness, gripper) -> None:
+    box = listen_all(h)
+    node = make_node(h, gripper)
+    h.spin_until(lambda: len(box["vertices"]) > 5 and box["markers"] and len(box["clock"]) > 5, what="topics")
+    cloud = box["vertices"][-1]
+    assert cloud.header.frame_id == "world" and cloud.width == 4 * gripper.truss.n_modules
+    assert pointcloud2_xyz(cloud).shape == (32, 3)
+    state = box["state"][-1]
+    assert list(state.names) == ["close", "open"]
+    assert len(state.max_lengths) == len(state.lengths) == len(state.tensions) == 2
+    assert [m.ns for m in box["markers"][-1].markers] == ["edges", "faces", "tendons"]
+    clocks = [t_of(c.clock) for c in box["clock"]]
+    assert np.all(np.diff(clocks) > 0)
+    steps = np.diff(clocks) / gripper.params.dt
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)  # whole steps of dt
+    assert node.clock_steps >= 5
+
+
+def test_parameters_declared_with_defaults(h: Harness, gripper) -> None:
+    node = make_node(h, gripper)
+    for name, (default, _desc) in PARAMETERS.items():
+        assert node.has_parameter(name)
+        if name not in ("rate_factor", "stats_period"):
+            assert node.get_parameter(name).value == default
+    assert node.get_parameter("command_source").value == "tendon_cmd"
+
+
+def test_config_parameter_accepts_a_name_and_a_yaml_path(h: Harness) -> None:
+    node = make_node(h, config="gripper")
+    assert node.scenario.name == "gripper"
+    path = Path(config_dir()) / "two_chain.yaml"
+    node2 = make_node(h, config=str(path))
+    assert node2.scenario.truss.n_modules == 10
+
+
+@pytest.mark.parametrize(("name", "value"), [("command_source", "bogus"), ("publish_every", 0),
+                                              ("out_of_range", "maybe"), ("max_speed", -1.0)])
+def test_bad_parameters_raise(h: Harness, gripper, name: str, value) -> None:
+    with pytest.raises(ValueError, match=name):
+        make_node(h, gripper, **{name: value})
+
+
+def test_publish_every_and_marker_rate(h: Harness, gripper) -> None:
+    box = listen_all(h)
+    node = make_node(h, gripper, publish_every=5, marker_rate_hz=0.0)
+    h.spin_until(lambda: node.clock_steps >= 50, what="50 steps")
+    h.spin_for(0.2)
+    node.paused = True
+    stamps = [round(t_of(m.header.stamp) / gripper.params.dt) for m in box["vertices"]]
+    assert stamps[0] == 0 and all(s % 5 == 0 for s in stamps)
+    assert len(box["markers"]) == len(box["vertices"])      # marker_rate_hz 0: with every publish
+
+
+# -------------------------------------------------------------------- commands (stage)
+def test_tendon_cmd_moves_the_truss(h: Harness, gripper) -> None:
+    box = listen_all(h)
+    node = make_node(h, gripper, max_speed=0.2)
+    h.spin_until(lambda: len(box["vertices"]) > 2, what="first state")
+    q_before = pointcloud2_xyz(box["vertices"][-1])
+    h.publish("/tendon_cmd", TendonCommand(names=["close"], lengths=[0.03]))
+    h.spin_until(lambda: box["status"], what="status")
+    assert box["status"][0].accepted and list(box["status"][0].names) == ["close"]
+    h.spin_until(lambda: box["state"][-1].max_lengths[0] == pytest.approx(0.03), what="ramp to 0.03")
+    ramp = [m.max_lengths[0] for m in box["state"]]
+    dl = np.abs(np.diff(ramp))
+    assert dl.max() <= 0.2 * gripper.params.dt + 1e-9        # ramped at max_speed (sim time)
+    h.spin_until(lambda: node.sim.tendon_tensions()[0] > 0, what="tendon taut")
+    h.spin_for(0.3)
+    moved = np.abs(pointcloud2_xyz(box["vertices"][-1]) - q_before).max()
+    assert moved > 1e-3, moved
+
+
+BAD_COMMANDS = [
+    ("nan", ["close"], [math.nan], "non-finite"),
+    ("inf", ["close", "open"], [0.05, math.inf], "non-finite"),
+    ("negative", ["close"], [-0.05], "negative"),
+    ("unknown", ["close", "bogus"], [0.05, 0.05], "unknown tendon"),
+    ("mismatch", ["close", "open"], [0.05], "size mismatch"),
+    ("empty", [], [], "empty command"),
+    ("out_of_range", ["open"], [5.0], "out of range"),
+]
+
+
+def test_bad_commands_rejected_node_keeps_running(h: Harness, gripper) -> None:
+    box = listen_all(h)
+    node = make_node(h, gripper)
+    h.spin_until(lambda: node.clock_steps > 2, what="running")
+    initial = node.sim.tendon_max_lengths()
+    for k, (_label, names, lengths, _fragment) in enumerate(BAD_COMMANDS):
+        h.publish("/tendon_cmd", TendonCommand(names=names, lengths=lengths))
+        h.spin_until(lambda k=k: len(box["status"]) > k, what=f"status {k}")
+    for status, (label, _n, _l, fragment) in zip(box["status"], BAD_COMMANDS, strict=True):
+        assert not status.accepted, label
+        assert fragment in status.reason, (label, status.reason)
+    steps = node.clock_steps
+    h.spin_for(0.2)
+    assert node.clock_steps > steps                          # still stepping
+    np.testing.assert_array_equal(node.sim.tendon_max_lengths(), initial)
+    h.publish("/tendon_cmd", TendonCommand(names=["open"], lengths=[0.1]))
+    h.spin_until(lambda: len(box["status"]) > len(BAD_COMMANDS), what="good status")
+    assert box["status"][-1].accepted and box["status"][-1].reason == ""
+    h.spin_until(lambda: node.sim.tendon_max_lengths()[1] == pytest.approx(0.1), what="good command applied")
+    assert (node.stage.accepted, node.stage.rejected) == (1, len(BAD_COMMANDS))
+
+
+def test_out_of_range_clamp_mode(h: Harness, gripper) -> None:
+    box = listen_all(h)
+    node = make_node(h, gripper, out_of_range="clamp", max_speed=0.0)
+    h.publish("/tendon_cmd", TendonCommand(names=["open"], lengths=[5.0]))
+    h.spin_until(lambda: box["status"], what="status")
+    assert box["status"][0].accepted and "clamped" in box["status"][0].reason
+    h.spin_until(lambda: node.sim.tendon_max_lengths()[1] == pytest.approx(0.2), what="clamped to max")
+
+
+def test_follows_tendon_setpoint_when_configured(h: Harness, gripper) -> None:
+    box = listen_all(h)
+    node = make_node(h, gripper, command_source="tendon_setpoint")
+    assert node.count_subscribers("/tendon_cmd") == 0 or not any(
+        i.node_name == "sim_node" for i in node.get_subscriptions_info_by_topic("/tendon_cmd"))
+    h.publish("/tendon_setpoint", TendonCommand(names=["close"], lengths=[0.04]))
+    h.spin_until(lambda: node.sim.tendon_max_lengths()[0] == pytest.approx(0.04), what="setpoint applied")
+    h.publish("/tendon_setpoint", TendonCommand(names=["close"], lengths=[math.nan]))   # ignored
+    h.publish("/tendon_setpoint", TendonCommand(names=["close"], lengths=[1.0]))        # clipped
+    h.spin_until(lambda: node.sim.tendon_max_lengths()[0] == pytest.approx(0.15), what="clipped")
+    assert box["status"] == []
+
+
+# ------------------------------------------------------------------------------ services
+def test_pause_and_resume(h: Harness, gripper) -> None:
+    node = make_node(h, gripper)
+    h.spin_until(lambda: node.clock_steps > 3, what="running")
+    resp = h.call(SetBool, "/sim_node/pause", SetBool.Request(data=True))
+    assert resp.success and "paused" in resp.message
+    steps = node.clock_steps
+    h.spin_for(0.3)
+    assert node.clock_steps == steps
+    resp = h.call(SetBool, "/sim_node/pause", SetBool.Request(data=False))
+    assert resp.success and "running" in resp.message
+    h.spin_until(lambda: node.clock_steps > steps + 3, what="resumed")
+
+
+def test_start_paused(h: Harness, gripper) -> None:
+    box = listen_all(h)
+    node = make_node(h, gripper, start_paused=True)
+    h.spin_until(lambda: box["state"], what="state while paused")
+    h.spin_for(0.2)
+    assert node.clock_steps == 0 and node.paused
+
+
+def test_reset_restores_the_initial_state(h: Harness, gripper) -> None:
+    box = listen_all(h)
+    node = make_node(h, gripper, max_speed=0.0)
+    h.spin_until(lambda: node.clock_steps > 1, what="running")
+    h.publish("/tendon_cmd", TendonCommand(names=["close"], lengths=[0.03]))
+    h.spin_until(lambda: node.sim.tendon_tensions()[0] > 0 and node.clock_steps > 20, what="contracted")
+    node.paused = True
+    clock_before = node.clock_ns
+    resp = h.call(Trigger, "/sim_node/reset", Trigger.Request())
+    assert resp.success and "reset" in resp.message
+    assert node.sim.steps == 0 and node.sim.time == 0.0
+    np.testing.assert_allclose(node.sim.tendon_max_lengths(), [t.length for t in gripper.truss.tendons])
+    assert node.clock_ns == clock_before                       # /clock never runs backwards
+    initial = [t.length for t in gripper.truss.tendons]
+    h.spin_until(lambda: np.allclose(box["state"][-1].max_lengths, initial), what="state after reset")
+
+
+def test_divergence_pauses_and_reset_recovers(h: Harness, gripper, monkeypatch) -> None:
+    node = make_node(h, gripper)
+    h.spin_until(lambda: node.clock_steps > 1, what="running")
+
+    def explode() -> None:
+        raise SimulationDiverged("step 3: non-finite vertex positions")
+
+    monkeypatch.setattr(node.sim, "step", explode)
+    h.spin_until(lambda: node.paused, what="pause after divergence")
+    assert "non-finite" in node.diverged
+    h.spin_for(0.2)                                            # node keeps spinning
+    monkeypatch.undo()
+    resp = h.call(Trigger, "/sim_node/reset", Trigger.Request())
+    assert resp.success and "resumed" in resp.message and not node.paused
+    steps = node.clock_steps
+    h.spin_until(lambda: node.clock_steps > steps + 2, what="running again")
+
+
+# ------------------------------------------------------------------------------ timing
+def test_rate_factor_paces_simulation_time(h: Harness, gripper) -> None:
+    node = make_node(h, gripper, rate_factor=2.0)
+    h.spin_until(lambda: node.clock_steps > 0, what="first step")
+    s0, w0 = node.clock_steps, time.monotonic()
+    h.spin_for(1.5)
+    rtf = (node.clock_steps - s0) * gripper.params.dt / (time.monotonic() - w0)
+    assert 1.6 < rtf < 2.2, rtf
+
+
+def test_rate_factor_can_change_at_runtime(h: Harness, gripper) -> None:
+    node = make_node(h, gripper, rate_factor=1.0)
+    node.set_parameters([Parameter("rate_factor", value=4.0)])
+    assert node.rate_factor == 4.0
+    h.spin_for(0.2)
+    s0, w0 = node.clock_steps, time.monotonic()
+    h.spin_for(1.0)
+    rtf = (node.clock_steps - s0) * gripper.params.dt / (time.monotonic() - w0)
+    assert 3.0 < rtf < 4.4, rtf
+
+
+def test_ring_real_time_factor_and_publish_share(h: Harness, capsys) -> None:
+    """The 31-module ring as fast as it goes: achievable RTF >> 1; publishing (vertices,
+    tendon state and clock every step, markers at 10 Hz) well below the step itself."""
+    ring = load_scenario("ring")
+    node = make_node(h, ring, stats_period=2.0, rate_factor=0.0)
+    listen_all(h)                                               # subscribers make publish real
+    h.spin_until(lambda: bool(node.last_stats), timeout=30.0, what="a stats period")
+    stats = node.last_stats
+    with capsys.disabled():
+        print(f"\nring31 sim_node: RTF {stats['rtf']:.1f}, achievable {stats['achievable_rtf']:.1f}, step "
+              f"{stats['step_ms']:.2f} ms, publish {stats['publish_ms']:.2f} ms per step ({stats['steps']:.0f} steps)")
+    assert stats["achievable_rtf"] > 2.0
+    assert stats["publish_ms"] < 0.5 * stats["step_ms"]
