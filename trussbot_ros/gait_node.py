@@ -1,0 +1,253 @@
+"""``gait_node``: sequences the ring's tendon pairs on ``/tendon_cmd``.
+
+A cycle is the configuration's phases in order (ring: five tendon pairs). At the start of every
+phase one TendonCommand names all gait tendons: the phase's pair at its *contracted* length,
+every other gait tendon at its *released* length — so each pair contracts while the previous
+one releases. Each phase lasts ``step_duration`` s of the node clock (``use_sim_time:=true``:
+simulation time). After ``cycles`` cycles (0 = forever) or on ``~/stop`` every gait tendon is
+commanded to its released length. A clock jump (backwards, or forwards by more than two
+phases — e.g. the first ``/clock`` message after start) restarts the current phase.
+
+* publishes ``/tendon_cmd`` (trussbot_msgs/TendonCommand) and ``/gait_status``
+  (trussbot_msgs/GaitStatus: running, completed cycles, phase, phases per cycle, the contracted
+  tendons) at ``status_rate_hz`` and on every change;
+* services ``~/start`` and ``~/stop`` (std_srvs/Trigger); ``start`` begins at cycle 0, phase 0.
+
+Parameters ``pattern`` (phases, each a string of comma-separated tendon names), ``contracted``
+and ``released`` (m: one value for all gait tendons or one per tendon in order of first
+appearance in the pattern) default to the configuration's gait; ``step_duration`` 0 means the
+gait's ``steps_per_phase`` × dt.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+from trussbot_msgs.msg import GaitStatus, TendonCommand
+
+from .actuation import TendonConfig, load_tendon_config
+from .node_common import ParamTable, declare, run_node
+
+PARAMETERS: ParamTable = {
+    "config": ("ring", "configuration (name or YAML path) with the gait and tendon limits"),
+    "step_duration": (0.0, "duration of one phase, s (0: the gait's steps_per_phase x dt)"),
+    "cycles": (0, "gait cycles to run, then release (0: forever)"),
+    "pattern": (Parameter.Type.STRING_ARRAY, "phases, e.g. ['pair1_a,pair1_b', ...] (default: config)"),
+    "contracted": (Parameter.Type.DOUBLE_ARRAY, "contracted lengths, m: one for all or one per tendon (default: config)"),
+    "released": (Parameter.Type.DOUBLE_ARRAY, "released lengths, m: one for all or one per tendon (default: config)"),
+    "autostart": (True, "start the gait when the node starts (else call ~/start)"),
+    "status_rate_hz": (10.0, "rate of /gait_status, Hz"),
+    "command_topic": ("/tendon_cmd", "where the gait's TendonCommands go"),
+}
+
+
+@dataclass(frozen=True)
+class GaitPlan:
+    """Phases of tendon names, contracted/released lengths (m), phase duration (s), cycles."""
+
+    phases: tuple[tuple[str, ...], ...]
+    tendons: tuple[str, ...]
+    contracted: dict[str, float]
+    released: dict[str, float]
+    step_duration: float
+    cycles: int
+
+    def targets(self, phase: int | None) -> dict[str, float]:
+        """Length of every gait tendon in ``phase`` (None: all released)."""
+        active = set(self.phases[phase]) if phase is not None else set()
+        return {n: self.contracted[n] if n in active else self.released[n] for n in self.tendons}
+
+
+def parse_pattern(pattern: Sequence[str]) -> tuple[tuple[str, ...], ...]:
+    """['a,b', 'c d'] -> (('a', 'b'), ('c', 'd')); empty phases are an error."""
+    phases = tuple(tuple(n for n in item.replace(",", " ").split()) for item in pattern)
+    if not phases or not all(phases):
+        raise ValueError(f"parameter pattern: every phase needs at least one tendon, got {list(pattern)}")
+    return phases
+
+
+def _lengths(name: str, values: Sequence[float] | None, tendons: tuple[str, ...],
+             default: dict[str, float] | None) -> dict[str, float]:
+    if not values:
+        missing = [n for n in tendons if default is None or n not in default]
+        if missing:
+            raise ValueError(f"parameter {name}: the configuration's gait gives no length for {missing}")
+        return {n: float(default[n]) for n in tendons}  # type: ignore[index]
+    if len(values) == 1:
+        return dict.fromkeys(tendons, float(values[0]))
+    if len(values) != len(tendons):
+        raise ValueError(f"parameter {name}: {len(values)} values for {len(tendons)} tendons {list(tendons)}")
+    return {n: float(v) for n, v in zip(tendons, values, strict=True)}
+
+
+def make_plan(config: TendonConfig, *, pattern: Sequence[str] | None = None,
+              contracted: Sequence[float] | None = None, released: Sequence[float] | None = None,
+              step_duration: float = 0.0, cycles: int = 0) -> GaitPlan:
+    """The gait of ``config`` with parameter overrides, validated (ValueError)."""
+    gait = config.gait
+    if pattern:
+        phases = parse_pattern(pattern)
+    elif gait is not None:
+        phases = gait.phases
+    else:
+        raise ValueError(f"{config.source} has no gait: set the parameter pattern")
+    tendons = tuple(dict.fromkeys(n for p in phases for n in p))
+    known = config.limits.index()
+    unknown = [n for n in tendons if n not in known]
+    if unknown:
+        raise ValueError(f"parameter pattern: unknown tendon(s) {unknown}; known: {sorted(known)}")
+    c = _lengths("contracted", contracted, tendons, gait.contracted if gait else None)
+    r = _lengths("released", released, tendons, gait.released if gait else None)
+    for label, lengths in (("contracted", c), ("released", r)):
+        for n, v in lengths.items():
+            lo, hi = config.limits.min_lengths[known[n]], config.limits.max_lengths[known[n]]
+            if not (math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"parameter {label}: {n} = {v} m outside [{lo}, {hi}] m")
+    duration = float(step_duration)
+    if duration <= 0.0:
+        if gait is None:
+            raise ValueError("parameter step_duration: must be > 0 (the configuration has no gait)")
+        duration = gait.steps_per_phase * config.dt
+    if not math.isfinite(duration):
+        raise ValueError(f"parameter step_duration: must be finite, got {step_duration!r}")
+    if int(cycles) < 0:
+        raise ValueError(f"parameter cycles: must be >= 0, got {cycles!r}")
+    return GaitPlan(phases, tendons, c, r, duration, int(cycles))
+
+
+class GaitSequencer:
+    """Phase clock of a GaitPlan (pure; times in s of any monotonic clock)."""
+
+    def __init__(self, plan: GaitPlan) -> None:
+        self.plan = plan
+        self.running = False
+        self.cycle = 0
+        self.phase = 0
+        self._phase_start = 0.0
+
+    def start(self, now: float) -> dict[str, float]:
+        """Begin at cycle 0, phase 0; returns the phase's targets."""
+        self.running, self.cycle, self.phase, self._phase_start = True, 0, 0, now
+        return self.plan.targets(0)
+
+    def stop(self) -> dict[str, float]:
+        """Stop; returns the released targets."""
+        self.running = False
+        return self.plan.targets(None)
+
+    def update(self, now: float) -> dict[str, float] | None:
+        """Advance to ``now``; the new targets if the phase changed (released when done).
+
+        A clock jump (backwards, or forwards by more than two phases, e.g. the first /clock
+        message) restarts the current phase instead of skipping phases."""
+        if now < self._phase_start or now > self._phase_start + 2.0 * self.plan.step_duration:
+            self._phase_start = now
+        changed = False
+        while self.running and now >= self._phase_start + self.plan.step_duration:
+            self._phase_start += self.plan.step_duration
+            self.phase += 1
+            changed = True
+            if self.phase == len(self.plan.phases):
+                self.phase = 0
+                self.cycle += 1
+                if self.plan.cycles and self.cycle >= self.plan.cycles:
+                    return self.stop()
+        return self.plan.targets(self.phase) if changed else None
+
+    def contracted_now(self) -> list[str]:
+        return list(self.plan.phases[self.phase]) if self.running else []
+
+
+class GaitNode(Node):
+    """See the module docstring."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("gait_node", **node_kwargs)
+        p = declare(self, PARAMETERS)
+        rate = float(p["status_rate_hz"])
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"parameter status_rate_hz: must be > 0, got {p['status_rate_hz']!r}")
+        self.config = load_tendon_config(str(p["config"]))
+        self.plan = make_plan(self.config, pattern=p["pattern"], contracted=p["contracted"],
+                              released=p["released"], step_duration=float(p["step_duration"]),
+                              cycles=int(p["cycles"]))
+        self.sequencer = GaitSequencer(self.plan)
+        self.command_pub = self.create_publisher(TendonCommand, str(p["command_topic"]), 10)
+        self.status_pub = self.create_publisher(GaitStatus, "/gait_status", 10)
+        self.create_service(Trigger, "~/start", self._on_start)
+        self.create_service(Trigger, "~/stop", self._on_stop)
+        self._status_period = 1.0 / rate
+        self._last_status = -math.inf
+        self.timer = self.create_timer(min(0.02, self.plan.step_duration / 4.0), self._on_tick)
+        self.get_logger().info(
+            f"gait_node: {len(self.plan.phases)} phases x {self.plan.step_duration:g} s of "
+            f"{list(self.plan.tendons)} from {self.config.source}, "
+            f"{self.plan.cycles or 'endless'} cycles on {p['command_topic']}")
+        if p["autostart"]:
+            self.start()
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _command(self, targets: dict[str, float]) -> None:
+        msg = TendonCommand(names=list(targets), lengths=[float(v) for v in targets.values()])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.command_pub.publish(msg)
+
+    def publish_status(self) -> None:
+        s = self.sequencer
+        msg = GaitStatus(running=s.running, cycle=s.cycle, phase=s.phase,
+                         phases_per_cycle=len(self.plan.phases), contracted=s.contracted_now())
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.status_pub.publish(msg)
+        self._last_status = self._now()
+
+    def start(self) -> None:
+        self._command(self.sequencer.start(self._now()))
+        self.get_logger().info("gait started")
+        self.publish_status()
+
+    def _on_tick(self) -> None:
+        was_running = self.sequencer.running
+        targets = self.sequencer.update(self._now())
+        if targets is not None:
+            self._command(targets)
+            if was_running and not self.sequencer.running:
+                self.get_logger().info(f"gait finished after {self.sequencer.cycle} cycles; tendons released")
+            self.publish_status()
+        elif self._now() - self._last_status >= self._status_period or self._now() < self._last_status:
+            self.publish_status()
+
+    def _on_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        if self.sequencer.running:
+            resp.success, resp.message = False, f"already running (cycle {self.sequencer.cycle}, phase {self.sequencer.phase})"
+            return resp
+        self.start()
+        resp.success, resp.message = True, f"gait started: {len(self.plan.phases)} phases x {self.plan.step_duration:g} s"
+        return resp
+
+    def _on_stop(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        was = self.sequencer.running
+        self._command(self.sequencer.stop())
+        self.publish_status()
+        resp.success = True
+        resp.message = (f"gait stopped at cycle {self.sequencer.cycle}, phase {self.sequencer.phase}; "
+                        "tendons released") if was else "gait was not running; tendons released"
+        self.get_logger().info(resp.message)
+        return resp
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run trussbot_ros gait_node``."""
+    return run_node("gait_node", GaitNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
