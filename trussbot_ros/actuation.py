@@ -291,7 +291,7 @@ def _fast_tendons(items: Any) -> list[Tendon] | None:
         if length is None or (math.isfinite(length) and not lo <= length <= hi):
             return None
         a, b = tuple(item.get("a") or (0, 0)), tuple(item.get("b") or (0, 0))
-        out.append(Tendon(name=item["name"], a=a, b=b, length=length, min_length=lo, max_length=hi))  # type: ignore[arg-type]
+        out.append(Tendon(name=item["name"], a=a, b=b, length=length, min_length=lo, max_length=hi))
     return out if len({t.name for t in out}) == len(out) else None
 
 
