@@ -275,3 +275,32 @@ def test_ring_real_time_factor_and_publish_share(h: Harness, capsys) -> None:
               f"{stats['step_ms']:.2f} ms, publish {stats['publish_ms']:.2f} ms per step ({stats['steps']:.0f} steps)")
     assert stats["achievable_rtf"] > 2.0
     assert stats["publish_ms"] < 0.5 * stats["step_ms"]
+
+
+# ------------------------------------------------------------------------ shipped config
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_params_file_example_is_accepted(h: Harness, gripper) -> None:
+    """config/sim_node.yaml through --params-file: every key is a declared parameter."""
+    import yaml
+
+    path = REPO / "config" / "sim_node.yaml"
+    values = yaml.safe_load(path.read_text())["sim_node"]["ros__parameters"]
+    assert set(values) <= set(PARAMETERS)
+    node = h.add(SimNode(scenario=gripper, context=h.ctx, cli_args=["--ros-args", "--params-file", str(path)]))
+    for name, value in values.items():
+        assert node.get_parameter(name).value == value, name
+
+
+def test_rviz_config_shows_the_nodes_topics_in_world() -> None:
+    import yaml
+
+    rviz = yaml.safe_load((REPO / "config" / "trussbot.rviz").read_text())
+    manager = rviz["Visualization Manager"]
+    assert manager["Global Options"]["Fixed Frame"] == "world"
+    topics = {d["Class"]: d["Topic"]["Value"] for d in manager["Displays"] if "Topic" in d}
+    assert topics == {"rviz_default_plugins/MarkerArray": "/truss/markers",
+                      "rviz_default_plugins/PointCloud2": "/truss/vertices"}
+    namespaces = next(d for d in manager["Displays"] if d["Class"].endswith("MarkerArray"))["Namespaces"]
+    assert set(namespaces) == {"edges", "faces", "tendons"}
