@@ -105,17 +105,28 @@ def welded(truss: Truss, q: np.ndarray) -> np.ndarray:
     return np.asarray((sums / counts[:, None])[label])
 
 
+def _factor(mat: sp.spmatrix, sigma: float) -> spla.SuperLU:
+    """Sparse LU of ``mat − σI``."""
+    return spla.splu((mat - sigma * sp.identity(mat.shape[0], format="csc")).tocsc())
+
+
 def _shift_invert_eigsh(
-    mat: sp.spmatrix, k: int, sigma: float, deflate: np.ndarray | None = None
+    mat: sp.spmatrix,
+    k: int,
+    sigma: float,
+    deflate: np.ndarray | None = None,
+    lu: spla.SuperLU | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """k eigenpairs of symmetric ``mat`` nearest ``sigma`` (sorted ascending), via splu + eigsh.
 
     With ``deflate`` (n, d), orthonormal columns spanning an invariant subspace of ``mat`` (e.g.
     its null space), the operator is P (mat − σI)⁻¹ P with P = I − ZZᵀ: that subspace is left out
     of the search, so a large (near-)zero cluster cannot crowd out the wanted eigenvalues.
+    ``lu``: a factorization of ``mat − σI`` to reuse.
     """
     n = mat.shape[0]
-    lu = spla.splu((mat - sigma * sp.identity(n, format="csc")).tocsc())
+    if lu is None:
+        lu = _factor(mat, sigma)
     v0 = np.random.default_rng(0).standard_normal(n)
     if deflate is None:
         matvec = lu.solve
@@ -143,6 +154,8 @@ DENSE_LIMIT = 600
 #: Extra eigenpairs computed beyond the requested ones and dropped after Rayleigh–Ritz: they keep
 #: the wanted upper end of the spectrum converged.
 GUARD_MODES = 4
+#: Inverse-iteration steps on K applied to the null basis before deflating with it.
+POLISH_STEPS = 2
 
 
 def _null_space(a: sp.csr_matrix, sv_tol: float, max_modes: int) -> np.ndarray:
@@ -251,8 +264,9 @@ def stiffness_modes(
     """The ``k`` lowest eigenpairs of K at the welded geometry, split into zero and soft modes.
 
     Systems with 12N ≤ ``DENSE_LIMIT``: dense ``eigh``. Larger ones: the null space of R
-    (``null_basis`` if given, else :func:`rigidity_null_space`), which is K's null space, plus
-    shift-invert on its complement with a shift far below the softest modes; without the
+    (``null_basis`` if given, else :func:`rigidity_null_space`), which is K's null space, polished
+    by two inverse-iteration steps on K, plus shift-invert on its complement with a shift
+    (ε‖K‖/100) far below the softest modes; without the
     deflation the zero cluster either stalls ARPACK (shift below the soft modes) or makes
     convergence crawl (shift above them: > 6 min at 4,000 modules). Both paths end with a
     Rayleigh–Ritz step in square-root form (:func:`_rayleigh_ritz`). ``zero_tol`` (N/m)
@@ -271,16 +285,28 @@ def stiffness_modes(
     else:
         z = rigidity_null_space(truss, q) if null_basis is None else np.asarray(null_basis, dtype=float)
         extra = min(max(k - z.shape[1], 0) + GUARD_MODES, n - z.shape[1] - 2)
-        scale = float(np.finfo(float).eps) * float(abs(stiff).sum(axis=1).max())
+        eps = float(np.finfo(float).eps)
+        norm = float(abs(stiff).sum(axis=1).max())
+        scale = eps * norm
         shift = 1e-2 * scale
         while True:
             try:
-                _, soft = _shift_invert_eigsh(stiff, extra, -shift, deflate=z)
+                lu = _factor(stiff, -shift)
                 break
             except RuntimeError:  # numerically singular factor: move the shift up
                 if shift >= 1e3 * scale:
                     raise
                 shift *= 1e2
+        # Polish the null basis by inverse iteration on K + √ε‖K‖ I: from the augmented matrix it
+        # carries stiff components of ~1e-10 (ring: residuals |Kz| ~ 1e-5 N/m), and any part of the
+        # null space missing from span(Z) is amplified ~1/shift by the deflated operator. The
+        # moderate polishing shift damps stiff components (λ ≳ 1 N/m) by ≥ 1e2 per step but treats
+        # null and soft bending directions alike, so it cannot mix them.
+        if z.shape[1]:
+            polish = _factor(stiff, -np.sqrt(eps) * norm)
+            for _ in range(POLISH_STEPS):
+                z = np.linalg.qr(polish.solve(z))[0]
+        _, soft = _shift_invert_eigsh(stiff, extra, -shift, deflate=z, lu=lu)
         basis = np.hstack([z, soft])
     w, v = _rayleigh_ritz(a, np.sqrt(c), basis)
     w, v = w[:k], v[:, :k]
