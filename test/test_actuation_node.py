@@ -86,7 +86,10 @@ def test_ramps_at_max_speed(h: Harness) -> None:
     elapsed = time.monotonic() - t0
     assert elapsed > 0.8, elapsed             # 0.1 m at 0.1 m/s: about 1 s, never a jump
     values = [m.lengths[0] for m in setpoints]
-    assert np.all(np.abs(np.diff(values)) <= 0.1 * 5 * node.period + 1e-9)
+    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in setpoints]
+    # never faster than max_speed over the time that passed between two setpoints
+    assert np.all(np.abs(np.diff(values)) <= 0.1 * np.diff(stamps) + 5e-4)
+    assert node.stage.ramp.max_speed == 0.1
     assert all(m.lengths[1] == pytest.approx(0.2) for m in setpoints)  # others untouched
 
 

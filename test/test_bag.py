@@ -137,6 +137,7 @@ def _wait_subscribed(node, topics: list[str], timeout: float = 30.0) -> None:
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_recorder_stopped_by_signal_leaves_a_readable_bag(tmp_path: Path, ros_env, rclpy_context, sig) -> None:
     import rclpy
+    from rclpy.duration import Duration
     from trussbot_msgs.msg import TendonCommand
 
     from trussbot_ros import conversions as conv
@@ -148,11 +149,16 @@ def test_recorder_stopped_by_signal_leaves_a_readable_bag(tmp_path: Path, ros_en
         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     node = rclpy.create_node("bag_test_publisher", context=rclpy_context)
     try:
-        cmd_pub = node.create_publisher(TendonCommand, "/tendon_cmd", 10)
+        # deep writer history: reliable delivery even if the recorder process lags behind
+        cmd_pub = node.create_publisher(TendonCommand, "/tendon_cmd", 100)
         from sensor_msgs.msg import PointCloud2
 
-        cloud_pub = node.create_publisher(PointCloud2, "/truss/vertices", 10)
+        cloud_pub = node.create_publisher(PointCloud2, "/truss/vertices", 100)
         _wait_subscribed(node, ["/tendon_cmd", "/truss/vertices"])
+        deadline = time.monotonic() + 10.0        # graph info can precede the DDS match
+        while cmd_pub.get_subscription_count() < 1 or cloud_pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, "publishers never matched the recorder"
+            time.sleep(0.02)
         f = conv.RclpyMessages()
         sent = [TendonCommand(names=["a", "b"], lengths=[0.01 * k, 0.2]) for k in range(50)]
         q = np.arange(12, dtype=float).reshape(4, 3) * 0.01
@@ -161,7 +167,11 @@ def test_recorder_stopped_by_signal_leaves_a_readable_bag(tmp_path: Path, ros_en
             if k % 10 == 0:
                 cloud_pub.publish(conv.pointcloud2(f, q + k, k))
             time.sleep(0.002)
-        time.sleep(1.0)   # delivery (reliable QoS, depth 1000 at the recorder)
+        deadline = time.monotonic() + 10.0   # all acknowledged by the recorder (reliable QoS)
+        while time.monotonic() < deadline and not all(
+                p.wait_for_all_acked(Duration(seconds=0.5)) for p in (cmd_pub, cloud_pub)):
+            pass
+        time.sleep(0.3)
         proc.send_signal(sig)
         output, _ = proc.communicate(timeout=20)
     finally:

@@ -9,7 +9,8 @@ typestore.
 
 Topics written per step (stamped with simulation time, s → ns) — the same as the nodes publish:
 ``/truss/vertices`` (sensor_msgs/PointCloud2), ``/tendon_state`` (trussbot_msgs/TendonState),
-``/truss/markers`` (visualization_msgs/MarkerArray, every ``markers_every`` steps; 0 = never)
+``/truss/markers`` (visualization_msgs/MarkerArray, every ``markers_every`` steps, default 5;
+0 = never; a marker message costs ~2-3 ms to build and serialise, more than a ring step)
 and, when commands are added, ``/tendon_cmd`` (trussbot_msgs/TendonCommand).
 
 Streaming use (an interrupted run still leaves a readable bag when the ``with`` block exits)::
@@ -105,7 +106,7 @@ class RunBagWriter:
     """
 
     def __init__(self, path: str | Path, scenario: Scenario, *, storage: str = "mcap",
-                 frame_id: str = conv.FRAME_ID, markers_every: int = 1,
+                 frame_id: str = conv.FRAME_ID, markers_every: int = 5,
                  tension_scale: float = 2.0) -> None:
         self.path = Path(path)
         self.store = typestore()

@@ -93,7 +93,9 @@ class ActuationNode(Node):
         now = self.get_clock().now().nanoseconds
         dt = self.period if self._last_tick_ns is None else (now - self._last_tick_ns) * 1e-9
         self._last_tick_ns = now
-        self.stage.advance(min(max(dt, 0.0), 5.0 * self.period))
+        # a late tick ramps for the time that really passed (bounded: a stalled clock or
+        # process must not turn into one big jump)
+        self.stage.advance(min(max(dt, 0.0), max(1.0, 5.0 * self.period)))
         names, values = self.stage.setpoints()
         if not names:
             return

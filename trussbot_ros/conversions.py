@@ -173,7 +173,7 @@ def face_triangles(q: np.ndarray) -> np.ndarray:
 def tension_colours(tensions: np.ndarray, tension_scale: float) -> np.ndarray:
     """(T, 4) RGBA per tendon: grey if slack, else green → yellow → red at ``tension_scale`` N."""
     t = np.asarray(tensions, dtype=float)
-    s = np.clip(np.nan_to_num(t, nan=0.0) / max(float(tension_scale), 1e-12), 0.0, 1.0)
+    s = np.clip(np.where(np.isfinite(t), t, 0.0) / max(float(tension_scale), 1e-12), 0.0, 1.0)
     rgba = np.stack([np.clip(2.0 * s, 0, 1), np.clip(2.0 * (1.0 - s), 0, 1),
                      np.full_like(s, 0.1), np.ones_like(s)], axis=1)
     rgba[~(t > 0.0)] = SLACK_COLOUR
