@@ -116,16 +116,26 @@ class Scenario:
 # geometry of the builders
 
 
+#: The helix bent into the ring: 18 modules per turn, its twist corrected to one full turn.
+#: Scanned for N = 31 over 14…22.2 modules per turn and −1…3 corrective turns: every other start
+#: relaxes into a ring whose non-joined modules overlap by up to 0.7 s; 16, 18 and 20 per turn
+#: with one turn all relax into the same ring, with no overlap (closest non-joined modules 0.010 s
+#: apart), spring energy 4.9e-4 (s = 1), largest joint gap 0.020 s, rigidity nullity 6.
+RING_MODULES_PER_TURN = 18.0
+RING_TWIST_TURNS = 1
+
+
 @lru_cache(maxsize=8)
 def _relaxed_ring_unit(n_modules: int) -> np.ndarray:
     """Prestressed ring of side 1 (relaxed spring energy, edge/joint stiffness ratio 100/0.14)."""
-    start = geometry.bent_helix(n_modules, 1.0, geometry.equal_four_bar_psi(), twist_turns=1)
+    psi = geometry.psi_odd_for_modules_per_turn(RING_MODULES_PER_TURN)
+    start = geometry.bent_helix(n_modules, 1.0, psi, twist_turns=RING_TWIST_TURNS)
     q, _, _ = springs.relax(ring(n_modules, 1.0), start, 100.0, 0.14, gtol=1e-6 * 0.14 / 100.0, max_iter=3000)
     return q
 
 
 def ring_vertices(n_modules: int, side: float) -> np.ndarray:
-    """(4N, 3) prestressed ring (m): the equal-four-bar helix bent into a circle and relaxed.
+    """(4N, 3) prestressed ring (m): a helix bent into a circle and relaxed (see RING_MODULES_PER_TURN).
 
     Geometry is scale-free (all springs are quadratic), so it is relaxed at side 1 and scaled.
     """

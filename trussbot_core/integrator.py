@@ -201,7 +201,15 @@ class Simulator:
         joined = self.truss.connected_module_pairs()
         probe = SelfCollision(self.truss.n_modules, joined, d_min=0.0, d_max=self.params.collision_d_max, backend="numpy")
         res = probe.detect(self.scenario.q0)
-        touching = res.pairs[res.distances <= 1e-9 * self.truss.side] if len(res.pairs) else np.zeros((0, 2), np.int64)
+        tol = 1e-9 * self.truss.side
+        if len(res.pairs) and np.any(res.distances < -tol):
+            k = int(np.argmin(res.distances))
+            i, j = res.pairs[k]
+            raise ValueError(
+                f"{self.scenario.source}: modules {i} and {j} interpenetrate by {-res.distances[k]:.3g} m in the start "
+                "configuration; a self-collision barrier cannot act on solids that already overlap"
+            )
+        touching = res.pairs[np.abs(res.distances) <= tol] if len(res.pairs) else np.zeros((0, 2), np.int64)
         return np.unique(np.sort(np.concatenate([joined, touching.reshape(-1, 2)]), axis=1), axis=0)
 
     # -- state ----------------------------------------------------------------------------------
