@@ -304,3 +304,30 @@ def test_rviz_config_shows_the_nodes_topics_in_world() -> None:
                       "rviz_default_plugins/PointCloud2": "/truss/vertices"}
     namespaces = next(d for d in manager["Displays"] if d["Class"].endswith("MarkerArray"))["Namespaces"]
     assert set(namespaces) == {"edges", "faces", "tendons"}
+
+
+def test_sim_node_process_alone_follows_tendon_cmd(h: Harness, ros_env) -> None:
+    """The entry point as its own process (params file + overrides), over localhost DDS: a
+    TendonCommand on /tendon_cmd moves the truss; SIGINT ends it cleanly."""
+    import signal
+    import subprocess
+    import sys
+
+    state = h.listen(TendonState, "/tendon_state")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "trussbot_ros.sim_node", "--ros-args", "--params-file",
+         str(REPO / "config" / "sim_node.yaml"), "-p", "config:=gripper", "-p", "rate_factor:=4.0"],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    try:
+        h.spin_until(lambda: len(state) > 3, timeout=60.0, what="sim_node process state")
+        h.publish("/tendon_cmd", TendonCommand(names=["close"], lengths=[0.03]))
+        h.spin_until(lambda: state[-1].max_lengths[0] == pytest.approx(0.03), timeout=20.0, what="contraction")
+        h.spin_until(lambda: state[-1].tensions[0] > 0.0, timeout=20.0, what="tendon taut")
+        proc.send_signal(signal.SIGINT)
+        output, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, output.decode(errors="replace")
+    assert b"gripper" in output
