@@ -43,6 +43,8 @@ N_EIGENVALUES = 12
 #: Eigenpairs computed beyond the rigidity nullity, so the first non-zero eigenvalue (the gap)
 #: is always seen, even when the nullity reaches ``N_EIGENVALUES`` (the 2-DoF truss: 12).
 GAP_MODES = 3
+#: BLAS threads while a subcommand runs.
+BLAS_THREADS = 1
 #: Output formats of ``modes`` (matplotlib, by extension).
 FIGURE_FORMATS = (".png", ".pdf", ".svg")
 
@@ -310,11 +312,18 @@ def build_parser() -> _Parser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``trussbot`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
+    """Run ``trussbot`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
+
+    BLAS runs single-threaded: the analysis is sparse LU plus thin QR/SVD, and multithreaded
+    OpenBLAS on a busy 2-core machine turns 10 ms dense steps into 0.1–1 s.
+    """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return int(args.func(args))
+        from threadpoolctl import ThreadpoolController
+
+        with ThreadpoolController().limit(limits=BLAS_THREADS, user_api="blas"):
+            return int(args.func(args))
     except CliError as exc:
         sys.stderr.write(f"{PROG}: error: {_one_line(str(exc))}\n")
         return exc.code
