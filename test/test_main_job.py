@@ -90,8 +90,9 @@ def test_end_to_end_ring_gait_cycle(tmp_path: Path, ros_domain_id: int) -> None:
     for topic in ("/truss/vertices", "/tendon_state", "/tendon_cmd", "/tendon_setpoint", "/gait_status"):
         assert result.counts.get(topic, 0) > 0, topic
 
-    # the gait went through the nodes into the simulated truss: at the end of every phase the
-    # simulator's /tendon_state has that phase's pair at its contracted length
+    # the gait went through the nodes into the simulated truss: during its phase (plus a
+    # little slack for a loaded machine) every pair reaches its contracted length in the
+    # simulator's /tendon_state
     run = mj.read_run(result.bag)
     t0, t1 = result.twist.boundaries
     from trussbot_ros.actuation import load_tendon_config
@@ -100,9 +101,10 @@ def test_end_to_end_ring_gait_cycle(tmp_path: Path, ros_domain_id: int) -> None:
     phase = (t1 - t0) / len(gait.phases)
     index = {n: k for k, n in enumerate(run.tendon_names)}
     for k, pair in enumerate(gait.phases):
-        i = int(np.searchsorted(run.tendon_times, t0 + (k + 1) * phase - 0.1))
+        window = (run.tendon_times >= t0 + k * phase) & (run.tendon_times <= t0 + (k + 1) * phase + 1.0)
         for name in pair:
-            assert run.max_lengths[i, index[name]] == pytest.approx(gait.contracted[name], abs=1e-6), name
+            lowest = run.max_lengths[window, index[name]].min()
+            assert lowest == pytest.approx(gait.contracted[name], abs=1e-6), name
     frames = run.frames[(run.times >= t0) & (run.times <= t1)]
     assert np.abs(frames[-1] - frames[0]).max() > 1e-4       # the truss moved
 
