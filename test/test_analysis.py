@@ -26,7 +26,7 @@ def ring31() -> tuple[topology.Truss, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def ring24() -> tuple[topology.Truss, np.ndarray]:
-    return topology.ring(24, S), config.ring_vertices(24, S)
+    return topology.ring(24, S), config.ring_vertices(24, S, allow_overlap=True)
 
 
 @pytest.fixture(scope="module")

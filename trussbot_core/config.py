@@ -116,30 +116,58 @@ class Scenario:
 # geometry of the builders
 
 
-#: The helix bent into the ring: 18 modules per turn, its twist corrected to one full turn.
-#: Scanned for N = 31 over 14…22.2 modules per turn and −1…3 corrective turns: every other start
-#: relaxes into a ring whose non-joined modules overlap by up to 0.7 s; 16, 18 and 20 per turn
-#: with one turn all relax into the same ring, with no overlap (closest non-joined modules 0.010 s
-#: apart), spring energy 4.9e-4 (s = 1), largest joint gap 0.020 s, rigidity nullity 6.
-RING_MODULES_PER_TURN = 18.0
-RING_TWIST_TURNS = 1
+#: Closed starts for the ring, tried in order: (modules per turn of the helix, corrective
+#: turns of its twist when bent into a circle). For N = 31 a scan over 14…22.2 modules per turn
+#: and −1…3 turns found that every start but (16|18|20, 1) relaxes into a ring whose non-joined
+#: modules overlap (by up to 0.7 s); (18, 1) gives the non-overlapping ring used here: spring
+#: energy 4.9e-4 (s = 1), largest joint gap 0.020 s, closest non-joined modules 0.010 s apart,
+#: rigidity nullity 6. Other sizes take the first start that relaxes without overlap.
+RING_STARTS: tuple[tuple[float, int], ...] = ((18.0, 1), (18.0, 2), (14.0, 2), (18.0, 0), (14.0, 1), (18.0, 3), (22.24, 1), (22.24, 2))
 
 
-@lru_cache(maxsize=8)
-def _relaxed_ring_unit(n_modules: int) -> np.ndarray:
-    """Prestressed ring of side 1 (relaxed spring energy, edge/joint stiffness ratio 100/0.14)."""
-    psi = geometry.psi_odd_for_modules_per_turn(RING_MODULES_PER_TURN)
-    start = geometry.bent_helix(n_modules, 1.0, psi, twist_turns=RING_TWIST_TURNS)
+class RingAssemblyError(ValueError):
+    """No closed start relaxed into a ring without overlapping modules."""
+
+
+def _relax_ring(n_modules: int, modules_per_turn: float, turns: int) -> np.ndarray:
+    # 22.2+ per turn: the equal four-bar, the most modules per turn a rigid helix has
+    equal = modules_per_turn >= 22.2
+    psi = geometry.equal_four_bar_psi() if equal else geometry.psi_odd_for_modules_per_turn(modules_per_turn)
+    start = geometry.bent_helix(n_modules, 1.0, psi, twist_turns=turns)
     q, _, _ = springs.relax(ring(n_modules, 1.0), start, 100.0, 0.14, gtol=1e-6 * 0.14 / 100.0, max_iter=3000)
     return q
 
 
-def ring_vertices(n_modules: int, side: float) -> np.ndarray:
-    """(4N, 3) prestressed ring (m): a helix bent into a circle and relaxed (see RING_MODULES_PER_TURN).
+def _overlap(n_modules: int, q: np.ndarray) -> float:
+    """Deepest overlap (side units, ≥ 0) between modules that share no joint."""
+    from .collision import SelfCollision
+
+    truss = ring(n_modules, 1.0)
+    res = SelfCollision(n_modules, truss.connected_module_pairs(), d_min=0.0, d_max=0.05, backend="numpy").detect(q)
+    return float(max(0.0, -res.min_distance)) if len(res.pairs) else 0.0
+
+
+@lru_cache(maxsize=8)
+def _relaxed_ring_unit(n_modules: int, allow_overlap: bool) -> np.ndarray:
+    """Prestressed ring of side 1 (relaxed spring energy, edge/joint stiffness ratio 100/0.14)."""
+    tried = []
+    for turns_per, turns in RING_STARTS:
+        q = _relax_ring(n_modules, turns_per, turns)
+        depth = _overlap(n_modules, q)
+        if depth == 0.0 or allow_overlap:
+            return q
+        tried.append(f"{turns_per:g}/turn + {turns} turn(s): overlap {depth:.3g} s")
+    raise RingAssemblyError(f"no non-overlapping prestressed ring of {n_modules} modules from the starts tried ({'; '.join(tried)})")
+
+
+def ring_vertices(n_modules: int, side: float, allow_overlap: bool = False) -> np.ndarray:
+    """(4N, 3) prestressed ring (m): a helix bent into a circle and relaxed (see RING_STARTS).
 
     Geometry is scale-free (all springs are quadratic), so it is relaxed at side 1 and scaled.
+    Raises RingAssemblyError if every start relaxes into overlapping modules, unless
+    ``allow_overlap`` (then the first start's ring is returned: for K and R analysis only).
     """
-    return _relaxed_ring_unit(n_modules) * side
+    return _relaxed_ring_unit(n_modules, allow_overlap) * side
 
 
 def place_on_ground(q: np.ndarray, height: float = 0.0, clearance: float = 1e-3) -> np.ndarray:
@@ -249,7 +277,13 @@ def _build_truss(spec: dict[str, Any], source: str) -> tuple[Truss, np.ndarray]:
     else:
         turns = _number(spec.get("modules_per_turn", 14.0), source, "truss.modules_per_turn", 11.5, 22.2)
         psi = geometry.psi_odd_for_modules_per_turn(turns)
-    q = ring_vertices(n, side) if builder == "ring" else geometry.helix_chain_vertices(n, side, psi_odd=psi)
+    if builder == "ring":
+        try:
+            q = ring_vertices(n, side)
+        except RingAssemblyError as exc:
+            raise ConfigError(source, "truss.modules", str(exc)) from exc
+    else:
+        q = geometry.helix_chain_vertices(n, side, psi_odd=psi)
 
     removed = _connection_list(spec.get("remove_connections"), n, source, "truss.remove_connections")
     added = _connection_list(spec.get("add_connections"), n, source, "truss.add_connections")
