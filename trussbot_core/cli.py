@@ -87,7 +87,8 @@ def _add_config_arguments(parser: argparse.ArgumentParser) -> None:
 def load(config_name: str, modules: int | None) -> Scenario:
     """``config.load_scenario`` with its errors turned into :class:`CliError`."""
     try:
-        return load_scenario(config_name, modules)
+        # analysis and export accept rings whose modules overlap (reported as interpenetration_m)
+        return load_scenario(config_name, modules, allow_overlap=True)
     except ConfigError as exc:
         raise CliError(str(exc)) from exc
     except ValueError as exc:

@@ -257,7 +257,7 @@ def validate_connections(connections: np.ndarray, n_modules: int, source: str, f
 # building
 
 
-def _build_truss(spec: dict[str, Any], source: str) -> tuple[Truss, np.ndarray]:
+def _build_truss(spec: dict[str, Any], source: str, allow_overlap: bool = False) -> tuple[Truss, np.ndarray]:
     spec = _mapping(spec, source, "truss", {"builder", "modules", "side", "remove_connections", "add_connections", "modules_per_turn", "psi_odd_deg"})
     builder = spec.get("builder", "chain")
     _require(builder in BUILDERS, source, "truss.builder", f"must be one of {list(BUILDERS)}, got {builder!r}")
@@ -279,7 +279,7 @@ def _build_truss(spec: dict[str, Any], source: str) -> tuple[Truss, np.ndarray]:
         psi = geometry.psi_odd_for_modules_per_turn(turns)
     if builder == "ring":
         try:
-            q = ring_vertices(n, side)
+            q = ring_vertices(n, side, allow_overlap=allow_overlap)
         except RingAssemblyError as exc:
             raise ConfigError(source, "truss.modules", str(exc)) from exc
     else:
@@ -387,8 +387,11 @@ def _gait(spec: Any, tendons: tuple[Tendon, ...], source: str) -> GaitPattern | 
     return GaitPattern(phases=tuple(parsed), contracted=lengths("contracted"), released=lengths("released"), steps_per_phase=steps)
 
 
-def scenario_from_dict(data: Any, source: str = "<dict>", modules: int | None = None) -> Scenario:
-    """Validate a parsed YAML mapping and build its ``Scenario``."""
+def scenario_from_dict(data: Any, source: str = "<dict>", modules: int | None = None, allow_overlap: bool = False) -> Scenario:
+    """Validate a parsed YAML mapping and build its ``Scenario``.
+
+    ``allow_overlap``: accept a ring whose modules overlap when no start relaxes without (for
+    the rigidity/stiffness analysis, which does not care; the simulator rejects it)."""
     _require(isinstance(data, dict), source, "<top level>", "must be a mapping")
     unknown = sorted(set(map(str, data)) - TOP_LEVEL_KEYS)
     _require(not unknown, source, "<top level>", f"unknown key(s) {unknown}; allowed: {sorted(TOP_LEVEL_KEYS)}")
@@ -397,7 +400,7 @@ def scenario_from_dict(data: Any, source: str = "<dict>", modules: int | None = 
     truss_spec = dict(raw_truss or {})
     if modules is not None:
         truss_spec["modules"] = modules
-    truss, q = _build_truss(truss_spec, source)
+    truss, q = _build_truss(truss_spec, source, allow_overlap)
     params = _params(data.get("params"), source)
     truss = replace(truss, name=str(data.get("name", truss.name)), module_mass=_masses(data.get("mass"), truss.n_modules, source))
     placement = _mapping(data.get("placement"), source, "placement", {"ground"})
@@ -427,11 +430,11 @@ def load_yaml(path: str | Path) -> Any:
         raise ConfigError(str(p), "<file>", f"not valid YAML: {detail}") from exc
 
 
-def load_scenario(name_or_path: str, modules: int | None = None) -> Scenario:
+def load_scenario(name_or_path: str, modules: int | None = None, allow_overlap: bool = False) -> Scenario:
     """A named configuration (``chain``, ``ring``, ``gripper``, ``two-chain``, ``ring31``) or a
     YAML file. ``modules`` overrides the module count (chain / ring)."""
     if name_or_path in ("chain", "ring") and (modules is not None or name_or_path == "chain"):
         data = {"name": f"{name_or_path}{modules or 8}", "truss": {"builder": name_or_path, "modules": modules or 8}, "placement": {"ground": False}}
-        return scenario_from_dict(data, f"<{name_or_path}>")
+        return scenario_from_dict(data, f"<{name_or_path}>", allow_overlap=allow_overlap)
     path = CONFIG_DIR / NAMED[name_or_path] if name_or_path in NAMED else Path(name_or_path)
-    return scenario_from_dict(load_yaml(path), str(path), modules)
+    return scenario_from_dict(load_yaml(path), str(path), modules, allow_overlap)
