@@ -79,8 +79,13 @@ def test_builtin_chain_and_ring_with_modules() -> None:
     sc = load_scenario("chain", 13)
     assert sc.truss.n_modules == 13 and sc.truss.n_connections == 23
     assert sc.params == ModelParams()
-    sc = load_scenario("ring", 12)
+    sc = load_scenario("ring", 12, allow_overlap=True)
     assert sc.truss.n_modules == 12 and sc.truss.n_connections == 24 and not sc.truss.tendons
+    # no closed start relaxes into a 12-module ring without overlapping modules: refused for simulation
+    with pytest.raises(ConfigError, match=r"truss\.modules.*no non-overlapping prestressed ring of 12"):
+        load_scenario("ring", 12)
+    sc = load_scenario("ring", 40)
+    assert sc.truss.n_modules == 40
 
 
 def test_modules_override_of_a_yaml_file(tmp_path: Path) -> None:
