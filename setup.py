@@ -17,7 +17,7 @@ setup(
     ],
     package_data={"trussbot_core": ["data/*.yaml", "data/*.npz"]},
     include_package_data=True,
-    python_requires=">=3.10",
+    python_requires=">=3.11",
     install_requires=[
         "setuptools",
         "numpy>=1.26",
