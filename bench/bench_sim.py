@@ -21,7 +21,6 @@ import io
 import json
 import pstats
 import time
-from dataclasses import replace
 
 import numpy as np
 from threadpoolctl import threadpool_limits

@@ -292,8 +292,8 @@ def test_emergency_stop_latches_until_reset(tmp_path: Path, action: str) -> None
         rig.tick(20)
         assert (rig.ctl.lengths == frozen).all()  # holds until a new setpoint
         if action == "detach":  # re-attached at the frozen position
-            rig.board_pulses({t.pin: t.length_to_pulse_us(float(l))
-                              for t, l in zip(rig.ctl.tendons, frozen, strict=True)})
+            rig.board_pulses({t.pin: t.length_to_pulse_us(float(length))
+                              for t, length in zip(rig.ctl.tendons, frozen, strict=True)})
         rig.setpoint(pair1_a=0.0975)
         rig.tick(5)
         assert rig.ctl.lengths[0] < frozen[0]
@@ -336,8 +336,8 @@ def test_unplug_and_replug(tmp_path: Path, reboot: bool) -> None:
         for m in messages:
             if m[0] in ("analog", "extended_analog"):
                 first.setdefault(m[1], m[2])
-        assert first == {t.pin: t.length_to_pulse_us(float(l))
-                         for t, l in zip(rig.ctl.tendons, frozen, strict=True)}
+        assert first == {t.pin: t.length_to_pulse_us(float(length))
+                         for t, length in zip(rig.ctl.tendons, frozen, strict=True)}
         assert state.servo_configs == {2: (1000, 2000), 3: (1000, 2000), 20: (1000, 2000)}
         assert errors == []
         rig.tick(200)  # and resumes slewing toward the setpoint

@@ -148,11 +148,11 @@ def test_validation_names_the_field(changes: dict[str, Any], field: str | None) 
 
 def test_load_errors_name_the_file(tmp_path: Path) -> None:
     missing = tmp_path / "none.yaml"
-    with pytest.raises(CalibrationError, match="none.yaml"):
+    with pytest.raises(CalibrationError, match=r"none\.yaml"):
         load_hardware_config(missing)
     bad = tmp_path / "bad.yaml"
     bad.write_text("tendons: [a: 1\n")
-    with pytest.raises(CalibrationError, match="bad.yaml: <yaml>"):
+    with pytest.raises(CalibrationError, match=r"bad\.yaml: <yaml>"):
         load_hardware_config(bad)
     good = tmp_path / "good.yaml"
     good.write_text(yaml.safe_dump(cfg()))

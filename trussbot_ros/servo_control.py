@@ -162,12 +162,12 @@ class ServoController:
     # -- derived quantities -------------------------------------------------------------------
     def angles(self) -> np.ndarray:
         """Commanded spool angles (rad), one per tendon, from the commanded lengths."""
-        return np.array([t.length_to_angle(t.clamp_length(float(l)))
-                         for t, l in zip(self.tendons, self.lengths, strict=True)])
+        return np.array([t.length_to_angle(t.clamp_length(float(length)))
+                         for t, length in zip(self.tendons, self.lengths, strict=True)])
 
     def pulses(self) -> dict[int, int]:
         """Commanded pulse (µs) per servo pin."""
-        return {t.pin: t.length_to_pulse_us(float(l)) for t, l in zip(self.tendons, self.lengths, strict=True)}
+        return {t.pin: t.length_to_pulse_us(float(length)) for t, length in zip(self.tendons, self.lengths, strict=True)}
 
     # -- setpoints ----------------------------------------------------------------------------
     def handle_setpoint(self, names: Sequence[str], lengths: Sequence[float], now: float) -> SetpointResult:
