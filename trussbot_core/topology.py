@@ -116,30 +116,26 @@ def _standard_connections(n_modules: int, closed: bool) -> np.ndarray:
     return rows[order].astype(np.int64)
 
 
-def chain(n_modules: int, side: float = HARDWARE_SIDE, module_mass: float = 0.0) -> Truss:
-    """An open chain of ``n_modules`` (>= 2): M = 2N - 3 connections."""
-    if n_modules < 2:
-        raise ValueError(f"a chain needs at least 2 modules, got {n_modules}")
+def _standard(kind: str, n_modules: int, side: float, module_mass: float, minimum: int) -> Truss:
+    if n_modules < minimum:
+        raise ValueError(f"a {kind} needs at least {minimum} modules, got {n_modules}")
     return Truss(
-        name=f"chain{n_modules}",
+        name=f"{kind}{n_modules}",
         n_modules=n_modules,
         side=side,
-        connections=_standard_connections(n_modules, closed=False),
+        connections=_standard_connections(n_modules, closed=kind == "ring"),
         module_mass=np.full(n_modules, float(module_mass)),
     )
+
+
+def chain(n_modules: int, side: float = HARDWARE_SIDE, module_mass: float = 0.0) -> Truss:
+    """An open chain of ``n_modules`` (>= 2): M = 2N - 3 connections."""
+    return _standard("chain", n_modules, side, module_mass, minimum=2)
 
 
 def ring(n_modules: int, side: float = HARDWARE_SIDE, module_mass: float = 0.0) -> Truss:
     """A closed ring of ``n_modules`` (>= 5): M = 2N connections, indices modulo N."""
-    if n_modules < 5:
-        raise ValueError(f"a ring needs at least 5 modules, got {n_modules}")
-    return Truss(
-        name=f"ring{n_modules}",
-        n_modules=n_modules,
-        side=side,
-        connections=_standard_connections(n_modules, closed=True),
-        module_mass=np.full(n_modules, float(module_mass)),
-    )
+    return _standard("ring", n_modules, side, module_mass, minimum=5)
 
 
 def two_chain(side: float = HARDWARE_SIDE, module_mass: float = 0.0) -> Truss:
