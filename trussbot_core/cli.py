@@ -33,6 +33,7 @@ import numpy as np
 
 from . import analysis, geometry
 from .config import ConfigError, Scenario, load_scenario
+from .simulate_cli import add_simulate_parser
 
 PROG = "trussbot"
 EXIT_OK = 0
@@ -301,7 +302,7 @@ def _add_modes(sub: argparse._SubParsersAction[_Parser]) -> None:
 # ---------------------------------------------------------------------------------------------
 # entry point
 
-SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction[_Parser]], None], ...] = (_add_analyze, _add_export, _add_modes)
+SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction[_Parser]], Any], ...] = (_add_analyze, _add_export, _add_modes, add_simulate_parser)
 
 
 def build_parser() -> _Parser:

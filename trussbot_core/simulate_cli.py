@@ -1,0 +1,312 @@
+"""``trussbot simulate``: run one of the paper's experiments and write its record.
+
+::
+
+    trussbot simulate {gripper,two-chain,ring,PATH.yaml} [--cycles K] [--steps S] --out DIR
+                      [--bag DIR] [--no-plots] [--no-progress]
+
+``DIR`` receives
+
+- ``summary.json`` — ``experiment``, ``config``, ``steps`` (simulated), ``steps_planned``,
+  ``wall_time_s``, ``completed`` and ``reason`` (why it stopped early, else ""), and the
+  experiment's metrics (scenarios.py): ring ``twist_per_cycle_deg`` (list),
+  ``mean_twist_per_cycle_deg``, ``centroid_drift_m``, ``net_rotation_deg``; gripper
+  ``B_arc_radius_m``, ``B_arc_spread_m``, ``E_arc_radius_m``, ``E_arc_spread_m`` (closing stroke;
+  ``open_stroke`` the same for re-opening), ``B_centre_to_C_m``, ``E_centre_to_D_m``,
+  ``A_straightness``, ``F_straightness``; two-chain ``right_contraction_pct`` and
+  ``left_contraction_pct`` (phase name → %), ``shapes``. It is written when the run starts,
+  refreshed every ``CHECKPOINT_S`` seconds, and finally in a ``finally`` block, so an interrupted
+  run (Ctrl-C, SIGTERM) or a diverged one still leaves a readable summary with
+  ``"completed": false``.
+- ``trajectory.npz`` — ``q`` (S, V, 3) m (sample 0 = start, then one per step), ``times`` (S,)
+  s, ``tendon_lengths`` / ``tendon_max_lengths`` (S, T) m, ``tendon_names``, ``phases``;
+  checkpointed with the summary and rewritten at the end.
+- PNG figures like the paper's: ``gripper_paths.png`` (Fig. 6), ``two_chain_lengths.png``
+  (Fig. 7), ``ring_twist.png`` (Fig. 9), and ``snapshots.png``.
+
+``--bag DIR`` also streams the run into a rosbag2 (MCAP) at DIR through ``trussbot_core.bag``.
+Exit codes: 0 completed, 1 stopped early (diverged or interrupted; outputs written), 2 usage
+or configuration errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import scenarios
+from .config import ConfigError, Scenario, load_scenario
+
+#: Seconds between summary/trajectory checkpoints during a run.
+CHECKPOINT_S = 10.0
+#: Metric fields kept out of summary.json (per-sample series; they are in trajectory.npz or
+#: reproducible from it).
+_SERIES_KEYS = ("tracked_angle_deg", "chain_lengths_m")
+
+
+class Interrupted(Exception):
+    """Raised inside a run by SIGTERM (and mapped from KeyboardInterrupt)."""
+
+
+def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Declare ``simulate`` on an argparse ``subparsers`` object; sets ``func=run_simulate``."""
+    p = subparsers.add_parser("simulate", help="run the gripper, 2-DoF truss or ring experiment; write summary, trajectory, figures")
+    p.add_argument("config", metavar="CONFIG", help="gripper | two-chain | ring | PATH.yaml (with 'experiment:' or a gait)")
+    p.add_argument("--cycles", type=_positive_int, default=None, metavar="K", help="actuation cycles (ring default 5, gripper 1)")
+    p.add_argument("--steps", type=_positive_int, default=None, metavar="S", help="total simulation steps (overrides --cycles)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("--bag", default=None, metavar="DIR", help="also write a rosbag2 (MCAP) of the run to DIR (must not exist)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_simulate)
+    return p
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def _usage_error(message: str) -> int:
+    sys.stderr.write(f"trussbot: error: simulate: {' '.join(str(message).split())}\n")
+    return 2
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    return str(obj)
+
+
+def _write_atomic(path: Path, write: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def _finite(obj: Any) -> Any:
+    """Replace non-finite floats by None so summary.json is strict JSON."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+class RunRecord:
+    """Writes summary.json / trajectory.npz / figures of one run into ``out``."""
+
+    def __init__(self, out: Path, experiment: str, scenario: Scenario, planned: int, traj: scenarios.Trajectory) -> None:
+        self.out = out
+        self.experiment = experiment
+        self.scenario = scenario
+        self.planned = planned
+        self.traj = traj
+        self.t0 = time.perf_counter()
+        self.completed = False
+        self.reason = "running"
+        self.last_checkpoint = time.perf_counter()
+
+    def summary(self, with_metrics: bool = True) -> dict[str, Any]:
+        data: dict[str, Any] = {
+            "experiment": self.experiment,
+            "config": self.scenario.source,
+            "steps": self.traj.steps,
+            "steps_planned": self.planned,
+            "wall_time_s": time.perf_counter() - self.t0,
+            "completed": self.completed,
+            "reason": self.reason,
+            "dt_s": self.scenario.params.dt,
+            "simulated_time_s": self.traj.times[-1] if self.traj.times else 0.0,
+        }
+        if self.experiment == "ring" and self.scenario.gait is not None:
+            data["steps_per_phase"] = self.scenario.gait.steps_per_phase
+            data["phases_per_cycle"] = len(self.scenario.gait.phases)
+        if with_metrics and len(self.traj) > 0:
+            try:
+                metrics = scenarios.metrics_for(self.experiment, self.scenario, self.traj)
+            except Exception as exc:  # a partial record must never lose the summary
+                metrics = {"metrics_error": f"{type(exc).__name__}: {exc}"}
+            for key in _SERIES_KEYS:
+                metrics.pop(key, None)
+            data.update(metrics)
+            if self.experiment == "ring":
+                data["paper"] = {"twist_per_cycle_deg": 360.0, "centroid_drift_m": 0.0}
+            elif self.experiment == "two-chain":
+                data["paper"] = scenarios.PAPER_TWO_CHAIN
+        return data
+
+    def write_summary(self, with_metrics: bool = True) -> dict[str, Any]:
+        data = _finite(self.summary(with_metrics))
+        _write_atomic(self.out / "summary.json", lambda p: p.write_text(json.dumps(data, indent=1, default=_json_default) + "\n"))
+        return data
+
+    def write_trajectory(self) -> None:
+        arrays = self.traj.arrays()
+        # np.savez appends .npz to names without it: write to a .npz temp name
+        tmp = self.out / "trajectory.tmp.npz"
+        np.savez_compressed(tmp, **arrays)  # type: ignore[arg-type]
+        os.replace(tmp, self.out / "trajectory.npz")
+
+    def checkpoint(self, force: bool = False) -> None:
+        now = time.perf_counter()
+        if force or now - self.last_checkpoint >= CHECKPOINT_S:
+            self.last_checkpoint = now
+            self.write_summary()
+            self.write_trajectory()
+
+    def write_plots(self) -> list[str]:
+        from . import experiment_plots as plots
+
+        written: list[str] = []
+        qs = np.asarray(self.traj.q)
+        if len(qs) < 2:
+            return written
+        metrics = scenarios.metrics_for(self.experiment, self.scenario, self.traj)
+        if self.experiment == "gripper":
+            labels = np.asarray(self.traj.phases)
+            idx = np.flatnonzero((labels == "start") | (labels == "close"))
+            written.append(str(plots.plot_gripper(qs[idx] if len(idx) > 2 else qs, metrics, self.out / "gripper_paths.png")))
+        elif self.experiment == "two-chain":
+            written.append(str(plots.plot_two_chain(np.asarray(self.traj.times), metrics, self.traj.phases, self.out / "two_chain_lengths.png")))
+        elif self.experiment == "ring":
+            spp = self.scenario.gait.steps_per_phase if self.scenario.gait is not None else None
+            written.append(str(plots.plot_ring_twist(metrics, spp, self.out / "ring_twist.png")))
+        picks = sorted(set(np.linspace(0, len(qs) - 1, 5).round().astype(int).tolist()))
+        titles = [f"t = {self.traj.times[i]:.1f} s" for i in picks]
+        written.append(str(plots.plot_snapshots(qs, self.scenario.truss.edges(), picks, self.out / "snapshots.png", titles)))
+        return written
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    """Run ``trussbot simulate`` for parsed ``args``; returns the exit code."""
+    try:
+        scenario = load_scenario(args.config)
+        experiment = scenarios.experiment_of(scenario)
+    except ConfigError as exc:
+        return _usage_error(str(exc))
+    except ValueError as exc:
+        return _usage_error(f"{args.config}: {exc}")
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return _usage_error(f"{out}: cannot create: {exc.strerror or exc}")
+    if not os.access(out, os.W_OK):
+        return _usage_error(f"{out}: not writable")
+    bag_path = Path(args.bag) if args.bag else None
+    if bag_path is not None and bag_path.exists():
+        return _usage_error(f"{bag_path}: exists; choose a new directory for the bag")
+    if experiment == "ring" and scenario.gait is None:
+        return _usage_error(f"{scenario.source}: the ring experiment needs a gait section")
+
+    planned = scenarios.total_steps(experiment, scenario, args.steps, args.cycles)
+    traj = scenarios.Trajectory()
+    record = RunRecord(out, experiment, scenario, planned, traj)
+    record.write_summary(with_metrics=False)
+
+    bag = None
+    if bag_path is not None:
+        from .bag import RunBagWriter
+
+        bag = RunBagWriter(bag_path, scenario)
+    last_cmd: dict[str, float] = {}
+
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=planned, desc=f"simulate {experiment}", unit="step", file=sys.stderr, dynamic_ncols=True)
+
+    def on_step(sim: Any, k: int, total: int, phase: str) -> None:
+        if bag is not None:
+            names = list(sim.tendon_names)
+            cmd = dict(zip(names, sim.tendon_max_lengths().tolist(), strict=False))
+            if cmd != last_cmd:
+                bag.add_command(sim.time - sim.params.dt, names, list(cmd.values()))
+                last_cmd.clear()
+                last_cmd.update(cmd)
+            bag.add_step(sim)
+        if bar is not None:
+            bar.update(1)
+            if k % 24 == 0:
+                bar.set_postfix_str(phase)
+        record.checkpoint()
+
+    def on_sigterm(signum: int, frame: Any) -> None:
+        raise Interrupted(f"signal {signal.Signals(signum).name}")
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    code = 1
+    try:
+        result = scenarios.run_experiment(experiment, scenario, steps=args.steps, cycles=args.cycles, trajectory=traj, on_step=on_step)
+        record.completed = result.completed
+        record.reason = result.reason
+        code = 0 if result.completed else 1
+    except KeyboardInterrupt:
+        record.reason = "interrupted (KeyboardInterrupt)"
+    except Interrupted as exc:
+        record.reason = f"interrupted ({exc})"
+    except Exception as exc:
+        record.reason = f"{type(exc).__name__}: {exc}"
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if bar is not None:
+            bar.close()
+        if bag is not None:
+            bag.close()
+        record.write_trajectory()
+        summary = record.write_summary()
+        figures: list[str] = []
+        if not args.no_plots:
+            try:
+                figures = record.write_plots()
+            except Exception as exc:  # figures are a convenience; never lose the run over them
+                sys.stderr.write(f"trussbot: warning: figures not written: {exc}\n")
+    _print_summary(summary, out, figures, bag_path)
+    return code
+
+
+def _print_summary(s: dict[str, Any], out: Path, figures: list[str], bag: Path | None) -> None:
+    status = "completed" if s.get("completed") else f"stopped early: {s.get('reason')}"
+    print(f"{s['experiment']}: {s['steps']} steps in {s['wall_time_s']:.2f} s ({status})")
+    if s["experiment"] == "ring" and "twist_per_cycle_deg" in s:
+        per = ", ".join(f"{v:.1f}" for v in s["twist_per_cycle_deg"]) or "(no complete cycle)"
+        print(f"  twist per cycle (deg): {per}; centroid drift {1e3 * s.get('centroid_drift_m', float('nan')):.1f} mm; net rotation {s.get('net_rotation_deg', float('nan')):.1f} deg")
+    elif s["experiment"] == "gripper" and "B_arc_radius_m" in s:
+        print(f"  B arc r = {1e3 * s['B_arc_radius_m']:.1f} mm (spread {1e3 * s['B_arc_spread_m']:.2f} mm), E arc r = {1e3 * s['E_arc_radius_m']:.1f} mm (spread {1e3 * s['E_arc_spread_m']:.2f} mm)")
+    elif s["experiment"] == "two-chain" and "right_contraction_pct" in s:
+        for phase in s["right_contraction_pct"]:
+            print(f"  {phase} tendon: right chain {s['right_contraction_pct'][phase]:.1f} %, left chain {s['left_contraction_pct'][phase]:.1f} %")
+    print(f"  wrote {out / 'summary.json'}, {out / 'trajectory.npz'}" + "".join(f", {f}" for f in figures) + (f"; bag {bag}" if bag else ""))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry (``python -m trussbot_core.simulate_cli``)."""
+    parser = argparse.ArgumentParser(prog="trussbot")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_simulate_parser(sub)
+    args = parser.parse_args(["simulate", *(sys.argv[1:] if argv is None else argv)])
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
