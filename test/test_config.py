@@ -66,7 +66,10 @@ def test_ring31_config() -> None:
     assert len(sc.truss.tendons) == 10
     assert sc.gait is not None and len(sc.gait.phases) == 5
     targets = sc.gait.targets(0)
-    assert targets["pair1_a"] == pytest.approx(0.09) and targets["pair2_a"] == pytest.approx(0.25)
+    raw = config.load_yaml(config.CONFIG_DIR / "ring31.yaml")["gait"]
+    # phase 0 contracts pair 1 and holds every other pair released, as the file says
+    assert targets["pair1_a"] == pytest.approx(raw["contracted"]["pair1_a"])
+    assert targets["pair2_a"] == pytest.approx(raw["released"]["pair2_a"])
     assert sc.gait.targets(5) == targets  # phases wrap around
     assert load_scenario("ring31").truss.n_modules == 31
     # placed on the ground: lowest vertex half the ground barrier range above z = 0
