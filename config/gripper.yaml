@@ -13,10 +13,10 @@ truss:
   modules_per_turn: 14
 mass:
   module: 0.025           # kg
-  overrides: {1: 0.049}   # two servos + mounts
+  overrides: {1: 0.037, 2: 0.037}   # a servo + mount each
 tendons:
   - {name: close, a: [1, 1], b: [6, 2], min_length: 0.020, max_length: 0.150}
-  - {name: open, a: [1, 2], b: [6, 1], min_length: 0.040, max_length: 0.200}
+  - {name: open, a: [2, 3], b: [5, 0], min_length: 0.040, max_length: 0.200}
 params:
   ground: false           # hangs in the camera plane; gravity acts along -z
   gravity: 0.0

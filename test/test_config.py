@@ -41,7 +41,9 @@ def test_gripper() -> None:
     sc = load_scenario("gripper")
     assert sc.truss.n_modules == 8 and sc.truss.n_connections == 13
     assert sc.truss.tendon_names == ["close", "open"]
-    assert sc.truss.module_mass[1] == pytest.approx(0.049)
+    # motor modules (1: close, 2: open) carry a servo: passive mass + MOTOR_EXTRA_MASS
+    assert sc.truss.module_mass[1] == pytest.approx(config.PASSIVE_MODULE_MASS + config.MOTOR_EXTRA_MASS)
+    assert sc.truss.module_mass[2] == pytest.approx(config.PASSIVE_MODULE_MASS + config.MOTOR_EXTRA_MASS)
     assert sc.truss.module_mass[0] == pytest.approx(config.PASSIVE_MODULE_MASS)
     assert sc.params.gravity == 0.0 and sc.params.ground is False
     assert sc.experiment == "gripper"

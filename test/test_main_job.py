@@ -81,7 +81,9 @@ def test_run_main_script_exists_and_is_executable() -> None:
 
 
 def test_end_to_end_ring_gait_cycle(tmp_path: Path, ros_domain_id: int) -> None:
-    opts = mj.JobOptions(cycles=1, rate_factor=5.0, out_dir=tmp_path / "job", timeout=120.0, quiet=True)
+    # rate factor 3: the four node processes share 2 cores; faster runs starve the actuation
+    # node on a loaded machine and its ramp lags the simulated clock
+    opts = mj.JobOptions(cycles=1, rate_factor=3.0, out_dir=tmp_path / "job", timeout=120.0, quiet=True)
     result = mj.run_job(opts)
     assert result.returncodes == dict.fromkeys(mj.NODES, 0), (tmp_path / "job" / "logs")
     assert result.twist.twist_deg and all(math.isfinite(v) for v in result.twist.twist_deg)
