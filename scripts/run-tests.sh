@@ -4,8 +4,8 @@
 #   bash scripts/run-tests.sh [pytest args...]     e.g.  -k roundtrip   or   -x test/test_x.py
 #
 # Environment:
-#   TRUSSBOT_LINT=warn|strict|off   ruff check + mypy trussbot_core: report only (default),
-#                                   fail the run on findings, or skip
+#   TRUSSBOT_LINT=strict|warn|off   ruff check + mypy trussbot_core: fail the run on findings (default),
+#                                   report only, or skip
 #   TRUSSBOT_SKIP_COLCON=1          skip the colcon workspace build test (~25 s)
 set -euo pipefail
 
@@ -21,7 +21,7 @@ if [[ "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" != "OFF" ]]; then
 fi
 unset ROS_STATIC_PEERS
 
-LINT="${TRUSSBOT_LINT:-warn}"
+LINT="${TRUSSBOT_LINT:-strict}"
 lint_failed=0
 if [[ "$LINT" != "off" ]]; then
   echo "== ruff check"

@@ -100,7 +100,7 @@ BAD = [
     (["nope"], [0.1], "unknown tendon"),
     (["pair1_a", "pair1_b"], [0.1], "size mismatch"),
     ([], [], "empty command"),
-    (["pair1_a"], [0.3], "out of range"),
+    (["pair1_a"], [10.0], "out of range"),  # far beyond any tendon of config/ring31.yaml
     (["pair1_a", "pair1_a"], [0.1, 0.1], "duplicate"),
 ]
 

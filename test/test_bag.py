@@ -1,4 +1,4 @@
-"""Bags: trussbot_core.bag (offline writer through rosbags) and the bag_recorder node stopped by
+"""Bags: trussbot_ros.offline_bag (offline writer through rosbags) and the bag_recorder node stopped by
 SIGTERM / SIGINT as a subprocess. Every bag is read back with rosbags AND the mcap reader."""
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import yaml
 
-from trussbot_core import bag as tbag
 from trussbot_core.config import load_scenario
 from trussbot_core.integrator import Simulator
+from trussbot_ros import offline_bag as tbag
 from trussbot_ros.conversions import pointcloud2_xyz
 
 

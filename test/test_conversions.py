@@ -28,7 +28,7 @@ def gripper():
 def factory(request):
     if request.param == "rclpy":
         return conv.RclpyMessages()
-    from trussbot_core.bag import typestore
+    from trussbot_ros.offline_bag import typestore
 
     return conv.RosbagsMessages(typestore())
 
@@ -121,7 +121,7 @@ def test_both_backends_serialise_to_the_same_messages(gripper) -> None:
     """rclpy-built markers, deserialised by rosbags, equal the rosbags-built ones."""
     from rclpy.serialization import serialize_message
 
-    from trussbot_core.bag import typestore
+    from trussbot_ros.offline_bag import typestore
 
     sc, sim = gripper
     store = typestore()

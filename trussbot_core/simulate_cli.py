@@ -24,7 +24,7 @@
 - PNG figures like the paper's: ``gripper_paths.png`` (Fig. 6), ``two_chain_lengths.png``
   (Fig. 7), ``ring_twist.png`` (Fig. 9), and ``snapshots.png``.
 
-``--bag DIR`` also streams the run into a rosbag2 (MCAP) at DIR through ``trussbot_core.bag``.
+``--bag DIR`` also streams the run into a rosbag2 (MCAP) at DIR through ``trussbot_ros.offline_bag``.
 Exit codes: 0 completed, 1 stopped early (diverged or interrupted; outputs written), 2 usage
 or configuration errors.
 """
@@ -224,7 +224,8 @@ def run_simulate(args: argparse.Namespace) -> int:
 
     bag = None
     if bag_path is not None:
-        from .bag import RunBagWriter
+        # bags are ROS output: the writer lives with the nodes (rosbags only, no rclpy)
+        from trussbot_ros.offline_bag import RunBagWriter
 
         bag = RunBagWriter(bag_path, scenario)
     last_cmd: dict[str, float] = {}

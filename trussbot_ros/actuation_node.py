@@ -90,7 +90,8 @@ class ActuationNode(Node):
                 self.get_logger().info(f"start values from {len(seeded)} simulated tendons")
 
     def _on_tick(self) -> None:
-        now = self.get_clock().now().nanoseconds
+        stamp = self.get_clock().now()
+        now = stamp.nanoseconds
         dt = self.period if self._last_tick_ns is None else (now - self._last_tick_ns) * 1e-9
         self._last_tick_ns = now
         # a late tick ramps for the time that really passed (bounded: a stalled clock or
@@ -100,7 +101,7 @@ class ActuationNode(Node):
         if not names:
             return
         msg = TendonCommand(names=names, lengths=values)
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = stamp.to_msg()  # the time the ramp was advanced to, not the publish time
         self.setpoint_pub.publish(msg)
 
 

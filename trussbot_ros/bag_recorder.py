@@ -25,7 +25,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Writer
 
-from trussbot_core.bag import STORAGES, open_writer, typestore
+from trussbot_ros.offline_bag import STORAGES, open_writer, typestore
 
 from .node_common import ParamTable, declare, run_node
 

@@ -11,7 +11,7 @@
 
 The builders are message-library agnostic: they create messages through a
 :class:`MessageFactory`, either :class:`RclpyMessages` (the nodes) or :class:`RosbagsMessages`
-(rosbags typestore classes, for offline bags in ``trussbot_core.bag``). This module imports
+(rosbags typestore classes, for offline bags in ``trussbot_ros.offline_bag``). This module imports
 neither rclpy nor rosbags at module level.
 """
 

@@ -107,7 +107,7 @@ def read_run(bag: Path) -> RunData:
     """Vertices, gait status and tendon state of a bag (header stamps, s)."""
     from rosbags.highlevel import AnyReader
 
-    from trussbot_core.bag import typestore
+    from trussbot_ros.offline_bag import typestore
 
     from .conversions import pointcloud2_xyz
 

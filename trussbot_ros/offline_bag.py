@@ -35,7 +35,7 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from trussbot_ros import conversions as conv
+from . import conversions as conv
 
 if TYPE_CHECKING:
     from rosbags.interfaces import Connection
