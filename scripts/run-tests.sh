@@ -11,15 +11,9 @@ set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
-bash scripts/setup.sh
-PY="${TRUSSBOT_VENV:-$ROOT/.venv}/bin/python"
-
-# Every ROS participant of the run stays on this machine; test/conftest.py also gives each
-# pytest process its own ROS_DOMAIN_ID.
-if [[ "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" != "OFF" ]]; then
-  export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-fi
-unset ROS_STATIC_PEERS
+# setup.sh, PY, and DDS kept on this machine (test/conftest.py also gives each pytest process
+# its own ROS_DOMAIN_ID)
+source scripts/env.sh
 
 LINT="${TRUSSBOT_LINT:-strict}"
 lint_failed=0

@@ -77,7 +77,9 @@ def test_run_main_script_exists_and_is_executable() -> None:
     script = Path(__file__).resolve().parents[1] / "scripts" / "run-main.sh"
     assert os.access(script, os.X_OK)
     text = script.read_text()
-    assert "setup.sh" in text and "trussbot_ros.main_job" in text and "LOCALHOST" in text
+    env = (script.parent / "env.sh").read_text()  # sourced: runs setup.sh, keeps DDS local
+    assert "source scripts/env.sh" in text and "trussbot_ros.main_job" in text
+    assert "scripts/setup.sh" in env and "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" in env
 
 
 def test_end_to_end_ring_gait_cycle(tmp_path: Path, ros_domain_id: int) -> None:

@@ -33,7 +33,7 @@ import numpy as np
 
 from . import analysis, geometry
 from .config import ConfigError, Scenario, load_scenario
-from .simulate_cli import add_simulate_parser
+from .simulate_cli import add_simulate_parser, positive_int
 
 PROG = "trussbot"
 EXIT_OK = 0
@@ -70,19 +70,9 @@ class _Parser(argparse.ArgumentParser):
 # shared helpers
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
-
-
 def _add_config_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", metavar="CONFIG", help="chain | ring | gripper | two-chain | PATH.yaml")
-    parser.add_argument("--modules", type=_positive_int, default=None, metavar="N", help="number of modules (chain, ring)")
+    parser.add_argument("--modules", type=positive_int, default=None, metavar="N", help="number of modules (chain, ring)")
 
 
 def load(config_name: str, modules: int | None) -> Scenario:
@@ -294,7 +284,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
 def _add_modes(sub: argparse._SubParsersAction[_Parser]) -> None:
     p = sub.add_parser("modes", help="draw the lowest non-rigid modes (paper Fig. 2-3 style)")
     _add_config_arguments(p)
-    p.add_argument("--count", type=_positive_int, default=4, metavar="K", help="number of modes drawn (default 4)")
+    p.add_argument("--count", type=positive_int, default=4, metavar="K", help="number of modes drawn (default 4)")
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="figure file: .png, .pdf or .svg")
     p.set_defaults(func=cmd_modes)
 

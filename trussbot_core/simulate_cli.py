@@ -60,8 +60,8 @@ def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Declare ``simulate`` on an argparse ``subparsers`` object; sets ``func=run_simulate``."""
     p = subparsers.add_parser("simulate", help="run the gripper, 2-DoF truss or ring experiment; write summary, trajectory, figures")
     p.add_argument("config", metavar="CONFIG", help="gripper | two-chain | ring | PATH.yaml (with 'experiment:' or a gait)")
-    p.add_argument("--cycles", type=_positive_int, default=None, metavar="K", help="actuation cycles (ring default 5, gripper 1)")
-    p.add_argument("--steps", type=_positive_int, default=None, metavar="S", help="total simulation steps (overrides --cycles)")
+    p.add_argument("--cycles", type=positive_int, default=None, metavar="K", help="actuation cycles (ring default 5, gripper 1)")
+    p.add_argument("--steps", type=positive_int, default=None, metavar="S", help="total simulation steps (overrides --cycles)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--bag", default=None, metavar="DIR", help="also write a rosbag2 (MCAP) of the run to DIR (must not exist)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
@@ -70,7 +70,8 @@ def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """argparse type: an integer ≥ 1 (shared by every ``trussbot`` subcommand)."""
     try:
         value = int(text)
     except ValueError:
