@@ -53,8 +53,9 @@ from .reduced import Factorization, ReducedAssembler, RigidFrame, cross
 from .springs import spring_energy
 from .topology import MODULE_EDGES
 
-#: Above this many released stick springs the friction re-solve refactorizes instead of a
-#: Woodbury update (whose cost grows with the rank).
+#: Above this many released stick springs the friction re-solve of a sparse system refactorizes
+#: instead of a Woodbury update (whose cost grows with the rank); dense systems (≤ 40 modules)
+#: always use Woodbury: rank-r update O(n²r) against a new assembly + Cholesky.
 WOODBURY_MAX_RANK = 24
 
 #: Tangential stiffness of a sticking ground contact, N/m (creep = force / k_f per step).
@@ -422,7 +423,7 @@ class Simulator:
         # the springs is a low-rank change, A − k_f·UᵣUᵣᵀ with Uᵣ = JᵀU: Woodbury, same factors;
         # for many slipping vertices a fresh factorization is cheaper.
         rhs = frame.reduce_forces(force + np.where(stick[:, None], pull, 0.0) + np.where(slip[:, None], friction, 0.0))
-        if 2 * int(slip.sum()) > WOODBURY_MAX_RANK:
+        if 2 * int(slip.sum()) > WOODBURY_MAX_RANK and not self._assembler.dense:
             xi = refactor(stick).solve(rhs)
             self._anchors[slip] = (q + frame.expand(xi))[slip, :2]
             return xi, int(slip.sum())
