@@ -181,7 +181,7 @@ def test_gripper_closing_tendon_closes(gripper_run: S.GripperResult) -> None:
 
 @pytest.fixture(scope="module")
 def two_chain_run() -> S.TwoChainResult:
-    sc = S.with_tendon_ends(load_scenario("two-chain"), S.TWO_CHAIN_DECOUPLED_TENDONS)
+    sc = load_scenario("two-chain")
     return S.run_two_chain(sc, steps=600)
 
 

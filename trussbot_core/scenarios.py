@@ -328,32 +328,6 @@ SETTLE_QUIET = 20
 TWO_CHAIN_PHASE_STEPS = 300
 
 
-#: A tendon layout of the 2-DoF truss that keeps the chains decoupled in this model: each tendon
-#: joins two joints inside its own chain, away from the junction modules 4 and 5 (left: joint
-#: (0,v3)=(2,v0) to joint (3,v0)=(1,v3); right: its mirror image under module i -> 9 - i,
-#: corners v0 <-> v3). Found by contracting every corner pair of modules 0-4 to half its length
-#: from the settled state and keeping the one with the largest own-chain contraction and no
-#: effect on the other chain (docs/experiments.md). config/two_chain.yaml's tendons end on the
-#: junction modules and pull both chains.
-TWO_CHAIN_DECOUPLED_TENDONS: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {"left": ((0, 3), (3, 0)), "right": ((9, 0), (6, 3))}
-
-
-def with_tendon_ends(scenario: Scenario, ends: Mapping[str, tuple[tuple[int, int], tuple[int, int]]]) -> Scenario:
-    """Copy of ``scenario`` with the named tendons re-attached to new (module, corner) ends
-    (their length limits kept; the initial length set to the new start distance, clipped)."""
-    from dataclasses import replace
-
-    q = scenario.q0
-    tendons = []
-    for t in scenario.truss.tendons:
-        if t.name in ends:
-            a, b = ends[t.name]
-            rest = float(np.linalg.norm(q[4 * a[0] + a[1]] - q[4 * b[0] + b[1]]))
-            t = replace(t, a=(int(a[0]), int(a[1])), b=(int(b[0]), int(b[1])), length=float(np.clip(rest, t.min_length, t.max_length)))
-        tendons.append(t)
-    return replace(scenario, truss=scenario.truss.with_tendons(tuple(tendons)))
-
-
 def skeleton_points(q: np.ndarray, modules: tuple[int, ...]) -> np.ndarray:
     """Central skeleton of a chain: the midpoints of consecutive module centroids, (n−1, 3) m.
 
@@ -556,7 +530,7 @@ def run_two_chain_shapes(scenario: Scenario | None = None, phase_steps: int = 20
 
     from .topology import Tendon
 
-    base = with_tendon_ends(scenario or load_scenario("two-chain"), TWO_CHAIN_DECOUPLED_TENDONS)
+    base = scenario or load_scenario("two-chain")  # its tendons are the decoupled layout
     extra = Tendon("left_s", TWO_CHAIN_S_CURVE_LEFT[0], TWO_CHAIN_S_CURVE_LEFT[1], 1.0, 0.0, 1.0)
     base = replace(base, truss=base.truss.with_tendons((*base.truss.tendons, extra)))
     sim = Simulator(base)
