@@ -363,8 +363,8 @@ class Simulator:
             def refactor(stick: np.ndarray) -> Factorization:
                 return self._factorize(frame, q, tendons.tensions > 0, ground_k, stick, coll_terms, reuse=False)
 
-            normal = ground.normal if ground is not None else np.zeros(len(q))
-            xi, slipping = self._solve_with_friction(lu, refactor, frame, q, force, contacts, normal)
+            assert ground is not None  # contacts exist only with the ground on
+            xi, slipping = self._solve_with_friction(lu, refactor, frame, q, force, contacts, ground.normal)
         else:
             self._anchors[:] = np.nan
             xi = lu.solve(frame.reduce_forces(force))
@@ -376,17 +376,16 @@ class Simulator:
         scale *= self._collision_step_limit(scale * dq)
         xi *= scale
         q_new = project_modules(move_modules(q, xi), self._templates)
-        self._check(q_new)
+        max_gap = self._check(q_new)
         self.q = q_new
         self.steps += 1
         self.time = self.steps * p.dt
-        gaps = np.linalg.norm(q_new[self._conns[:, 0]] - q_new[self._conns[:, 1]], axis=1)
         self.last_info = StepInfo(
             step=self.steps,
             time=self.time,
             max_displacement=float(np.max(np.linalg.norm(q_new - q, axis=1))),
             spring_energy=energy,
-            max_joint_gap=float(gaps.max()) if len(gaps) else 0.0,
+            max_joint_gap=max_gap,
             contacts=int(np.sum(contacts)),
             slipping=slipping,
             collision_pairs=n_pairs,
@@ -437,10 +436,12 @@ class Simulator:
         self._anchors[slip] = (q + frame.expand(xi))[slip, :2]
         return xi, int(slip.sum())
 
-    def _check(self, q: np.ndarray) -> None:
+    def _check(self, q: np.ndarray) -> float:
+        """Raise SimulationDiverged on a meaningless state; return the largest joint gap (m)."""
         side = self.truss.side
         if not np.all(np.isfinite(q)):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite vertex positions")
+        gap = 0.0
         if len(self._conns):
             gap = float(np.max(np.linalg.norm(q[self._conns[:, 0]] - q[self._conns[:, 1]], axis=1)))
             if gap > side:
@@ -448,6 +449,7 @@ class Simulator:
         drift = float(np.max(np.linalg.norm(q - self._start_centroid, axis=1)))
         if drift > 1e3 * side * max(1, self.truss.n_modules):
             raise SimulationDiverged(f"step {self.steps + 1}: vertices ran away ({drift:.3g} m from the start)")
+        return gap
 
     def edge_errors(self) -> np.ndarray:
         """(N, 6) |edge length − side| of the current state, m."""
