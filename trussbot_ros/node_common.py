@@ -8,6 +8,7 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -60,6 +61,12 @@ def run_node(name: str, factory: Callable[[], Node], args: list[str] | None = No
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # SIGINT/SIGTERM shut the context down while the executor was building its wait set:
+        # rclpy then raises RCLError ("context is not valid") instead of
+        # ExternalShutdownException. A shutdown like any other; anything else is re-raised.
+        if rclpy.ok():
+            raise
     except ValueError as exc:
         print(f"{name}: {exc}", file=sys.stderr)
         code = 2
