@@ -32,17 +32,18 @@ def tendon_forces(q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gam
     force would be 50 N, so γ_t is read as the stiffness (length-control gain) of the tendon.
     A slack tendon (L ≤ l_k) exerts nothing. Each end is pulled towards the other.
     """
-    forces = np.zeros_like(q)
     if len(pairs) == 0:
         empty = np.zeros(0)
-        return TendonForces(forces, empty, empty, np.zeros((0, 3)))
+        return TendonForces(np.zeros_like(q), empty, empty, np.zeros((0, 3)))
     d = q[pairs[:, 1]] - q[pairs[:, 0]]
     lengths = np.linalg.norm(d, axis=1)
     directions = d / np.maximum(lengths, 1e-15)[:, None]
     tensions = gamma_t * np.maximum(lengths - max_lengths, 0.0)
-    f = tensions[:, None] * directions
-    np.add.at(forces, pairs[:, 0], f)
-    np.add.at(forces, pairs[:, 1], -f)
+    forces = np.zeros_like(q)
+    taut = np.flatnonzero(tensions > 0.0)  # slack tendons add nothing
+    if len(taut):
+        f = tensions[taut, None] * directions[taut]
+        np.add.at(forces, pairs[taut].T.ravel(), np.concatenate([f, -f]))
     return TendonForces(forces, tensions, lengths, directions)
 
 

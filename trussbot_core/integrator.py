@@ -49,14 +49,18 @@ from threadpoolctl import ThreadpoolController
 from .collision import SelfCollision, barrier_derivative
 from .config import Scenario
 from .forces import coulomb_friction, gravity_forces, ground_contact, tendon_forces
-from .reduced import Factorization, ReducedAssembler, RigidFrame, cross
-from .springs import spring_energy
+from .reduced import DenseCholesky, Factorization, ReducedAssembler, RigidFrame, cross
+from .springs import SpringModel
 from .topology import MODULE_EDGES
 
 #: Above this many released stick springs the friction re-solve of a sparse system refactorizes
-#: instead of a Woodbury update (whose cost grows with the rank); dense systems (≤ 40 modules)
-#: always use Woodbury: rank-r update O(n²r) against a new assembly + Cholesky.
+#: instead of a Woodbury update (whose cost grows with the rank).
 WOODBURY_MAX_RANK = 24
+
+#: Dense systems (≤ 40 modules) use the Woodbury re-solve up to rank n / this (its r + 1
+#: triangular solve pairs cost ~2n²r against n³/3 for a new Cholesky of the released matrix,
+#: which needs no re-assembly: bench/bench_sim.py, 31-ring, where ~24 of ~28 contacts slip).
+DENSE_WOODBURY_RANK_DIVISOR = 8
 
 #: Tangential stiffness of a sticking ground contact, N/m (creep = force / k_f per step).
 STICK_STIFFNESS = 1e4
@@ -168,11 +172,11 @@ class Simulator:
         self.params = scenario.params
         self.tendon_names = self.truss.tendon_names
         self._tendon_index = {n: k for k, n in enumerate(self.tendon_names)}
-        self._edges = self.truss.edges()
+        self._springs = SpringModel(self.truss, self.params.k_edge, self.params.k_joint)
         self._conns = self.truss.connection_pairs()
         self._tendons = self.truss.tendon_pairs()
         pairs = np.concatenate([self._conns, self._tendons]).astype(np.int64)
-        self._assembler = ReducedAssembler(pairs, self.truss.n_modules)
+        self._assembler = ReducedAssembler(pairs, self.truss.n_modules, joints=len(self._conns), k_joint=self.params.k_joint)
         self._limits = np.array([[t.min_length, t.max_length] for t in self.truss.tendons]).reshape(-1, 2)
         orient = module_orientations(scenario.q0)
         base = regular_template(self.truss.side)
@@ -270,19 +274,14 @@ class Simulator:
     ) -> Factorization:
         """Factorization of the reduced step matrix Jᵀ(K_joint + H_t + H_n + H_c + S + b/dt)J."""
         p = self.params
-        c_blocks = np.broadcast_to(p.k_joint * np.eye(3), (len(self._conns), 3, 3))
-        if len(self._tendons):
-            d_t = q[self._tendons[:, 1]] - q[self._tendons[:, 0]]
-            t_blocks = _pair_blocks(d_t, np.where(tendon_taut, p.gamma_t, 0.0), np.where(tendon_taut, self._max_lengths, np.inf))
-        else:
-            t_blocks = np.zeros((0, 3, 3))
-        diag = np.zeros((self.truss.n_vertices, 3, 3))
-        diag[:, [0, 1, 2], [0, 1, 2]] = p.drag / p.dt
-        diag[:, 2, 2] += ground_k
-        diag[:, 0, 0] += np.where(stick, STICK_STIFFNESS, 0.0)
-        diag[:, 1, 1] += np.where(stick, STICK_STIFFNESS, 0.0)
+        taut = np.flatnonzero(tendon_taut)  # slack tendons add nothing
+        t = self._tendons[taut]
+        t_blocks = _pair_blocks(q[t[:, 1]] - q[t[:, 0]], np.full(len(taut), p.gamma_t), self._max_lengths[taut])
+        diag = np.full((self.truss.n_vertices, 3), p.drag / p.dt)
+        diag[:, 2] += ground_k
+        diag[stick, :2] += STICK_STIFFNESS
         rank_one = None if collision is None else (collision.pairs, collision.gradients, collision.stiffness)
-        return self._assembler.assemble(frame, np.concatenate([c_blocks, t_blocks]), diag, rank_one, reuse=reuse)
+        return self._assembler.assemble(frame, t_blocks, diag, rank_one, reuse=reuse, which=taut)
 
     def _collision_terms(self, q: np.ndarray, frame: RigidFrame) -> tuple[np.ndarray, _CollisionTerms | None, int, float]:
         """Barrier forces (V, 3) and their stiffness as rank-one terms k·g gᵀ in reduced
@@ -339,7 +338,7 @@ class Simulator:
         q = self.q
         if not np.all(np.isfinite(q)):
             raise SimulationDiverged(f"step {self.steps + 1}: the state holds non-finite vertex positions")
-        energy, grad = spring_energy(self.truss, q, p.k_edge, p.k_joint)
+        energy, grad = self._springs.energy_gradient(q)
         tendons = tendon_forces(q, self._tendons, self._max_lengths, p.gamma_t)
         force = -grad + tendons.forces + self._gravity + self.external_forces
         if p.ground:
@@ -422,12 +421,16 @@ class Simulator:
         # the springs is a low-rank change, A − k_f·UᵣUᵣᵀ with Uᵣ = JᵀU: Woodbury, same factors;
         # for many slipping vertices a fresh factorization is cheaper.
         rhs = frame.reduce_forces(force + np.where(stick[:, None], pull, 0.0) + np.where(slip[:, None], friction, 0.0))
-        if 2 * int(slip.sum()) > WOODBURY_MAX_RANK and not self._assembler.dense:
+        vertices = np.repeat(np.flatnonzero(slip), 2)
+        axes = np.tile([0, 1], int(slip.sum()))
+        if isinstance(lu, DenseCholesky) and len(vertices) > self._assembler.n // DENSE_WOODBURY_RANK_DIVISOR:
+            xi = self._assembler.released(lu, frame, vertices, axes, STICK_STIFFNESS).solve(rhs)
+            self._anchors[slip] = (q + frame.expand(xi))[slip, :2]
+            return xi, int(slip.sum())
+        if len(vertices) > WOODBURY_MAX_RANK and not self._assembler.dense:
             xi = refactor(stick).solve(rhs)
             self._anchors[slip] = (q + frame.expand(xi))[slip, :2]
             return xi, int(slip.sum())
-        vertices = np.repeat(np.flatnonzero(slip), 2)
-        axes = np.tile([0, 1], int(slip.sum()))
         u_red = frame.rows(vertices, axes)  # (6N, s)
         a_inv_u = lu.solve(u_red)
         x0 = lu.solve(rhs)

@@ -2,9 +2,11 @@
 
 A vertex v of module i moves by δp_v = δt_i + δθ_i × r_v, r_v = p_v − c_i (c_i the centroid),
 i.e. δp_v = J_v ξ_i with J_v = [I, −[r_v]×] (3 × 6). Vertex-space stiffness terms are reduced
-block by block, JᵀHJ, without forming J: a spring block B (3 × 3) between vertices a (module
-i) and b (module j) adds J_aᵀBJ_a to (i, i), J_bᵀBJ_b to (j, j) and −J_aᵀBJ_b to (i, j), where
-J_aᵀBJ_b = [[B, −B R_b], [R_a B, −R_a B R_b]] with R = [r]× (antisymmetric, so −Rᵀ = R).
+block by block, JᵀHJ, without forming the (3V, 6N) J: a spring block B (3 × 3) between vertices
+a (module i) and b (module j) adds J_aᵀBJ_a to (i, i), J_bᵀBJ_b to (j, j) and −J_aᵀBJ_b to
+(i, j); per-vertex terms D add J_vᵀDJ_v to their module's diagonal block. All of these are
+small batched matrix products of the vertex Jacobians, scattered into the matrix through
+positions computed once per topology.
 
 Small systems (≤ ``DENSE_MAX`` unknowns) are assembled dense and Cholesky-factorized (LAPACK);
 larger ones go into a fixed sparse pattern and a sparse LU (SuperLU, minimum-degree ordering).
@@ -40,49 +42,39 @@ def cross_matrices(r: np.ndarray) -> np.ndarray:
     return out
 
 
-def reduce_blocks(b: np.ndarray, ra: np.ndarray, rb: np.ndarray) -> np.ndarray:
-    """(P, 6, 6) J_aᵀ B J_b for blocks ``b`` (P, 3, 3) and cross matrices ``ra``, ``rb``."""
-    out = np.empty((len(b), 6, 6))
-    b_rb = b @ rb
-    out[:, :3, :3] = b
-    out[:, :3, 3:] = -b_rb
-    out[:, 3:, :3] = ra @ b
-    out[:, 3:, 3:] = -(ra @ b_rb)
-    return out
-
-
 class RigidFrame:
-    """Lever arms of every vertex about its module centroid at one configuration ``q`` (4N, 3)."""
+    """Lever arms of every vertex about its module centroid at one configuration ``q`` (4N, 3).
+
+    ``r`` (V, 3) lever arms, m; ``cross`` (V, 3, 3) [r]×; ``jac`` (V, 3, 6) the vertex
+    Jacobians J_v = [I, −[r_v]×] (δp_v = J_v ξ_i), so that a module's (12, 6) Jacobian is
+    ``jac.reshape(N, 12, 6)[i]``.
+    """
 
     def __init__(self, q: np.ndarray) -> None:
         self.n_modules = len(q) // 4
-        centre = q.reshape(-1, 4, 3).mean(axis=1)
-        self.r = q - np.repeat(centre, 4, axis=0)
+        mods = q.reshape(-1, 4, 3)
+        self.r = (mods - mods.mean(axis=1, keepdims=True)).reshape(-1, 3)
         self.cross = cross_matrices(self.r)
+        self.jac = np.empty((len(q), 3, 6))
+        self.jac[:, :, :3] = np.eye(3)
+        np.negative(self.cross, out=self.jac[:, :, 3:])
+        self._module_jac = self.jac.reshape(self.n_modules, 12, 6)
 
     def reduce_forces(self, f: np.ndarray) -> np.ndarray:
         """Jᵀf (6N,): net force and torque about the centroid per module, for f (V, 3) N."""
-        out = np.empty((self.n_modules, 6))
-        out[:, :3] = f.reshape(-1, 4, 3).sum(axis=1)
-        out[:, 3:] = cross(self.r, f).reshape(-1, 4, 3).sum(axis=1)
-        return out.ravel()
+        return np.asarray((f.reshape(self.n_modules, 1, 12) @ self._module_jac).ravel())
 
     def expand(self, xi: np.ndarray) -> np.ndarray:
         """J ξ (V, 3): linearised vertex displacements of module motions ``xi`` (6N,) or (6N, k)."""
-        x = xi.reshape(self.n_modules, 6, -1)
-        t = np.repeat(x[:, :3], 4, axis=0)
-        w = np.repeat(x[:, 3:], 4, axis=0)
-        moved = t + cross(np.moveaxis(w, 1, -1), self.r[:, None, :]).transpose(0, 2, 1)
-        return np.asarray(moved[..., 0] if xi.ndim == 1 else moved)
+        moved = self._module_jac @ xi.reshape(self.n_modules, 6, -1)  # (N, 12, k)
+        return np.asarray(moved.reshape(-1, 3) if xi.ndim == 1 else moved.reshape(-1, 3, moved.shape[-1]))
 
     def rows(self, vertices: np.ndarray, axes: np.ndarray) -> np.ndarray:
         """(6N, K) columns Jᵀe for unit vectors e on coordinate ``axes`` of ``vertices`` (K,)."""
         out = np.zeros((6 * self.n_modules, len(vertices)))
         col = np.arange(len(vertices))
         base = 6 * (vertices // 4)
-        out[base + axes, col] = 1.0
-        # row `axes` of −[r]×, transposed: the torque of a unit force along `axes`
-        out[base[:, None] + 3 + np.arange(3)[None, :], col[:, None]] = -self.cross[vertices, axes, :]
+        out[base[:, None] + np.arange(6)[None, :], col[:, None]] = self.jac[vertices, axes, :]
         return out
 
 
@@ -90,12 +82,26 @@ class Factorization(Protocol):
     def solve(self, rhs: np.ndarray) -> np.ndarray: ...
 
 
-class _Cholesky:
+class DenseCholesky:
+    """Cholesky factorization (LAPACK potrf/potrs, lower triangle) of a dense SPD matrix ``mat``
+    (n, n), which is kept: :meth:`ReducedAssembler.released` derives modified matrices from it."""
+
     def __init__(self, mat: np.ndarray) -> None:
-        self._factor = sla.cho_factor(mat, lower=False, check_finite=False)
+        self.mat = mat
+        factor, info = _potrf(mat, lower=1, clean=0, overwrite_a=0)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"reduced matrix not positive definite (potrf info {info})")
+        self._factor = factor
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        return np.asarray(sla.cho_solve(self._factor, rhs, check_finite=False))
+        """A⁻¹ rhs for rhs (n,) or (n, k)."""
+        x, info = _potrs(self._factor, rhs, lower=1)
+        if info != 0:
+            raise ValueError(f"potrs failed (info {info})")
+        return np.asarray(x)
+
+
+_potrf, _potrs = sla.get_lapack_funcs(("potrf", "potrs"), (np.zeros(1),))
 
 
 def factorize_sparse(mat: sp.spmatrix) -> spla.SuperLU:
@@ -104,36 +110,64 @@ def factorize_sparse(mat: sp.spmatrix) -> spla.SuperLU:
     return spla.splu(sp.csc_matrix(mat), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
 
 
-class ReducedAssembler:
-    """Assembles JᵀHJ for fixed vertex pairs (springs) plus per-vertex diagonal blocks.
+def _block_keys(bi: np.ndarray, bj: np.ndarray, n: int) -> np.ndarray:
+    """(K, 36) flat positions (row·n + col) of the 6 × 6 blocks (bi, bj) of modules in an n × n matrix."""
+    rows = (6 * bi)[:, None, None] + np.arange(6)[None, :, None]
+    cols = (6 * bj)[:, None, None] + np.arange(6)[None, None, :]
+    return (rows.astype(np.int64) * n + cols).reshape(len(bi), 36)
 
-    ``pairs`` (P, 2) vertex indices whose 3×3 spring blocks are given at every ``assemble``;
-    extra rank-one terms (collisions) can be added per call.
+
+class ReducedAssembler:
+    """Assembles JᵀHJ for fixed vertex pairs (springs) plus per-vertex stiffness.
+
+    ``pairs`` (P, 2) vertex indices of springs. The first ``joints`` of them are isotropic
+    springs k_joint·I (zero rest length, the joints): their blocks are fixed and never passed.
+    The others (tendons) get a 3×3 block at every ``assemble``. Extra rank-one terms
+    (collisions) can be added per call.
+
+    Everything topology-dependent is built here once: the positions of every 6 × 6 block in the
+    matrix (dense) or in the fixed sparse pattern, and the joint count of every vertex. A
+    spring block B between vertices a (module i) and b (module j) adds J_aᵀBJ_a to block
+    (i, i), J_bᵀBJ_b to (j, j) and −J_aᵀBJ_b to (i, j); the diagonal ones are summed per
+    vertex first (kI per joint end, with the vertex stiffness), so that each module's diagonal
+    block is one product J_iᵀ D J_i of its (12, 6) Jacobian.
     """
 
-    def __init__(self, pairs: np.ndarray, n_modules: int, reuse: bool = True) -> None:
+    def __init__(self, pairs: np.ndarray, n_modules: int, reuse: bool = True, joints: int = 0, k_joint: float = 0.0) -> None:
         self.n = 6 * n_modules
         self.dense = self.n <= DENSE_MAX
         self.reuse = reuse
         self._stale: StaleFactorization | None = None
         self.pairs = pairs
-        mi, mj = pairs[:, 0] // 4, pairs[:, 1] // 4
+        self.joints = joints
+        self.k_joint = k_joint
+        n_vertices = 4 * n_modules
+        jp, bp = pairs[:joints], pairs[joints:]
+        #: (V,) number of joints at each vertex: k_joint·count on the vertex diagonal
+        self._joint_count = np.bincount(jp.ravel(), minlength=n_vertices).astype(float)
         modules = np.arange(n_modules)
-        # block list: diagonal per module, then (i,i), (j,j), (i,j), (j,i) per pair
-        bi = np.concatenate([modules, mi, mj, mi, mj])
-        bj = np.concatenate([modules, mi, mj, mj, mi])
-        rows = (6 * bi)[:, None, None] + np.arange(6)[None, :, None]
-        cols = (6 * bj)[:, None, None] + np.arange(6)[None, None, :]
-        rows = np.broadcast_to(rows, (len(bi), 6, 6)).ravel()
-        cols = np.broadcast_to(cols, (len(bi), 6, 6)).ravel()
-        keys = rows.astype(np.int64) * self.n + cols
-        if self.dense:
-            self._keys = keys
-        else:
-            unique, self._inverse = np.unique(keys, return_inverse=True)
-            self._indices = (unique % self.n).astype(np.int32)
-            self._indptr = np.searchsorted(unique // self.n, np.arange(self.n + 1)).astype(np.int32)
+        ji, jj = jp[:, 0] // 4, jp[:, 1] // 4
+        bi, bj = bp[:, 0] // 4, bp[:, 1] // 4
+        n = self.n
+        # value layout of every assembly: module diagonals, joint blocks (i, j) and (j, i), then
+        # per block pair its (12, 12) = [[ii, ij], [ji, jj]]
+        pair_dofs = np.concatenate([6 * bi[:, None] + np.arange(6), 6 * bj[:, None] + np.arange(6)], axis=1)  # (T, 12)
+        self._layout: tuple[np.ndarray, ...] = (
+            _block_keys(modules, modules, n),
+            _block_keys(ji, jj, n),
+            _block_keys(jj, ji, n),
+            (pair_dofs[:, :, None] * n + pair_dofs[:, None, :]).reshape(-1, 144),
+        )
+        keys = np.concatenate([k.ravel() for k in self._layout])
+        #: where the values of each layout part go: flat matrix positions (dense) or sparse data indices
+        self._slots: tuple[np.ndarray, ...] = self._layout
+        if not self.dense:
+            unique, inverse = np.unique(keys, return_inverse=True)
+            self._indices = (unique % n).astype(np.int32)
+            self._indptr = np.searchsorted(unique // n, np.arange(n + 1)).astype(np.int32)
             self._size = len(unique)
+            sizes = np.cumsum([0] + [k.size for k in self._layout])
+            self._slots = tuple(inverse[lo:hi].reshape(k.shape) for lo, hi, k in zip(sizes[:-1], sizes[1:], self._layout, strict=True))
 
     def assemble(
         self,
@@ -142,28 +176,59 @@ class ReducedAssembler:
         diag_blocks: np.ndarray,
         rank_one: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         reuse: bool = True,
+        which: np.ndarray | None = None,
     ) -> Factorization:
         """Factorization of JᵀHJ (``reuse``: may be a stale LU + CG, see ``StaleFactorization``;
-        pass False for one-off matrices so they do not displace the step's cached LU). ``pair_blocks`` (P, 3, 3) N/m for ``pairs``; ``diag_blocks``
-        (V, 3, 3) N/m; ``rank_one`` = (module pairs (K, 2), g (K, 12) reduced gradients, k (K,)
-        N/m) adds k·g gᵀ on the two modules' 12 unknowns."""
-        a, b = self.pairs[:, 0], self.pairs[:, 1]
-        ra, rb = frame.cross[a], frame.cross[b]
-        module_diag = reduce_blocks(diag_blocks, frame.cross, frame.cross).reshape(-1, 4, 6, 6).sum(axis=1)
-        ab = reduce_blocks(pair_blocks, ra, rb)
-        vals = np.concatenate(
-            [module_diag, reduce_blocks(pair_blocks, ra, ra), reduce_blocks(pair_blocks, rb, rb), -ab, -ab.transpose(0, 2, 1)]
-        ).ravel()
+        pass False for one-off matrices so they do not displace the step's cached LU).
+
+        ``pair_blocks`` (K, 3, 3) N/m for the non-joint pairs ``which`` (K,) (indices among
+        them; default all); the others add nothing. ``diag_blocks`` (V, 3) N/m: per-vertex
+        stiffness on x, y, z, or (V, 3, 3) full blocks. ``rank_one`` = (module pairs (K, 2),
+        g (K, 12) reduced gradients, k (K,) N/m) adds k·g gᵀ on the two modules' 12 unknowns."""
+        which = np.arange(len(self.pairs) - self.joints) if which is None else which
+        vals, slots = self._values(frame, pair_blocks, diag_blocks, which)
         if self.dense:
-            mat = np.bincount(self._keys, weights=vals, minlength=self.n * self.n).reshape(self.n, self.n)
+            mat = np.bincount(slots, weights=vals, minlength=self.n * self.n).reshape(self.n, self.n)
             if rank_one is not None:
                 _add_rank_one(mat, *rank_one)
-            return _Cholesky(mat)
-        data = np.bincount(self._inverse, weights=vals, minlength=self._size)
+            return DenseCholesky(mat)
+        data = np.bincount(slots, weights=vals, minlength=self._size)
         sparse = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
         if rank_one is not None:
             sparse = (sparse + _rank_one_sparse(self.n, *rank_one)).tocsc()
         return self._reusing(sparse) if (self.reuse and reuse) else factorize_sparse(sparse)
+
+    def _values(self, frame: RigidFrame, pair_blocks: np.ndarray, diag_blocks: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Block values (flat) and their slots (matrix positions or sparse data indices)."""
+        jac = frame.jac
+        module_jac = jac.reshape(-1, 12, 6)
+        joint_diag = self.k_joint * self._joint_count[:, None]
+        if diag_blocks.ndim == 2:
+            scaled = module_jac * (diag_blocks + joint_diag).reshape(-1, 12, 1)
+        else:
+            full = diag_blocks + joint_diag[:, :, None] * np.eye(3)
+            scaled = (full @ jac).reshape(-1, 12, 6)
+        module_diag = np.swapaxes(module_jac, 1, 2) @ scaled  # (N, 6, 6)
+        jp = self.pairs[: self.joints]
+        off = (-self.k_joint) * (np.swapaxes(jac[jp[:, 0]], 1, 2) @ jac[jp[:, 1]])  # (M, 6, 6): −J_aᵀ k J_b
+        parts = [module_diag.ravel(), off.ravel(), np.swapaxes(off, 1, 2).ravel()]
+        d_slots, ij_slots, ji_slots, pair_slots = self._slots
+        slots = [d_slots.ravel(), ij_slots.ravel(), ji_slots.ravel()]
+        if len(which):
+            bp = self.pairs[self.joints :][which]
+            g = np.concatenate([jac[bp[:, 0]], -jac[bp[:, 1]]], axis=2)  # (K, 3, 12): δ(p_a − p_b)/δξ
+            parts.append((np.swapaxes(g, 1, 2) @ (pair_blocks @ g)).ravel())
+            slots.append(pair_slots[which].ravel())
+        return np.concatenate(parts), np.concatenate(slots)
+
+    def released(self, factorization: DenseCholesky, frame: RigidFrame, vertices: np.ndarray, axes: np.ndarray, k: float) -> DenseCholesky:
+        """Factorization of the dense matrix of ``factorization`` minus the axis springs
+        k·e eᵀ (N/m) on coordinate ``axes`` (K,) of ``vertices`` (K,): A − k Σ J_vᵀ e eᵀ J_v,
+        a change of the module diagonal blocks only (no re-assembly)."""
+        g = frame.jac[vertices, axes, :]  # (K, 6) rows J_vᵀ e: unit force and its torque
+        mat = factorization.mat.copy()
+        np.add.at(mat.reshape(-1), self._layout[0][vertices // 4].ravel(), (-k * g[:, :, None] * g[:, None, :]).ravel())
+        return DenseCholesky(mat)
 
     def _reusing(self, mat: sp.csc_matrix) -> Factorization:
         """Reuse the last sparse LU across steps as a preconditioner (see ``StaleFactorization``)."""

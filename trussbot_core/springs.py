@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .topology import Truss
+from .topology import MODULE_EDGES, Truss
 
 
 def _pair_block_matrix(pairs: np.ndarray, blocks: np.ndarray, n_vertices: int) -> sp.csr_matrix:
@@ -31,8 +31,53 @@ def _pair_block_matrix(pairs: np.ndarray, blocks: np.ndarray, n_vertices: int) -
     return sp.csr_matrix((v.ravel(), (r_full, c_full)), shape=shape)
 
 
+class SpringModel:
+    """The springs of one truss with their index arrays and scatter matrices built once.
+
+    ``energy_gradient(q)`` is :func:`spring_energy` for this truss, without rebuilding the
+    edge and connection lists or scattering with ``np.add.at`` at every call: the six edges of
+    every module are handled as an (N, 6, 3) array with a constant corner–edge incidence, the
+    joint gradient is one product with the (V, M) connection incidence (sparse).
+    """
+
+    def __init__(self, truss: Truss, k_edge: float, k_joint: float) -> None:
+        self.side = truss.side
+        self.k_edge = k_edge
+        self.k_joint = k_joint
+        self._conns = truss.connection_pairs()
+        m = len(self._conns)
+        #: (4, 6) +1 / −1: edge e = (a, b) of MODULE_EDGES pushes corner a by +f_e and b by −f_e
+        self._edge_incidence = np.zeros((4, 6))
+        self._edge_incidence[MODULE_EDGES[:, 0], np.arange(6)] = 1.0
+        self._edge_incidence[MODULE_EDGES[:, 1], np.arange(6)] = -1.0
+        rows = np.concatenate([self._conns[:, 0], self._conns[:, 1]])
+        cols = np.concatenate([np.arange(m), np.arange(m)])
+        signs = np.concatenate([np.full(m, k_joint), np.full(m, -k_joint)])
+        #: (V, M) sparse: column c holds +k_joint at the joint's first vertex, −k_joint at its second
+        self._joint_scatter = sp.csr_matrix((signs, (rows, cols)), shape=(truss.n_vertices, m))
+
+    def energy_gradient(self, q: np.ndarray) -> tuple[float, np.ndarray]:
+        """Energy E (J) and gradient ∇E (V, 3) in N of the springs at ``q`` (V, 3), m."""
+        mods = q.reshape(-1, 4, 3)
+        d = mods[:, MODULE_EDGES[:, 0]] - mods[:, MODULE_EDGES[:, 1]]  # (N, 6, 3)
+        length = np.sqrt(np.einsum("nek,nek->ne", d, d))
+        stretch = length - self.side
+        f_edge = (self.k_edge * stretch / length)[..., None] * d
+        grad = (self._edge_incidence @ f_edge).reshape(-1, 3)
+        energy = 0.5 * self.k_edge * float(np.einsum("ne,ne->", stretch, stretch))
+        if len(self._conns):
+            gap = q[self._conns[:, 0]] - q[self._conns[:, 1]]
+            energy += 0.5 * self.k_joint * float(np.einsum("mk,mk->", gap, gap))
+            grad += self._joint_scatter @ gap
+        return energy, grad
+
+
 def spring_energy(truss: Truss, q: np.ndarray, k_edge: float, k_joint: float) -> tuple[float, np.ndarray]:
-    """Energy E (J) and gradient ∇E (V, 3) in N of the truss springs at ``q`` (V, 3), m."""
+    """Energy E (J) and gradient ∇E (V, 3) in N of the truss springs at ``q`` (V, 3), m.
+
+    The gradient is scattered with one ``np.bincount`` per coordinate over the edge ends, then
+    the joint ends (the order of the sums is that of successive ``np.add.at``: same bits).
+    Use :class:`SpringModel` to evaluate the same truss many times."""
     e = truss.edges()
     c = truss.connection_pairs()
     d = q[e[:, 0]] - q[e[:, 1]]
@@ -40,12 +85,10 @@ def spring_energy(truss: Truss, q: np.ndarray, k_edge: float, k_joint: float) ->
     stretch = length - truss.side
     gap = q[c[:, 0]] - q[c[:, 1]]
     energy = 0.5 * k_edge * float(stretch @ stretch) + 0.5 * k_joint * float(np.sum(gap * gap))
-    grad = np.zeros_like(q)
     f_edge = (k_edge * stretch / length)[:, None] * d
-    np.add.at(grad, e[:, 0], f_edge)
-    np.add.at(grad, e[:, 1], -f_edge)
-    np.add.at(grad, c[:, 0], k_joint * gap)
-    np.add.at(grad, c[:, 1], -k_joint * gap)
+    ends = np.concatenate([e[:, 0], e[:, 1], c[:, 0], c[:, 1]])
+    terms = np.concatenate([f_edge, -f_edge, k_joint * gap, -k_joint * gap])
+    grad = np.column_stack([np.bincount(ends, weights=terms[:, k], minlength=len(q)) for k in range(3)])
     return energy, grad
 
 
