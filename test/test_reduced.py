@@ -87,3 +87,71 @@ def test_reused_factorization_across_steps_matches_fresh_ones() -> None:
             stale = sim._assembler._stale
             assert isinstance(stale, StaleFactorization) and stale.age > 0 and stale.iterations > 0
     np.testing.assert_allclose(runs[1], runs[0], atol=1e-9)
+
+
+def _ring_like_system(rng: np.random.Generator, n_mod: int = 31) -> tuple[RigidFrame, np.ndarray, int, np.ndarray, np.ndarray, np.ndarray]:
+    """Modules joined in a ring (corner 2 of i to corner 1 of i+1, 3 of i to 0 of i+2) plus three
+    tendons: one between neighbours (inside the band), two across the ring (far), as in the 31-ring. Returns
+    (frame, pairs, joints, tendon blocks (3, 3, 3), vertex stiffness (V, 3), explicit H (3V, 3V))."""
+    q = rng.normal(size=(4 * n_mod, 3))
+    frame = RigidFrame(q)
+    mods = np.arange(n_mod)
+    joints = np.concatenate(
+        [np.column_stack([4 * mods + 2, 4 * ((mods + 1) % n_mod) + 1]), np.column_stack([4 * mods + 3, 4 * ((mods + 2) % n_mod)])]
+    )
+    tendons = np.array([[4 * 1 + 1, 4 * 2 + 3], [4 * 0 + 1, 4 * 16 + 2], [4 * 3 + 0, 4 * 24 + 3]])
+    pairs = np.concatenate([joints, tendons])
+    blocks = rng.normal(size=(3, 3, 3))
+    blocks = blocks @ blocks.transpose(0, 2, 1)
+    k_joint = 140.0
+    diag = rng.uniform(10.0, 50.0, size=(4 * n_mod, 3))
+    h = np.zeros((12 * n_mod, 12 * n_mod))
+    for (a, b), blk in zip(pairs, [k_joint * np.eye(3)] * len(joints) + list(blocks), strict=True):
+        for (u, v), sgn in (((a, a), 1), ((b, b), 1), ((a, b), -1), ((b, a), -1)):
+            h[3 * u : 3 * u + 3, 3 * v : 3 * v + 3] += sgn * blk
+    h += np.diag(diag.ravel())
+    return frame, pairs, len(joints), blocks, diag, h
+
+
+def test_banded_assembly_with_far_couplings_equals_jt_h_j() -> None:
+    """A ring's joints give a band (modules interleaved); tendons across it and collision terms
+    go to the low-rank part: the factorization still solves JᵀHJ (+ rank-one terms) exactly."""
+    rng = np.random.default_rng(2)
+    frame, pairs, joints, blocks, diag, h = _ring_like_system(rng)
+    assembler = ReducedAssembler(pairs, 31, joints=joints, k_joint=140.0)
+    assert assembler.banded and assembler.kd == 6 * 4 + 5  # interleaved ring order: bandwidth 4 modules
+    jac = explicit_jacobian(frame)
+    expected = jac.T @ h @ jac
+    g = rng.normal(size=(1, 12))
+    mod_pairs = np.array([[2, 20]])
+    dofs = np.concatenate([6 * 2 + np.arange(6), 6 * 20 + np.arange(6)])
+    expected[np.ix_(dofs, dofs)] += 0.7 * np.outer(g[0], g[0])
+    fac = assembler.assemble(frame, blocks, diag, (mod_pairs, g, np.array([0.7])))
+    assert isinstance(fac, reduced.BandedCholesky) and fac.u.shape[1] == 2 * 3 + 1
+    rhs = rng.normal(size=(186, 2))
+    np.testing.assert_allclose(fac.solve(rhs), np.linalg.solve(expected, rhs), rtol=1e-9, atol=1e-12)
+    # only some tendons taut: the others add nothing
+    fac = assembler.assemble(frame, blocks[[2]], diag, which=np.array([2]))
+    h_one = h.copy()
+    for (a, b), blk in zip(pairs[joints:][:2], blocks[:2], strict=True):
+        for (u, v), sgn in (((a, a), 1), ((b, b), 1), ((a, b), -1), ((b, a), -1)):
+            h_one[3 * u : 3 * u + 3, 3 * v : 3 * v + 3] -= sgn * blk
+    np.testing.assert_allclose(fac.solve(rhs), np.linalg.solve(jac.T @ h_one @ jac, rhs), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("banded", [True, False])
+def test_released_springs_equal_a_fresh_assembly(banded: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Removing axis springs from a factorization (the friction re-solve) equals assembling
+    the matrix without them, banded or dense."""
+    if not banded:
+        monkeypatch.setattr(reduced, "BANDED_RATIO", 10**6)
+    rng = np.random.default_rng(3)
+    frame, pairs, joints, blocks, diag, _ = _ring_like_system(rng)
+    assembler = ReducedAssembler(pairs, 31, joints=joints, k_joint=140.0)
+    assert assembler.banded is banded
+    stick = diag.copy()
+    vertices, axes = np.array([0, 0, 5, 17, 30, 123]), np.array([0, 1, 1, 0, 1, 0])
+    stick[vertices, axes] += 1e4
+    released = assembler.released(assembler.assemble(frame, blocks, stick), frame, vertices, axes, 1e4)
+    rhs = rng.normal(size=186)
+    np.testing.assert_allclose(released.solve(rhs), assembler.assemble(frame, blocks, diag).solve(rhs), rtol=1e-9, atol=1e-12)

@@ -76,6 +76,7 @@ __all__ = [
     "SelfCollision",
     "barrier",
     "barrier_derivative",
+    "barrier_with_derivative",
     "barycentric_weights",
     "brute_force_pairs",
     "closest_vertex_sets",
@@ -93,6 +94,9 @@ DEFAULT_BETA_MAX = 1.0e4
 """Cap of the dimensionless barrier, reached at d − d_min = (d_max − d_min)/101."""
 FEATURE_TOLERANCE = 1.0e-4
 """Barycentric weight above which a corner is in the closest feature (≈ 6 µm at s = 57.5 mm)."""
+BRUTE_FORCE_MAX_MODULES = 16
+"""Up to this many modules the broad phase tests every non-excluded pair (listed once) instead
+of building a k-d tree: faster below ~20 modules (gripper: 8)."""
 
 Direction = Literal["centroid", "witness"]
 
@@ -155,6 +159,27 @@ def barrier_derivative(
     val = -2.0 * ratio * (d_max - d_min) / (g * g)
     out[inside] = np.where(ratio * ratio < beta_max, val, 0.0)
     return out
+
+
+def barrier_with_derivative(
+    d: np.ndarray, d_min: float, d_max: float, beta_max: float = DEFAULT_BETA_MAX
+) -> tuple[np.ndarray, np.ndarray]:
+    """(:func:`barrier`, :func:`barrier_derivative`) of ``d`` in one pass (same values, same
+    bits), for float arrays ``d`` (m) evaluated at every step (the ground at every vertex)."""
+    _check_range(d_min, d_max)
+    gap = d - d_min
+    beta = np.zeros_like(d)
+    slope = np.zeros_like(d)
+    touching = gap > 0.0
+    inside = np.flatnonzero(touching & (d < d_max))
+    if len(inside):
+        g = gap[inside]
+        ratio = (d_max - d[inside]) / g
+        square = ratio * ratio
+        beta[inside] = np.minimum(square, beta_max)
+        slope[inside] = np.where(square < beta_max, -2.0 * ratio * (d_max - d_min) / (g * g), 0.0)
+    beta[~touching & ~np.isnan(d)] = beta_max
+    return beta, slope
 
 
 # ---------------------------------------------------------------------------------------------
@@ -551,6 +576,12 @@ class SelfCollision:
         #: beyond d_max), so a caller can limit a step before a pair crosses the barrier range.
         self.margin = float(margin)
         self._excluded = np.unique(_pair_keys(ex, n_modules))
+        #: (K, 2) every pair i < j not excluded, lexicographic, for the brute-force broad phase
+        self._all_pairs: np.ndarray | None = None
+        if n_modules <= BRUTE_FORCE_MAX_MODULES:
+            i, j = np.triu_indices(n_modules, 1)
+            all_pairs = np.stack([i, j], axis=1).astype(np.int64)
+            self._all_pairs = all_pairs[~np.isin(i * n_modules + j, self._excluded)]
         self._narrow: NarrowPhase = _BACKENDS[backend]()
         self.result: CollisionResult | None = None
 
@@ -582,6 +613,10 @@ class SelfCollision:
     def _broad(self, mods: np.ndarray, cent: np.ndarray) -> np.ndarray:
         if self.n_modules < 2:
             return np.zeros((0, 2), dtype=np.int64)
+        if self._all_pairs is not None:
+            gap = cent[self._all_pairs[:, 0]] - cent[self._all_pairs[:, 1]]
+            cutoff = self._cutoff(mods, cent)
+            return np.asarray(self._all_pairs[np.einsum("kc,kc->k", gap, gap) <= cutoff * cutoff])
         pairs = cKDTree(cent).query_pairs(self._cutoff(mods, cent), output_type="ndarray")
         pairs = np.sort(pairs.astype(np.int64).reshape(-1, 2), axis=1)
         if self._excluded.size and pairs.size:
@@ -605,8 +640,8 @@ class SelfCollision:
         pairs = self._broad(mods, cent)
         if pairs.shape[0]:
             d, pi, pj = self._narrow(mods, pairs)
-            vi = closest_vertex_sets(mods[pairs[:, 0]], pi, self.feature_tol)
-            vj = closest_vertex_sets(mods[pairs[:, 1]], pj, self.feature_tol)
+            both = closest_vertex_sets(mods[pairs.T.ravel()], np.concatenate([pi, pj]), self.feature_tol)
+            vi, vj = both[: len(pairs)], both[len(pairs) :]
         else:
             d = np.zeros(0)
             pi = pj = np.zeros((0, 3))

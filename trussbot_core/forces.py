@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .collision import barrier, barrier_derivative
+from .collision import barrier_with_derivative
 
 
 @dataclass(frozen=True)
@@ -77,8 +77,9 @@ def ground_contact(q: np.ndarray, gamma_n: float, d_min: float, d_max: float, he
     bound (capped) as d → d_min and is zero with zero slope at d_max.
     """
     d = q[:, 2] - height
-    normal = gamma_n * barrier(d, d_min, d_max)
-    stiffness = -gamma_n * barrier_derivative(d, d_min, d_max)
+    beta, slope = barrier_with_derivative(d, d_min, d_max)
+    normal = gamma_n * beta
+    stiffness = -gamma_n * slope
     return GroundContact(normal=normal, stiffness=stiffness, in_contact=normal > 0.0, heights=d)
 
 
@@ -104,7 +105,6 @@ def coulomb_friction(holding_force: np.ndarray, normal: np.ndarray, mu: float) -
     touching = normal > 0.0
     stick = touching & (magnitude <= limit)
     slip = touching & ~stick
-    friction = np.zeros_like(f_t)
-    friction[stick] = f_t[stick]
-    friction[slip] = f_t[slip] * (limit[slip] / np.maximum(magnitude[slip], 1e-300))[:, None]
+    capped = f_t * (limit / np.maximum(magnitude, 1e-300))[:, None]
+    friction = np.where(stick[:, None], f_t, np.where(slip[:, None], capped, 0.0))
     return friction, stick

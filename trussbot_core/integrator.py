@@ -49,18 +49,16 @@ from threadpoolctl import ThreadpoolController
 from .collision import SelfCollision, barrier_derivative
 from .config import Scenario
 from .forces import coulomb_friction, gravity_forces, ground_contact, tendon_forces
-from .reduced import DenseCholesky, Factorization, ReducedAssembler, RigidFrame, cross
+from .reduced import BandedCholesky, Factorization, ReducedAssembler, RigidFrame, cross, cross_matrices
 from .springs import SpringModel
 from .topology import MODULE_EDGES
 
 #: Above this many released stick springs the friction re-solve of a sparse system refactorizes
-#: instead of a Woodbury update (whose cost grows with the rank).
+#: instead of a Woodbury update (whose cost grows with the rank); dense systems (≤ 40 modules)
+#: always use Woodbury (measured on the 31-ring, where ~24 of ~28 contacts slip: rank 48 costs
+#: less than a second dense Cholesky), banded ones always refactorize (a banded Cholesky of the
+#: released matrix costs about one solve with 12 right-hand sides).
 WOODBURY_MAX_RANK = 24
-
-#: Dense systems (≤ 40 modules) use the Woodbury re-solve up to rank n / this (its r + 1
-#: triangular solve pairs cost ~2n²r against n³/3 for a new Cholesky of the released matrix,
-#: which needs no re-assembly: bench/bench_sim.py, 31-ring, where ~24 of ~28 contacts slip).
-DENSE_WOODBURY_RANK_DIVISOR = 8
 
 #: Tangential stiffness of a sticking ground contact, N/m (creep = force / k_f per step).
 STICK_STIFFNESS = 1e4
@@ -128,22 +126,51 @@ def project_modules(q: np.ndarray, templates: np.ndarray) -> np.ndarray:
     return np.asarray((np.einsum("nki,nij->nkj", templates, rot) + centre).reshape(-1, 3))
 
 
+#: Largest |XᵀX − I| (X = Tᵀ(m − c)/σ, see ``move_and_project``) for which one Newton–Schulz
+#: iteration gives the polar factor to machine precision (its error is ~¾·err²).
+POLAR_TOLERANCE = 1e-8
+
+
+def rodrigues(theta: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotation matrices by the angle |θ| about θ/|θ| for rotation vectors ``theta`` (N, 3)."""
+    angle = np.sqrt(np.einsum("nk,nk->n", theta, theta))
+    k = cross_matrices(theta / np.maximum(angle, 1e-300)[:, None])
+    return np.asarray(np.eye(3) + np.sin(angle)[:, None, None] * k + (1 - np.cos(angle))[:, None, None] * (k @ k))
+
+
 def move_modules(q: np.ndarray, xi: np.ndarray) -> np.ndarray:
     """Apply per-module rigid motions ``xi`` (6N,) = (δt, δθ) exactly: rotate each module about
     its centroid by |δθ| (Rodrigues) and translate it by δt. Returns (4N, 3)."""
     m = q.reshape(-1, 4, 3)
-    centre = m.mean(axis=1, keepdims=True)
+    centre = m.sum(axis=1, keepdims=True) * 0.25
     x = xi.reshape(-1, 6)
-    theta = x[:, 3:]
-    angle = np.linalg.norm(theta, axis=1)
-    axis = theta / np.maximum(angle, 1e-300)[:, None]
-    k = np.zeros((len(x), 3, 3))
-    k[:, 0, 1], k[:, 0, 2] = -axis[:, 2], axis[:, 1]
-    k[:, 1, 0], k[:, 1, 2] = axis[:, 2], -axis[:, 0]
-    k[:, 2, 0], k[:, 2, 1] = -axis[:, 1], axis[:, 0]
-    rot = np.eye(3)[None] + np.sin(angle)[:, None, None] * k + (1 - np.cos(angle))[:, None, None] * (k @ k)
-    moved = np.einsum("nij,nkj->nki", rot, m - centre) + centre + x[:, None, :3]
+    moved = (m - centre) @ np.swapaxes(rodrigues(x[:, 3:]), 1, 2) + (centre + x[:, None, :3])
     return np.asarray(moved.reshape(-1, 3))
+
+
+def move_and_project(q: np.ndarray, xi: np.ndarray, templates: np.ndarray) -> np.ndarray:
+    """``project_modules(move_modules(q, xi), templates)`` up to round-off, without an SVD when
+    the modules of ``q`` (4N, 3) are rigid placements of their ``templates`` (N, 4, 3) up to
+    round-off (every state the step produces). Returns (4N, 3).
+
+    For a regular tetrahedron T (rows centred) TᵀT = σI, σ = |T|²/3, so for a placement
+    m = TR₀ + c moved by the rotation R, Tᵀ(m − c)Rᵀ = σR₀Rᵀ, and Kabsch's rotation is the polar
+    factor of X = Tᵀ(m − c)Rᵀ/σ: one Newton–Schulz step X(3I − XᵀX)/2 when |XᵀX − I| ≤
+    ``POLAR_TOLERANCE``; the centroid moves to c + δt. Any other input (a module deformed by
+    more than that, or mirrored) takes the SVD of ``project_modules``.
+    """
+    m = q.reshape(-1, 4, 3)
+    centre = m.sum(axis=1, keepdims=True) * 0.25
+    x = xi.reshape(-1, 6)
+    rot_t = np.swapaxes(rodrigues(x[:, 3:]), 1, 2)
+    sigma = np.einsum("nkj,nkj->n", templates, templates) / 3.0
+    h = (np.swapaxes(templates, 1, 2) @ (m - centre)) @ rot_t / sigma[:, None, None]
+    hth = np.swapaxes(h, 1, 2) @ h
+    eye = np.eye(3)
+    if np.max(np.abs(hth - eye)) > POLAR_TOLERANCE or np.any(np.linalg.det(h) <= 0.0):
+        return project_modules(move_modules(q, xi), templates)
+    placed = templates @ (h @ (1.5 * eye - 0.5 * hth)) + (centre + x[:, None, :3])
+    return np.asarray(placed.reshape(-1, 3))
 
 
 def _pair_blocks(d: np.ndarray, stiffness: np.ndarray, rest: np.ndarray | None) -> np.ndarray:
@@ -374,7 +401,7 @@ class Simulator:
         scale = min(1.0, p.max_step / largest) if largest > 0 else 1.0
         scale *= self._collision_step_limit(scale * dq)
         xi *= scale
-        q_new = project_modules(move_modules(q, xi), self._templates)
+        q_new = move_and_project(q, xi, self._templates)
         max_gap = self._check(q_new)
         self.q = q_new
         self.steps += 1
@@ -404,40 +431,39 @@ class Simulator:
     ) -> tuple[np.ndarray, int]:
         """Stick/slip active set (module docstring, item 3) given the factorized reduced matrix
         with stick springs at every contact. Updates the anchors. Returns (ξ (6N,), slipping)."""
-        self._anchors[~contacts] = np.nan
-        new = contacts & np.isnan(self._anchors[:, 0])
-        self._anchors[new] = q[new, :2]
+        anchors = self._anchors
+        anchors[~contacts] = np.nan
+        new = contacts & np.isnan(anchors[:, 0])
+        anchors[new] = q[new, :2]
+        touching = contacts[:, None]
         pull = np.zeros_like(force)
-        pull[contacts, :2] = STICK_STIFFNESS * (self._anchors[contacts] - q[contacts, :2])
+        pull[:, :2] = np.where(touching, STICK_STIFFNESS * (anchors - q[:, :2]), 0.0)
         xi = lu.solve(frame.reduce_forces(force + pull))
-        moved = q + frame.expand(xi)
         holding = np.zeros_like(force)
-        holding[contacts, :2] = STICK_STIFFNESS * (self._anchors[contacts] - moved[contacts, :2])
+        holding[:, :2] = np.where(touching, STICK_STIFFNESS * (anchors - (q[:, :2] + frame.expand(xi)[:, :2])), 0.0)
         friction, stick = coulomb_friction(holding, np.where(contacts, normal, 0.0), self.params.mu)
         slip = contacts & ~stick
-        if not np.any(slip):
+        n_slip = int(np.count_nonzero(slip))
+        if n_slip == 0:
             return xi, 0
         # Slipping vertices: spring released, force μ|N| against the sliding instead. Releasing
         # the springs is a low-rank change, A − k_f·UᵣUᵣᵀ with Uᵣ = JᵀU: Woodbury, same factors;
-        # for many slipping vertices a fresh factorization is cheaper.
+        # for many slipping vertices (or a banded matrix) a fresh factorization is cheaper.
         rhs = frame.reduce_forces(force + np.where(stick[:, None], pull, 0.0) + np.where(slip[:, None], friction, 0.0))
         vertices = np.repeat(np.flatnonzero(slip), 2)
-        axes = np.tile([0, 1], int(slip.sum()))
-        if isinstance(lu, DenseCholesky) and len(vertices) > self._assembler.n // DENSE_WOODBURY_RANK_DIVISOR:
+        axes = np.arange(2 * n_slip) % 2
+        if isinstance(lu, BandedCholesky):
             xi = self._assembler.released(lu, frame, vertices, axes, STICK_STIFFNESS).solve(rhs)
-            self._anchors[slip] = (q + frame.expand(xi))[slip, :2]
-            return xi, int(slip.sum())
-        if len(vertices) > WOODBURY_MAX_RANK and not self._assembler.dense:
+        elif len(vertices) > WOODBURY_MAX_RANK and not self._assembler.dense:
             xi = refactor(stick).solve(rhs)
-            self._anchors[slip] = (q + frame.expand(xi))[slip, :2]
-            return xi, int(slip.sum())
-        u_red = frame.rows(vertices, axes)  # (6N, s)
-        a_inv_u = lu.solve(u_red)
-        x0 = lu.solve(rhs)
-        capacitance = np.eye(len(vertices)) / STICK_STIFFNESS - u_red.T @ a_inv_u
-        xi = x0 + a_inv_u @ np.linalg.solve(capacitance, u_red.T @ x0)
-        self._anchors[slip] = (q + frame.expand(xi))[slip, :2]
-        return xi, int(slip.sum())
+        else:
+            u_red = frame.rows(vertices, axes)  # (6N, s)
+            a_inv_u = lu.solve(u_red)
+            x0 = lu.solve(rhs)
+            capacitance = np.eye(len(vertices)) / STICK_STIFFNESS - u_red.T @ a_inv_u
+            xi = x0 + a_inv_u @ np.linalg.solve(capacitance, u_red.T @ x0)
+        anchors[slip] = q[slip, :2] + frame.expand(xi)[slip, :2]
+        return xi, n_slip
 
     def _check(self, q: np.ndarray) -> float:
         """Raise SimulationDiverged on a meaningless state; return the largest joint gap (m)."""

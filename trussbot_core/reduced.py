@@ -25,6 +25,11 @@ import scipy.sparse.linalg as spla
 #: with the sparse LU on this 2-core machine (bench/bench_sim.py).
 DENSE_MAX = 240
 
+#: Of those, systems whose joints allow a module order of half-bandwidth kd with
+#: kd + 1 ≤ n / BANDED_RATIO are factorized banded (LAPACK pbtrf, ~n·kd² against n³/3 flops):
+#: the 31-ring (kd = 29, n = 186) 3× faster than dense potrf.
+BANDED_RATIO = 4
+
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of (..., 3) arrays (np.cross without its axis bookkeeping)."""
@@ -45,19 +50,21 @@ def cross_matrices(r: np.ndarray) -> np.ndarray:
 class RigidFrame:
     """Lever arms of every vertex about its module centroid at one configuration ``q`` (4N, 3).
 
-    ``r`` (V, 3) lever arms, m; ``cross`` (V, 3, 3) [r]×; ``jac`` (V, 3, 6) the vertex
-    Jacobians J_v = [I, −[r_v]×] (δp_v = J_v ξ_i), so that a module's (12, 6) Jacobian is
-    ``jac.reshape(N, 12, 6)[i]``.
+    ``r`` (V, 3) lever arms, m; ``jac`` (V, 3, 6) the vertex Jacobians J_v = [I, −[r_v]×]
+    (δp_v = J_v ξ_i), so that a module's (12, 6) Jacobian is ``jac.reshape(N, 12, 6)[i]``.
     """
 
     def __init__(self, q: np.ndarray) -> None:
         self.n_modules = len(q) // 4
         mods = q.reshape(-1, 4, 3)
-        self.r = (mods - mods.mean(axis=1, keepdims=True)).reshape(-1, 3)
-        self.cross = cross_matrices(self.r)
-        self.jac = np.empty((len(q), 3, 6))
-        self.jac[:, :, :3] = np.eye(3)
-        np.negative(self.cross, out=self.jac[:, :, 3:])
+        self.r = (mods - mods.sum(axis=1, keepdims=True) * 0.25).reshape(-1, 3)
+        x, y, z = self.r.T
+        self.jac = np.zeros((len(q), 3, 6))
+        self.jac[:, [0, 1, 2], [0, 1, 2]] = 1.0
+        # −[r]× = [[0, z, −y], [−z, 0, x], [y, −x, 0]]
+        self.jac[:, 0, 4], self.jac[:, 0, 5] = z, -y
+        self.jac[:, 1, 3], self.jac[:, 1, 5] = -z, x
+        self.jac[:, 2, 3], self.jac[:, 2, 4] = y, -x
         self._module_jac = self.jac.reshape(self.n_modules, 12, 6)
 
     def reduce_forces(self, f: np.ndarray) -> np.ndarray:
@@ -101,7 +108,72 @@ class DenseCholesky:
         return np.asarray(x)
 
 
-_potrf, _potrs = sla.get_lapack_funcs(("potrf", "potrs"), (np.zeros(1),))
+_potrf, _potrs, _pbtrf, _pbtrs, _tbtrs = sla.get_lapack_funcs(("potrf", "potrs", "pbtrf", "pbtrs", "tbtrs"), (np.zeros(1),))
+
+
+class BandedCholesky:
+    """Factorization of A = B + U C Uᵀ: B banded in a permuted unknown order, U C Uᵀ low rank.
+
+    ``band`` (kd + 1) · n + 1 values: B's lower band, row d of the (kd + 1, n) band storage holding
+    the d-th subdiagonal (LAPACK's 'L' layout, C order), then one spare slot that collects the
+    upper-triangle values the assembly writes there. ``dofs`` (n,): the natural index of each
+    permuted unknown. ``u`` (n, r) in permuted order, ``c`` (r, r): the far couplings (tendons
+    between distant modules, collision pairs) that do not fit in the band, applied by the
+    Woodbury identity (B + UCUᵀ)⁻¹ = B⁻¹ − B⁻¹U (I + C UᵀB⁻¹U)⁻¹ C UᵀB⁻¹ (no C⁻¹: C may be
+    singular), with UᵀB⁻¹U = VᵀV, V = L⁻¹U (one banded forward solve).
+    """
+
+    def __init__(self, band: np.ndarray, kd: int, dofs: np.ndarray, u: np.ndarray, c: np.ndarray) -> None:
+        self.band, self.kd, self.dofs, self.u, self.c = band, kd, dofs, u, c
+        n = len(dofs)
+        factor, info = _pbtrf(band[: (kd + 1) * n].reshape(kd + 1, n), lower=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"reduced matrix not positive definite (pbtrf info {info})")
+        self._factor = factor
+        #: (r, r) (I + C VᵀV)⁻¹ C: the Woodbury correction of a solution x of B is B⁻¹U (this · Uᵀx)
+        self._correction: np.ndarray | None = None
+        if u.shape[1]:
+            v, info = _tbtrs(factor, u, uplo="L")
+            self._correction = np.linalg.solve(np.eye(u.shape[1]) + c @ (v.T @ v), c)
+
+    def _band_solve(self, rhs: np.ndarray) -> np.ndarray:
+        x, info = _pbtrs(self._factor, rhs, lower=1)
+        if info != 0:
+            raise ValueError(f"pbtrs failed (info {info})")
+        return np.asarray(x)
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """A⁻¹ rhs for rhs (n,) or (n, k), in the natural order."""
+        x = self._band_solve(rhs[self.dofs])
+        if self._correction is not None:
+            x = x - self._band_solve(self.u @ (self._correction @ (self.u.T @ x)))
+        out = np.empty_like(x)
+        out[self.dofs] = x
+        return out
+
+
+def band_order(module_pairs: np.ndarray, n_modules: int) -> tuple[np.ndarray, int]:
+    """Module order (N,) of least bandwidth for coupled ``module_pairs`` (K, 2), and that
+    bandwidth (the largest distance of a coupled pair in the order). Candidates: the natural
+    order (chains), its two ends interleaved 0, N−1, 1, N−2, … (rings: 4 instead of the natural
+    N − 2) and reverse Cuthill–McKee (anything else)."""
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    graph = sp.csr_matrix((np.ones(len(module_pairs)), (module_pairs[:, 0], module_pairs[:, 1])), shape=(n_modules, n_modules))
+    interleaved = np.column_stack([np.arange(n_modules), np.arange(n_modules)[::-1]]).ravel()
+    candidates = [
+        np.arange(n_modules),
+        interleaved[np.sort(np.unique(interleaved, return_index=True)[1])],
+        np.asarray(reverse_cuthill_mckee(graph + graph.T, symmetric_mode=True), dtype=np.int64),
+    ]
+
+    def bandwidth(order: np.ndarray) -> int:
+        pos = np.empty(n_modules, np.int64)
+        pos[order] = np.arange(n_modules)
+        return int(np.max(np.abs(pos[module_pairs[:, 0]] - pos[module_pairs[:, 1]]), initial=0))
+
+    best = min(candidates, key=bandwidth)
+    return best, bandwidth(best)
 
 
 def factorize_sparse(mat: sp.spmatrix) -> spla.SuperLU:
@@ -126,7 +198,9 @@ class ReducedAssembler:
     (collisions) can be added per call.
 
     Everything topology-dependent is built here once: the positions of every 6 × 6 block in the
-    matrix (dense) or in the fixed sparse pattern, and the joint count of every vertex. A
+    matrix (dense), its band (``banded``: modules in ``band_order`` of the joints; tendons
+    between modules farther apart in that order, and collision terms, become the low-rank part
+    of a ``BandedCholesky``) or in the fixed sparse pattern, and the joint count of every vertex. A
     spring block B between vertices a (module i) and b (module j) adds J_aᵀBJ_a to block
     (i, i), J_bᵀBJ_b to (j, j) and −J_aᵀBJ_b to (i, j); the diagonal ones are summed per
     vertex first (kI per joint end, with the vertex stiffness), so that each module's diagonal
@@ -159,8 +233,22 @@ class ReducedAssembler:
             (pair_dofs[:, :, None] * n + pair_dofs[:, None, :]).reshape(-1, 144),
         )
         keys = np.concatenate([k.ravel() for k in self._layout])
-        #: where the values of each layout part go: flat matrix positions (dense) or sparse data indices
+        #: where the values of each layout part go: flat matrix positions (dense), band positions
+        #: (banded) or sparse data indices
         self._slots: tuple[np.ndarray, ...] = self._layout
+        order, width = band_order(np.column_stack([ji, jj]), n_modules)
+        self.kd = 6 * width + 5
+        self.banded = self.dense and (self.kd + 1) * BANDED_RATIO <= n
+        if self.banded:
+            position = np.empty(n_modules, np.int64)
+            position[order] = np.arange(n_modules)
+            #: (T,) tendons whose modules are too far apart in the band order: low-rank terms
+            self._far = np.abs(position[bi] - position[bj]) > width
+            self._dofs = (6 * order[:, None] + np.arange(6)).ravel()
+            self._dof_position = np.empty(n, np.int64)
+            self._dof_position[self._dofs] = np.arange(n)
+            self._slots = tuple(self._band_slots(k) for k in self._layout)
+            self._slots[3][self._far] = (self.kd + 1) * n
         if not self.dense:
             unique, inverse = np.unique(keys, return_inverse=True)
             self._indices = (unique % n).astype(np.int32)
@@ -186,7 +274,11 @@ class ReducedAssembler:
         stiffness on x, y, z, or (V, 3, 3) full blocks. ``rank_one`` = (module pairs (K, 2),
         g (K, 12) reduced gradients, k (K,) N/m) adds k·g gᵀ on the two modules' 12 unknowns."""
         which = np.arange(len(self.pairs) - self.joints) if which is None else which
-        vals, slots = self._values(frame, pair_blocks, diag_blocks, which)
+        if self.banded:
+            banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which)
+            if banded is not None:
+                return banded
+        vals, slots = self._values(frame, pair_blocks, diag_blocks, which, self._layout if self.dense else self._slots)
         if self.dense:
             mat = np.bincount(slots, weights=vals, minlength=self.n * self.n).reshape(self.n, self.n)
             if rank_one is not None:
@@ -198,8 +290,54 @@ class ReducedAssembler:
             sparse = (sparse + _rank_one_sparse(self.n, *rank_one)).tocsc()
         return self._reusing(sparse) if (self.reuse and reuse) else factorize_sparse(sparse)
 
-    def _values(self, frame: RigidFrame, pair_blocks: np.ndarray, diag_blocks: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Block values (flat) and their slots (matrix positions or sparse data indices)."""
+    def _band_slots(self, keys: np.ndarray) -> np.ndarray:
+        """Band positions (``BandedCholesky`` layout) of natural flat matrix positions ``keys``;
+        upper-triangle entries go to the spare slot (kd + 1)·n."""
+        n = self.n
+        i, j = self._dof_position[keys // n], self._dof_position[keys % n]
+        return np.where(i >= j, (i - j) * n + j, (self.kd + 1) * n)
+
+    def _assemble_banded(
+        self,
+        frame: RigidFrame,
+        pair_blocks: np.ndarray,
+        diag_blocks: np.ndarray,
+        rank_one: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        which: np.ndarray,
+    ) -> BandedCholesky | None:
+        """Banded part + low-rank far terms; None if there are too many of those (> n/4) to pay off."""
+        far_at = np.flatnonzero(self._far[which])  # positions in ``which`` / ``pair_blocks``
+        far = which[far_at]
+        n_low = 3 * len(far) + (0 if rank_one is None else len(rank_one[2]))
+        if n_low > self.n // 4:
+            return None
+        vals, slots = self._values(frame, pair_blocks, diag_blocks, which, self._slots)
+        band = np.bincount(slots, weights=vals, minlength=(self.kd + 1) * self.n + 1)
+        u = np.zeros((self.n, n_low))
+        c = np.zeros((n_low, n_low))
+        if len(far):
+            bp = self.pairs[self.joints :][far]
+            g = np.concatenate([frame.jac[bp[:, 0]], -frame.jac[bp[:, 1]]], axis=2)  # (F, 3, 12)
+            dofs = self._pair_dofs(bp // 4)
+            cols = np.arange(3 * len(far)).reshape(-1, 3)
+            u[dofs[:, :, None], cols[:, None, :]] = np.swapaxes(g, 1, 2)
+            c[cols[:, :, None], cols[:, None, :]] = pair_blocks[far_at]
+        if rank_one is not None:
+            pairs, grads, k = rank_one
+            single = 3 * len(far) + np.arange(len(k))
+            u[self._pair_dofs(pairs), single[:, None]] = grads
+            c[single, single] = k
+        return BandedCholesky(band, self.kd, self._dofs, u, c)
+
+    def _pair_dofs(self, module_pairs: np.ndarray) -> np.ndarray:
+        """(K, 12) permuted unknowns of module pairs (K, 2): the 6 of the first, then the second."""
+        dofs = self._dof_position.reshape(-1, 6)
+        return np.concatenate([dofs[module_pairs[:, 0]], dofs[module_pairs[:, 1]]], axis=1)
+
+    def _values(
+        self, frame: RigidFrame, pair_blocks: np.ndarray, diag_blocks: np.ndarray, which: np.ndarray, layout_slots: tuple[np.ndarray, ...]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Block values (flat) and their slots from ``layout_slots`` (one of the slot tables)."""
         jac = frame.jac
         module_jac = jac.reshape(-1, 12, 6)
         joint_diag = self.k_joint * self._joint_count[:, None]
@@ -212,7 +350,7 @@ class ReducedAssembler:
         jp = self.pairs[: self.joints]
         off = (-self.k_joint) * (np.swapaxes(jac[jp[:, 0]], 1, 2) @ jac[jp[:, 1]])  # (M, 6, 6): −J_aᵀ k J_b
         parts = [module_diag.ravel(), off.ravel(), np.swapaxes(off, 1, 2).ravel()]
-        d_slots, ij_slots, ji_slots, pair_slots = self._slots
+        d_slots, ij_slots, ji_slots, pair_slots = layout_slots
         slots = [d_slots.ravel(), ij_slots.ravel(), ji_slots.ravel()]
         if len(which):
             bp = self.pairs[self.joints :][which]
@@ -221,13 +359,20 @@ class ReducedAssembler:
             slots.append(pair_slots[which].ravel())
         return np.concatenate(parts), np.concatenate(slots)
 
-    def released(self, factorization: DenseCholesky, frame: RigidFrame, vertices: np.ndarray, axes: np.ndarray, k: float) -> DenseCholesky:
-        """Factorization of the dense matrix of ``factorization`` minus the axis springs
-        k·e eᵀ (N/m) on coordinate ``axes`` (K,) of ``vertices`` (K,): A − k Σ J_vᵀ e eᵀ J_v,
-        a change of the module diagonal blocks only (no re-assembly)."""
+    def released(
+        self, factorization: DenseCholesky | BandedCholesky, frame: RigidFrame, vertices: np.ndarray, axes: np.ndarray, k: float
+    ) -> DenseCholesky | BandedCholesky:
+        """Factorization of the matrix of ``factorization`` (from this assembler) minus the axis
+        springs k·e eᵀ (N/m) on coordinate ``axes`` (K,) of ``vertices`` (K,):
+        A − k Σ J_vᵀ e eᵀ J_v, a change of the module diagonal blocks only (no re-assembly)."""
         g = frame.jac[vertices, axes, :]  # (K, 6) rows J_vᵀ e: unit force and its torque
+        change = (-k * g[:, :, None] * g[:, None, :]).ravel()
+        if isinstance(factorization, BandedCholesky):
+            band = factorization.band.copy()
+            np.add.at(band, self._slots[0][vertices // 4].ravel(), change)
+            return BandedCholesky(band, self.kd, self._dofs, factorization.u, factorization.c)
         mat = factorization.mat.copy()
-        np.add.at(mat.reshape(-1), self._layout[0][vertices // 4].ravel(), (-k * g[:, :, None] * g[:, None, :]).ravel())
+        np.add.at(mat.reshape(-1), self._layout[0][vertices // 4].ravel(), change)
         return DenseCholesky(mat)
 
     def _reusing(self, mat: sp.csc_matrix) -> Factorization:
