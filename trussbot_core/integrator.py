@@ -39,16 +39,18 @@ joint torn open by more than a side, runaway motion) raises ``SimulationDiverged
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from .collision import SelfCollision, barrier_derivative
 from .config import Scenario
-from .forces import coulomb_friction, gravity_forces, ground_contact, tendon_forces
+from .forces import TendonForces, coulomb_friction, gravity_forces, ground_contact, tendon_forces
 from .reduced import BandedCholesky, Factorization, ReducedAssembler, RigidFrame, cross, cross_matrices
 from .springs import SpringModel
 from .topology import MODULE_EDGES
@@ -91,8 +93,26 @@ class StepInfo:
 
 
 @lru_cache(maxsize=1)
-def _blas_controller() -> ThreadpoolController:
-    return ThreadpoolController()
+def _blas_libraries() -> tuple[Any, ...]:
+    """threadpoolctl's controllers of the loaded BLAS libraries (found once)."""
+    return tuple(lib for lib in ThreadpoolController().lib_controllers if lib.user_api == "blas")
+
+
+@contextmanager
+def _blas_threads(n: int) -> Iterator[None]:
+    """BLAS limited to ``n`` threads inside the block, restored after: threadpoolctl's
+    ``limit`` without its per-call library lookup (~1 µs instead of ~10 µs per step)."""
+    libs = _blas_libraries()
+    saved = [lib.num_threads for lib in libs]
+    for lib, count in zip(libs, saved, strict=True):
+        if count != n:
+            lib.set_num_threads(n)
+    try:
+        yield
+    finally:
+        for lib, count in zip(libs, saved, strict=True):
+            if count != n:
+                lib.set_num_threads(count)
 
 
 def regular_template(side: float) -> np.ndarray:
@@ -148,10 +168,10 @@ def move_modules(q: np.ndarray, xi: np.ndarray) -> np.ndarray:
     return np.asarray(moved.reshape(-1, 3))
 
 
-def move_and_project(q: np.ndarray, xi: np.ndarray, templates: np.ndarray) -> np.ndarray:
-    """``project_modules(move_modules(q, xi), templates)`` up to round-off, without an SVD when
-    the modules of ``q`` (4N, 3) are rigid placements of their ``templates`` (N, 4, 3) up to
-    round-off (every state the step produces). Returns (4N, 3).
+def move_and_project(frame: RigidFrame, xi: np.ndarray, templates: np.ndarray) -> np.ndarray:
+    """``project_modules(move_modules(q, xi), templates)`` up to round-off for the configuration
+    q of ``frame``, without an SVD when its modules are rigid placements of their ``templates``
+    (N, 4, 3) up to round-off (every state the step produces). Returns (4N, 3).
 
     For a regular tetrahedron T (rows centred) TᵀT = σI, σ = |T|²/3, so for a placement
     m = TR₀ + c moved by the rotation R, Tᵀ(m − c)Rᵀ = σR₀Rᵀ, and Kabsch's rotation is the polar
@@ -159,30 +179,33 @@ def move_and_project(q: np.ndarray, xi: np.ndarray, templates: np.ndarray) -> np
     ``POLAR_TOLERANCE``; the centroid moves to c + δt. Any other input (a module deformed by
     more than that, or mirrored) takes the SVD of ``project_modules``.
     """
-    m = q.reshape(-1, 4, 3)
-    centre = m.sum(axis=1, keepdims=True) * 0.25
     x = xi.reshape(-1, 6)
     rot_t = np.swapaxes(rodrigues(x[:, 3:]), 1, 2)
+    arms = frame.r.reshape(-1, 4, 3)
+    moved_centre = frame.centre[:, None, :] + x[:, None, :3]
     sigma = np.einsum("nkj,nkj->n", templates, templates) / 3.0
-    h = (np.swapaxes(templates, 1, 2) @ (m - centre)) @ rot_t / sigma[:, None, None]
+    h = (np.swapaxes(templates, 1, 2) @ arms) @ rot_t / sigma[:, None, None]
     hth = np.swapaxes(h, 1, 2) @ h
     eye = np.eye(3)
     if np.max(np.abs(hth - eye)) > POLAR_TOLERANCE or np.any(np.linalg.det(h) <= 0.0):
-        return project_modules(move_modules(q, xi), templates)
-    placed = templates @ (h @ (1.5 * eye - 0.5 * hth)) + (centre + x[:, None, :3])
+        return project_modules((arms @ rot_t + moved_centre).reshape(-1, 3), templates)
+    placed = templates @ (h @ (1.5 * eye - 0.5 * hth)) + moved_centre
     return np.asarray(placed.reshape(-1, 3))
 
 
-def _pair_blocks(d: np.ndarray, stiffness: np.ndarray, rest: np.ndarray | None) -> np.ndarray:
-    """Spring Hessian blocks k·ûûᵀ + k·max(1 − rest/L, 0)·(I − ûûᵀ) for (P, 3) vectors ``d``."""
-    length = np.linalg.norm(d, axis=1)
-    u = d / np.maximum(length, 1e-15)[:, None]
+def _tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Stiffness of the taut tendons: (indices (K,), Hessian blocks (K, 3, 3) N/m)
+    γ_t·ûûᵀ + γ_t·max(1 − l_k/L, 0)·(I − ûûᵀ) (the tension's geometric term); slack ones add nothing."""
+    taut = np.flatnonzero(tendons.tensions > 0)
+    u = tendons.directions[taut]
     outer = u[:, :, None] * u[:, None, :]
-    blocks = stiffness[:, None, None] * outer
-    if rest is not None:
-        geo = stiffness * np.maximum(1.0 - rest / np.maximum(length, 1e-15), 0.0)
-        blocks = blocks + geo[:, None, None] * (np.eye(3)[None] - outer)
-    return blocks
+    geo = gamma_t * np.maximum(1.0 - max_lengths[taut] / np.maximum(tendons.lengths[taut], 1e-15), 0.0)
+    return taut, gamma_t * outer + geo[:, None, None] * (np.eye(3) - outer)
+
+
+def _largest_norm(v: np.ndarray) -> float:
+    """Largest row norm of ``v`` (K, 3) (0 for K = 0)."""
+    return float(np.sqrt(np.max(np.einsum("kc,kc->k", v, v), initial=0.0)))
 
 
 class Simulator:
@@ -292,8 +315,7 @@ class Simulator:
     def _factorize(
         self,
         frame: RigidFrame,
-        q: np.ndarray,
-        tendon_taut: np.ndarray,
+        tendons: TendonForces,
         ground_k: np.ndarray,
         stick: np.ndarray,
         collision: _CollisionTerms | None,
@@ -301,9 +323,7 @@ class Simulator:
     ) -> Factorization:
         """Factorization of the reduced step matrix Jᵀ(K_joint + H_t + H_n + H_c + S + b/dt)J."""
         p = self.params
-        taut = np.flatnonzero(tendon_taut)  # slack tendons add nothing
-        t = self._tendons[taut]
-        t_blocks = _pair_blocks(q[t[:, 1]] - q[t[:, 0]], np.full(len(taut), p.gamma_t), self._max_lengths[taut])
+        taut, t_blocks = _tendon_blocks(tendons, self._max_lengths, p.gamma_t)
         diag = np.full((self.truss.n_vertices, 3), p.drag / p.dt)
         diag[:, 2] += ground_k
         diag[stick, :2] += STICK_STIFFNESS
@@ -357,7 +377,7 @@ class Simulator:
         and on a loaded 2-core machine a multi-threaded BLAS made the ring step 2.5× slower."""
         if self.blas_threads is None:
             return self._step()
-        with _blas_controller().limit(limits=self.blas_threads, user_api="blas"):
+        with _blas_threads(self.blas_threads):
             return self._step()
 
     def _step(self) -> StepInfo:
@@ -367,27 +387,30 @@ class Simulator:
             raise SimulationDiverged(f"step {self.steps + 1}: the state holds non-finite vertex positions")
         energy, grad = self._springs.energy_gradient(q)
         tendons = tendon_forces(q, self._tendons, self._max_lengths, p.gamma_t)
-        force = -grad + tendons.forces + self._gravity + self.external_forces
+        force = self._gravity + self.external_forces - grad
+        force += tendons.forces
         if p.ground:
             ground = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height)
-            force = force + ground.forces()
+            force[:, 2] += ground.normal
             ground_k = ground.stiffness
         else:
             ground = None
             ground_k = np.zeros(len(q))
         frame = RigidFrame(q)
         f_coll, coll_terms, n_pairs, dmin = self._collision_terms(q, frame)
-        force = force + f_coll
+        if coll_terms is not None:  # otherwise no pair is within the barrier range: f_coll = 0
+            force += f_coll
         contacts = ground.in_contact if (ground is not None and p.friction and p.mu > 0) else np.zeros(len(q), bool)
         # Across steps the matrix changes little unless ground contacts switch stick springs:
         # reuse the last LU (as CG preconditioner) only in steps without contacts. Measured on
         # 300/1000-module chains: 0–25 % less per step in free space (noisy, loaded machine),
         # 10–20 % more with friction, where every step toggles stick springs.
-        lu = self._factorize(frame, q, tendons.tensions > 0, ground_k, contacts, coll_terms, reuse=not np.any(contacts))
+        any_contact = bool(np.any(contacts))
+        lu = self._factorize(frame, tendons, ground_k, contacts, coll_terms, reuse=not any_contact)
         slipping = 0
-        if np.any(contacts):
+        if any_contact:
             def refactor(stick: np.ndarray) -> Factorization:
-                return self._factorize(frame, q, tendons.tensions > 0, ground_k, stick, coll_terms, reuse=False)
+                return self._factorize(frame, tendons, ground_k, stick, coll_terms, reuse=False)
 
             assert ground is not None  # contacts exist only with the ground on
             xi, slipping = self._solve_with_friction(lu, refactor, frame, q, force, contacts, ground.normal)
@@ -395,13 +418,13 @@ class Simulator:
             self._anchors[:] = np.nan
             xi = lu.solve(frame.reduce_forces(force))
         dq = frame.expand(xi)
-        largest = float(np.max(np.linalg.norm(dq, axis=1)))
+        largest = _largest_norm(dq)
         if not np.isfinite(largest):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite displacement")
         scale = min(1.0, p.max_step / largest) if largest > 0 else 1.0
         scale *= self._collision_step_limit(scale * dq)
         xi *= scale
-        q_new = move_and_project(q, xi, self._templates)
+        q_new = move_and_project(frame, xi, self._templates)
         max_gap = self._check(q_new)
         self.q = q_new
         self.steps += 1
@@ -409,7 +432,7 @@ class Simulator:
         self.last_info = StepInfo(
             step=self.steps,
             time=self.time,
-            max_displacement=float(np.max(np.linalg.norm(q_new - q, axis=1))),
+            max_displacement=_largest_norm(q_new - q),
             spring_energy=energy,
             max_joint_gap=max_gap,
             contacts=int(np.sum(contacts)),
@@ -472,10 +495,10 @@ class Simulator:
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite vertex positions")
         gap = 0.0
         if len(self._conns):
-            gap = float(np.max(np.linalg.norm(q[self._conns[:, 0]] - q[self._conns[:, 1]], axis=1)))
+            gap = _largest_norm(q[self._conns[:, 0]] - q[self._conns[:, 1]])
             if gap > side:
                 raise SimulationDiverged(f"step {self.steps + 1}: a joint opened to {gap:.4g} m (> one side {side} m): the truss came apart")
-        drift = float(np.max(np.linalg.norm(q - self._start_centroid, axis=1)))
+        drift = _largest_norm(q - self._start_centroid)
         if drift > 1e3 * side * max(1, self.truss.n_modules):
             raise SimulationDiverged(f"step {self.steps + 1}: vertices ran away ({drift:.3g} m from the start)")
         return gap

@@ -14,7 +14,7 @@ larger ones go into a fixed sparse pattern and a sparse LU (SuperLU, minimum-deg
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 import scipy.linalg as sla
@@ -50,14 +50,16 @@ def cross_matrices(r: np.ndarray) -> np.ndarray:
 class RigidFrame:
     """Lever arms of every vertex about its module centroid at one configuration ``q`` (4N, 3).
 
-    ``r`` (V, 3) lever arms, m; ``jac`` (V, 3, 6) the vertex Jacobians J_v = [I, −[r_v]×]
-    (δp_v = J_v ξ_i), so that a module's (12, 6) Jacobian is ``jac.reshape(N, 12, 6)[i]``.
+    ``centre`` (N, 3) module centroids, m; ``r`` (V, 3) lever arms, m; ``jac`` (V, 3, 6) the
+    vertex Jacobians J_v = [I, −[r_v]×] (δp_v = J_v ξ_i), so that a module's (12, 6) Jacobian is
+    ``jac.reshape(N, 12, 6)[i]``.
     """
 
     def __init__(self, q: np.ndarray) -> None:
         self.n_modules = len(q) // 4
         mods = q.reshape(-1, 4, 3)
-        self.r = (mods - mods.sum(axis=1, keepdims=True) * 0.25).reshape(-1, 3)
+        self.centre = mods.sum(axis=1) * 0.25
+        self.r = (mods - self.centre[:, None, :]).reshape(-1, 3)
         x, y, z = self.r.T
         self.jac = np.zeros((len(q), 3, 6))
         self.jac[:, [0, 1, 2], [0, 1, 2]] = 1.0
@@ -108,7 +110,7 @@ class DenseCholesky:
         return np.asarray(x)
 
 
-_potrf, _potrs, _pbtrf, _pbtrs, _tbtrs = sla.get_lapack_funcs(("potrf", "potrs", "pbtrf", "pbtrs", "tbtrs"), (np.zeros(1),))
+_potrf, _potrs, _pbtrf, _tbtrs, _gesv = sla.get_lapack_funcs(("potrf", "potrs", "pbtrf", "tbtrs", "gesv"), (np.zeros(1),))
 
 
 class BandedCholesky:
@@ -120,7 +122,8 @@ class BandedCholesky:
     permuted unknown. ``u`` (n, r) in permuted order, ``c`` (r, r): the far couplings (tendons
     between distant modules, collision pairs) that do not fit in the band, applied by the
     Woodbury identity (B + UCUᵀ)⁻¹ = B⁻¹ − B⁻¹U (I + C UᵀB⁻¹U)⁻¹ C UᵀB⁻¹ (no C⁻¹: C may be
-    singular), with UᵀB⁻¹U = VᵀV, V = L⁻¹U (one banded forward solve).
+    singular). With B = LLᵀ (LAPACK pbtrf) and V = L⁻¹U, a solve is
+    x = L⁻ᵀ(y − V K Vᵀy), y = L⁻¹b, K = (I + C VᵀV)⁻¹ C: two banded triangular solves, as for B alone.
     """
 
     def __init__(self, band: np.ndarray, kd: int, dofs: np.ndarray, u: np.ndarray, c: np.ndarray) -> None:
@@ -130,26 +133,30 @@ class BandedCholesky:
         if info != 0:
             raise np.linalg.LinAlgError(f"reduced matrix not positive definite (pbtrf info {info})")
         self._factor = factor
-        #: (r, r) (I + C VᵀV)⁻¹ C: the Woodbury correction of a solution x of B is B⁻¹U (this · Uᵀx)
-        self._correction: np.ndarray | None = None
+        self._v: np.ndarray | None = None  # (n, r) L⁻¹U
+        self._k: np.ndarray | None = None  # (r, r) (I + C VᵀV)⁻¹ C
         if u.shape[1]:
-            v, info = _tbtrs(factor, u, uplo="L")
-            self._correction = np.linalg.solve(np.eye(u.shape[1]) + c @ (v.T @ v), c)
+            self._v = self._triangular(u, "N")
+            _, _, self._k, info = _gesv(np.eye(u.shape[1]) + c @ (self._v.T @ self._v), c)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"singular Woodbury capacitance (gesv info {info})")
 
-    def _band_solve(self, rhs: np.ndarray) -> np.ndarray:
-        x, info = _pbtrs(self._factor, rhs, lower=1)
+    def _triangular(self, rhs: np.ndarray, trans: str) -> np.ndarray:
+        """L⁻¹ rhs (``trans`` "N") or L⁻ᵀ rhs ("T") for rhs (n, k)."""
+        x, info = _tbtrs(self._factor, rhs, uplo="L", trans=trans)
         if info != 0:
-            raise ValueError(f"pbtrs failed (info {info})")
+            raise ValueError(f"tbtrs failed (info {info})")
         return np.asarray(x)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """A⁻¹ rhs for rhs (n,) or (n, k), in the natural order."""
-        x = self._band_solve(rhs[self.dofs])
-        if self._correction is not None:
-            x = x - self._band_solve(self.u @ (self._correction @ (self.u.T @ x)))
+        y = self._triangular(rhs[self.dofs].reshape(len(self.dofs), -1), "N")
+        if self._v is not None and self._k is not None:
+            y = y - self._v @ (self._k @ (self._v.T @ y))
+        x = self._triangular(y, "T")
         out = np.empty_like(x)
         out[self.dofs] = x
-        return out
+        return out.reshape(rhs.shape)
 
 
 def band_order(module_pairs: np.ndarray, n_modules: int) -> tuple[np.ndarray, int]:
@@ -180,6 +187,22 @@ def factorize_sparse(mat: sp.spmatrix) -> spla.SuperLU:
     """Sparse LU of a symmetric positive definite matrix (minimum-degree ordering on AᵀA+A,
     symmetric mode, no pivoting: about twice as fast as SuperLU's defaults here)."""
     return spla.splu(sp.csc_matrix(mat), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+
+
+class _Slots(NamedTuple):
+    """Where assembled values go (matrix positions, band positions or sparse data indices)."""
+
+    fixed: np.ndarray  # (36·(N + 2M),) module diagonal blocks, then joint blocks (i, j), (j, i)
+    pairs: np.ndarray  # (T, 144) the (12, 12) block of each non-joint pair
+
+    @classmethod
+    def of(cls, layout: tuple[np.ndarray, ...]) -> _Slots:
+        """From the four layout parts (module diagonals, joints (i, j), (j, i), block pairs)."""
+        return cls(np.concatenate([part.ravel() for part in layout[:3]]), layout[3])
+
+    def module_diagonals(self, n_modules: int) -> np.ndarray:
+        """(N, 36) slots of each module's diagonal block."""
+        return self.fixed[: 36 * n_modules].reshape(n_modules, 36)
 
 
 def _block_keys(bi: np.ndarray, bj: np.ndarray, n: int) -> np.ndarray:
@@ -233,9 +256,11 @@ class ReducedAssembler:
             (pair_dofs[:, :, None] * n + pair_dofs[:, None, :]).reshape(-1, 144),
         )
         keys = np.concatenate([k.ravel() for k in self._layout])
-        #: where the values of each layout part go: flat matrix positions (dense), band positions
-        #: (banded) or sparse data indices
-        self._slots: tuple[np.ndarray, ...] = self._layout
+        #: where the values go in a dense matrix (flat positions) ...
+        self._dense_slots = _Slots.of(self._layout)
+        #: ... and in this assembler's own storage: the same (dense), band positions (banded) or
+        #: sparse data indices
+        self._slots = self._dense_slots
         order, width = band_order(np.column_stack([ji, jj]), n_modules)
         self.kd = 6 * width + 5
         self.banded = self.dense and (self.kd + 1) * BANDED_RATIO <= n
@@ -247,15 +272,14 @@ class ReducedAssembler:
             self._dofs = (6 * order[:, None] + np.arange(6)).ravel()
             self._dof_position = np.empty(n, np.int64)
             self._dof_position[self._dofs] = np.arange(n)
-            self._slots = tuple(self._band_slots(k) for k in self._layout)
-            self._slots[3][self._far] = (self.kd + 1) * n
+            self._slots = _Slots.of(tuple(self._band_slots(k) for k in self._layout))
         if not self.dense:
             unique, inverse = np.unique(keys, return_inverse=True)
             self._indices = (unique % n).astype(np.int32)
             self._indptr = np.searchsorted(unique // n, np.arange(n + 1)).astype(np.int32)
             self._size = len(unique)
             sizes = np.cumsum([0] + [k.size for k in self._layout])
-            self._slots = tuple(inverse[lo:hi].reshape(k.shape) for lo, hi, k in zip(sizes[:-1], sizes[1:], self._layout, strict=True))
+            self._slots = _Slots.of(tuple(inverse[lo:hi].reshape(k.shape) for lo, hi, k in zip(sizes[:-1], sizes[1:], self._layout, strict=True)))
 
     def assemble(
         self,
@@ -278,7 +302,7 @@ class ReducedAssembler:
             banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which)
             if banded is not None:
                 return banded
-        vals, slots = self._values(frame, pair_blocks, diag_blocks, which, self._layout if self.dense else self._slots)
+        vals, slots = self._values(frame, pair_blocks, which, diag_blocks, self._dense_slots if self.dense else self._slots)
         if self.dense:
             mat = np.bincount(slots, weights=vals, minlength=self.n * self.n).reshape(self.n, self.n)
             if rank_one is not None:
@@ -306,12 +330,14 @@ class ReducedAssembler:
         which: np.ndarray,
     ) -> BandedCholesky | None:
         """Banded part + low-rank far terms; None if there are too many of those (> n/4) to pay off."""
-        far_at = np.flatnonzero(self._far[which])  # positions in ``which`` / ``pair_blocks``
+        is_far = self._far[which]
+        far_at = np.flatnonzero(is_far)  # positions in ``which`` / ``pair_blocks``
         far = which[far_at]
         n_low = 3 * len(far) + (0 if rank_one is None else len(rank_one[2]))
         if n_low > self.n // 4:
             return None
-        vals, slots = self._values(frame, pair_blocks, diag_blocks, which, self._slots)
+        near_at = np.flatnonzero(~is_far)
+        vals, slots = self._values(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._slots)
         band = np.bincount(slots, weights=vals, minlength=(self.kd + 1) * self.n + 1)
         u = np.zeros((self.n, n_low))
         c = np.zeros((n_low, n_low))
@@ -335,9 +361,10 @@ class ReducedAssembler:
         return np.concatenate([dofs[module_pairs[:, 0]], dofs[module_pairs[:, 1]]], axis=1)
 
     def _values(
-        self, frame: RigidFrame, pair_blocks: np.ndarray, diag_blocks: np.ndarray, which: np.ndarray, layout_slots: tuple[np.ndarray, ...]
+        self, frame: RigidFrame, pair_blocks: np.ndarray, which: np.ndarray, diag_blocks: np.ndarray, slots: _Slots
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Block values (flat) and their slots from ``layout_slots`` (one of the slot tables)."""
+        """Block values (flat) and where they go (``slots``: one of the assembler's tables) of the
+        module diagonals, the joints and the block pairs ``which`` with ``pair_blocks``."""
         jac = frame.jac
         module_jac = jac.reshape(-1, 12, 6)
         joint_diag = self.k_joint * self._joint_count[:, None]
@@ -350,14 +377,12 @@ class ReducedAssembler:
         jp = self.pairs[: self.joints]
         off = (-self.k_joint) * (np.swapaxes(jac[jp[:, 0]], 1, 2) @ jac[jp[:, 1]])  # (M, 6, 6): −J_aᵀ k J_b
         parts = [module_diag.ravel(), off.ravel(), np.swapaxes(off, 1, 2).ravel()]
-        d_slots, ij_slots, ji_slots, pair_slots = layout_slots
-        slots = [d_slots.ravel(), ij_slots.ravel(), ji_slots.ravel()]
-        if len(which):
-            bp = self.pairs[self.joints :][which]
-            g = np.concatenate([jac[bp[:, 0]], -jac[bp[:, 1]]], axis=2)  # (K, 3, 12): δ(p_a − p_b)/δξ
-            parts.append((np.swapaxes(g, 1, 2) @ (pair_blocks @ g)).ravel())
-            slots.append(pair_slots[which].ravel())
-        return np.concatenate(parts), np.concatenate(slots)
+        if not len(which):
+            return np.concatenate(parts), slots.fixed
+        bp = self.pairs[self.joints :][which]
+        g = np.concatenate([jac[bp[:, 0]], -jac[bp[:, 1]]], axis=2)  # (K, 3, 12): δ(p_a − p_b)/δξ
+        parts.append((np.swapaxes(g, 1, 2) @ (pair_blocks @ g)).ravel())
+        return np.concatenate(parts), np.concatenate([slots.fixed, slots.pairs[which].ravel()])
 
     def released(
         self, factorization: DenseCholesky | BandedCholesky, frame: RigidFrame, vertices: np.ndarray, axes: np.ndarray, k: float
@@ -369,10 +394,10 @@ class ReducedAssembler:
         change = (-k * g[:, :, None] * g[:, None, :]).ravel()
         if isinstance(factorization, BandedCholesky):
             band = factorization.band.copy()
-            np.add.at(band, self._slots[0][vertices // 4].ravel(), change)
+            np.add.at(band, self._slots.module_diagonals(self.n // 6)[vertices // 4].ravel(), change)
             return BandedCholesky(band, self.kd, self._dofs, factorization.u, factorization.c)
         mat = factorization.mat.copy()
-        np.add.at(mat.reshape(-1), self._layout[0][vertices // 4].ravel(), change)
+        np.add.at(mat.reshape(-1), self._dense_slots.module_diagonals(self.n // 6)[vertices // 4].ravel(), change)
         return DenseCholesky(mat)
 
     def _reusing(self, mat: sp.csc_matrix) -> Factorization:
