@@ -62,10 +62,12 @@ def test_assembled_matrix_equals_jt_h_j(dense: bool, monkeypatch: pytest.MonkeyP
     np.testing.assert_allclose(fac.solve(rhs), np.linalg.solve(expected, rhs), rtol=1e-9, atol=1e-12)
 
 
-def test_reused_factorization_across_steps_matches_fresh_ones() -> None:
+def test_reused_factorization_across_steps_matches_fresh_ones(monkeypatch: pytest.MonkeyPatch) -> None:
     """A 60-module chain in free space (sparse path): steps that reuse the previous LU as a
     CG preconditioner give the same trajectory as steps that factorize afresh."""
     from dataclasses import replace
+
+    monkeypatch.setattr(reduced, "BANDED_RATIO", 10**6)  # a chain is banded otherwise
 
     from trussbot_core.config import scenario_from_dict
     from trussbot_core.integrator import Simulator
@@ -77,7 +79,7 @@ def test_reused_factorization_across_steps_matches_fresh_ones() -> None:
         sc = scenario_from_dict(data, "<test>")
         sc.params = replace(sc.params, ground=False, gravity=0.0)
         sim = Simulator(sc)
-        assert not sim._assembler.dense
+        assert not sim._assembler.dense and not sim._assembler.banded
         sim._assembler.reuse = reuse
         sim.set_tendon_lengths({"t": 0.7 * sc.truss.tendons[0].length})
         for _ in range(8):

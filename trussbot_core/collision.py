@@ -635,8 +635,10 @@ class SelfCollision:
 
     def detect(self, q: np.ndarray) -> CollisionResult:
         """Broad + narrow phase for vertices ``q`` (4N, 3), m; also stored in :attr:`result`."""
-        mods = self._modules(q)
-        cent = mods.mean(axis=1)
+        return self._detect(self._modules(q))
+
+    def _detect(self, mods: np.ndarray) -> CollisionResult:
+        cent = mods.sum(axis=1) * 0.25
         pairs = self._broad(mods, cent)
         if pairs.shape[0]:
             d, pi, pj = self._narrow(mods, pairs)
@@ -649,8 +651,10 @@ class SelfCollision:
         pen = d <= self.d_min
         vi[pen] = True
         vj[pen] = True
-        beta = barrier(d, self.d_min, self.d_max, self.beta_max)
-        capped = (d < self.d_max) & (beta >= self.beta_max)
+        in_range = d < self.d_max
+        n_capped = 0
+        if np.any(in_range):
+            n_capped = int(np.count_nonzero(in_range & (barrier(d, self.d_min, self.d_max, self.beta_max) >= self.beta_max)))
         self.result = CollisionResult(
             pairs=pairs,
             distances=d,
@@ -659,14 +663,16 @@ class SelfCollision:
             vertices_i=vi,
             vertices_j=vj,
             n_penetrating=int(pen.sum()),
-            n_capped=int(capped.sum()),
+            n_capped=n_capped,
             d_max=self.d_max,
         )
         return self.result
 
     def forces_from(self, q: np.ndarray, result: CollisionResult) -> np.ndarray:
         """Per-vertex forces (4N, 3), N, for a :class:`CollisionResult` of the same ``q``."""
-        mods = self._modules(q)
+        return self._forces_from(self._modules(q), result)
+
+    def _forces_from(self, mods: np.ndarray, result: CollisionResult) -> np.ndarray:
         out = np.zeros((4 * self.n_modules, 3))
         act = result.active
         if not np.any(act):
@@ -698,7 +704,8 @@ class SelfCollision:
 
     def forces(self, q: np.ndarray) -> np.ndarray:
         """Self-collision forces (4N, 3), N, on vertices ``q`` (4N, 3), m; see :attr:`result`."""
-        return self.forces_from(q, self.detect(q))
+        mods = self._modules(q)
+        return self._forces_from(mods, self._detect(mods))
 
     @property
     def min_distance(self) -> float:

@@ -187,7 +187,7 @@ def move_and_project(frame: RigidFrame, xi: np.ndarray, templates: np.ndarray) -
     h = (np.swapaxes(templates, 1, 2) @ arms) @ rot_t / sigma[:, None, None]
     hth = np.swapaxes(h, 1, 2) @ h
     eye = np.eye(3)
-    if np.max(np.abs(hth - eye)) > POLAR_TOLERANCE or np.any(np.linalg.det(h) <= 0.0):
+    if np.abs(hth - eye).max() > POLAR_TOLERANCE or (np.linalg.det(h) <= 0.0).any():
         return project_modules((arms @ rot_t + moved_centre).reshape(-1, 3), templates)
     placed = templates @ (h @ (1.5 * eye - 0.5 * hth)) + moved_centre
     return np.asarray(placed.reshape(-1, 3))

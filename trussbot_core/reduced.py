@@ -25,9 +25,11 @@ import scipy.sparse.linalg as spla
 #: with the sparse LU on this 2-core machine (bench/bench_sim.py).
 DENSE_MAX = 240
 
-#: Of those, systems whose joints allow a module order of half-bandwidth kd with
-#: kd + 1 ≤ n / BANDED_RATIO are factorized banded (LAPACK pbtrf, ~n·kd² against n³/3 flops):
-#: the 31-ring (kd = 29, n = 186) 3× faster than dense potrf.
+#: Systems whose joints allow a module order of half-bandwidth kd with kd + 1 ≤ n / BANDED_RATIO
+#: are factorized banded (LAPACK pbtrf, ~n·kd² flops against n³/3 dense): the 31-ring
+#: (kd = 29, n = 186) 3× faster than dense potrf, chains (kd = 17) several times faster than
+#: the sparse LU. Couplings outside the band become a low-rank Woodbury term of rank r; above
+#: r = min(n / 4, 2·kd) the dense or sparse factorization is used instead for that step.
 BANDED_RATIO = 4
 
 
@@ -258,12 +260,13 @@ class ReducedAssembler:
         keys = np.concatenate([k.ravel() for k in self._layout])
         #: where the values go in a dense matrix (flat positions) ...
         self._dense_slots = _Slots.of(self._layout)
-        #: ... and in this assembler's own storage: the same (dense), band positions (banded) or
-        #: sparse data indices
+        #: ... in the matrix of the dense or sparse path (dense positions or sparse data indices) ...
         self._slots = self._dense_slots
+        #: ... and in the band (banded systems)
+        self._band: _Slots | None = None
         order, width = band_order(np.column_stack([ji, jj]), n_modules)
         self.kd = 6 * width + 5
-        self.banded = self.dense and (self.kd + 1) * BANDED_RATIO <= n
+        self.banded = (self.kd + 1) * BANDED_RATIO <= n
         if self.banded:
             position = np.empty(n_modules, np.int64)
             position[order] = np.arange(n_modules)
@@ -272,7 +275,7 @@ class ReducedAssembler:
             self._dofs = (6 * order[:, None] + np.arange(6)).ravel()
             self._dof_position = np.empty(n, np.int64)
             self._dof_position[self._dofs] = np.arange(n)
-            self._slots = _Slots.of(tuple(self._band_slots(k) for k in self._layout))
+            self._band = _Slots.of(tuple(self._band_slots(k) for k in self._layout))
         if not self.dense:
             unique, inverse = np.unique(keys, return_inverse=True)
             self._indices = (unique % n).astype(np.int32)
@@ -302,7 +305,7 @@ class ReducedAssembler:
             banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which)
             if banded is not None:
                 return banded
-        vals, slots = self._values(frame, pair_blocks, which, diag_blocks, self._dense_slots if self.dense else self._slots)
+        vals, slots = self._values(frame, pair_blocks, which, diag_blocks, self._slots)
         if self.dense:
             mat = np.bincount(slots, weights=vals, minlength=self.n * self.n).reshape(self.n, self.n)
             if rank_one is not None:
@@ -329,15 +332,15 @@ class ReducedAssembler:
         rank_one: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
         which: np.ndarray,
     ) -> BandedCholesky | None:
-        """Banded part + low-rank far terms; None if there are too many of those (> n/4) to pay off."""
+        """Banded part + low-rank far terms; None if there are too many of those to pay off."""
         is_far = self._far[which]
         far_at = np.flatnonzero(is_far)  # positions in ``which`` / ``pair_blocks``
         far = which[far_at]
         n_low = 3 * len(far) + (0 if rank_one is None else len(rank_one[2]))
-        if n_low > self.n // 4:
+        if n_low > min(self.n // 4, 2 * self.kd) or self._band is None:
             return None
         near_at = np.flatnonzero(~is_far)
-        vals, slots = self._values(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._slots)
+        vals, slots = self._values(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._band)
         band = np.bincount(slots, weights=vals, minlength=(self.kd + 1) * self.n + 1)
         u = np.zeros((self.n, n_low))
         c = np.zeros((n_low, n_low))
@@ -393,8 +396,9 @@ class ReducedAssembler:
         g = frame.jac[vertices, axes, :]  # (K, 6) rows J_vᵀ e: unit force and its torque
         change = (-k * g[:, :, None] * g[:, None, :]).ravel()
         if isinstance(factorization, BandedCholesky):
+            assert self._band is not None  # a BandedCholesky comes from a banded assembler
             band = factorization.band.copy()
-            np.add.at(band, self._slots.module_diagonals(self.n // 6)[vertices // 4].ravel(), change)
+            np.add.at(band, self._band.module_diagonals(self.n // 6)[vertices // 4].ravel(), change)
             return BandedCholesky(band, self.kd, self._dofs, factorization.u, factorization.c)
         mat = factorization.mat.copy()
         np.add.at(mat.reshape(-1), self._dense_slots.module_diagonals(self.n // 6)[vertices // 4].ravel(), change)
