@@ -14,10 +14,13 @@ from trussbot_core.integrator import (
     SimulationDiverged,
     Simulator,
     module_orientations,
+    move_and_project,
+    move_modules,
     project_modules,
     regular_template,
 )
 from trussbot_core.params import ModelParams
+from trussbot_core.reduced import RigidFrame
 from trussbot_core.reduced import factorize_sparse as factorize
 from trussbot_core.topology import HARDWARE_SIDE, Truss
 
@@ -60,6 +63,21 @@ def test_projection_restores_edges_and_keeps_orientation() -> None:
     np.testing.assert_array_equal(module_orientations(q), orient)
     # the closest placement: the projection of an exact module is the module itself
     np.testing.assert_allclose(project_modules(q0, templates), q0, atol=1e-12)
+
+
+def test_move_and_project_equals_kabsch_of_the_moved_modules() -> None:
+    """The step's SVD-free projection (one Newton–Schulz polar step) gives the batched-Kabsch
+    result for rigid modules, and falls back to it for deformed ones."""
+    q0 = load_scenario("chain", modules=6).q0
+    orient = module_orientations(q0)
+    templates = np.where(orient[:, None, None] > 0, regular_template(SIDE)[None], regular_template(SIDE)[[1, 0, 2, 3]][None])
+    rng = np.random.default_rng(4)
+    xi = np.concatenate([rng.normal(scale=1e-3, size=(6, 3)), rng.normal(scale=0.05, size=(6, 3))], axis=1).ravel()
+    rigid = project_modules(q0, templates)
+    for q in (rigid, rigid + rng.normal(scale=1e-4, size=rigid.shape)):  # rigid to round-off / deformed
+        expected = project_modules(move_modules(q, xi), templates)
+        np.testing.assert_allclose(move_and_project(RigidFrame(q), xi, templates), expected, atol=1e-15)
+    np.testing.assert_array_equal(module_orientations(move_and_project(RigidFrame(rigid), xi, templates)), orient)
 
 
 def test_every_step_keeps_edges_to_1e6_side() -> None:

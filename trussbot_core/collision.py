@@ -591,7 +591,7 @@ class SelfCollision:
         q = np.asarray(q, dtype=float)
         if q.shape != (4 * self.n_modules, 3):
             raise ValueError(f"q must have shape ({4 * self.n_modules}, 3), got {q.shape}")
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             raise ValueError("q contains non-finite values")
         return q.reshape(self.n_modules, 4, 3)
 
@@ -601,7 +601,7 @@ class SelfCollision:
         return self._cutoff(mods, mods.mean(axis=1))
 
     def _cutoff(self, mods: np.ndarray, cent: np.ndarray) -> float:
-        radius = float(np.sqrt(np.max(np.sum((mods - cent[:, None]) ** 2, axis=-1))))
+        radius = float(np.sqrt(((mods - cent[:, None]) ** 2).sum(axis=-1).max()))
         return 2.0 * radius + max(self.d_max, 0.0) + self.margin
 
     def broad_phase(self, q: np.ndarray) -> np.ndarray:
@@ -653,7 +653,7 @@ class SelfCollision:
         vj[pen] = True
         in_range = d < self.d_max
         n_capped = 0
-        if np.any(in_range):
+        if in_range.any():
             n_capped = int(np.count_nonzero(in_range & (barrier(d, self.d_min, self.d_max, self.beta_max) >= self.beta_max)))
         self.result = CollisionResult(
             pairs=pairs,
@@ -675,7 +675,7 @@ class SelfCollision:
     def _forces_from(self, mods: np.ndarray, result: CollisionResult) -> np.ndarray:
         out = np.zeros((4 * self.n_modules, 3))
         act = result.active
-        if not np.any(act):
+        if not act.any():
             return out
         pairs = result.pairs[act]
         d = result.distances[act]

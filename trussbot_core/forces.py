@@ -36,7 +36,7 @@ def tendon_forces(q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gam
         empty = np.zeros(0)
         return TendonForces(np.zeros_like(q), empty, empty, np.zeros((0, 3)))
     d = q[pairs[:, 1]] - q[pairs[:, 0]]
-    lengths = np.linalg.norm(d, axis=1)
+    lengths = np.sqrt(np.add.reduce(d * d, axis=1))  # np.linalg.norm(d, axis=1), same bits
     directions = d / np.maximum(lengths, 1e-15)[:, None]
     tensions = gamma_t * np.maximum(lengths - max_lengths, 0.0)
     forces = np.zeros_like(q)

@@ -205,7 +205,7 @@ def _tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: floa
 
 def _largest_norm(v: np.ndarray) -> float:
     """Largest row norm of ``v`` (K, 3) (0 for K = 0)."""
-    return float(np.sqrt(np.max(np.einsum("kc,kc->k", v, v), initial=0.0)))
+    return float(np.sqrt(np.einsum("kc,kc->k", v, v).max(initial=0.0)))
 
 
 class Simulator:
@@ -341,7 +341,7 @@ class Simulator:
             return forces, None, 0, np.inf
         active = res.active
         dmin = float(res.min_distance)
-        if not np.any(active):
+        if not active.any():
             return forces, None, 0, dmin
         k = np.flatnonzero(active)
         pairs = res.pairs[k]
@@ -383,9 +383,9 @@ class Simulator:
     def _step(self) -> StepInfo:
         p = self.params
         q = self.q
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             raise SimulationDiverged(f"step {self.steps + 1}: the state holds non-finite vertex positions")
-        energy, grad = self._springs.energy_gradient(q)
+        energy, grad = self._springs.energy_gradient(q, edge_forces=False)  # Jᵀ∇E_edge = 0: rigid modules
         tendons = tendon_forces(q, self._tendons, self._max_lengths, p.gamma_t)
         force = self._gravity + self.external_forces - grad
         force += tendons.forces
@@ -405,7 +405,7 @@ class Simulator:
         # reuse the last LU (as CG preconditioner) only in steps without contacts. Measured on
         # 300/1000-module chains: 0–25 % less per step in free space (noisy, loaded machine),
         # 10–20 % more with friction, where every step toggles stick springs.
-        any_contact = bool(np.any(contacts))
+        any_contact = bool(contacts.any())
         lu = self._factorize(frame, tendons, ground_k, contacts, coll_terms, reuse=not any_contact)
         slipping = 0
         if any_contact:
@@ -413,11 +413,11 @@ class Simulator:
                 return self._factorize(frame, tendons, ground_k, stick, coll_terms, reuse=False)
 
             assert ground is not None  # contacts exist only with the ground on
-            xi, slipping = self._solve_with_friction(lu, refactor, frame, q, force, contacts, ground.normal)
+            xi, dq, slipping = self._solve_with_friction(lu, refactor, frame, q, force, contacts, ground.normal)
         else:
             self._anchors[:] = np.nan
             xi = lu.solve(frame.reduce_forces(force))
-        dq = frame.expand(xi)
+            dq = frame.expand(xi)
         largest = _largest_norm(dq)
         if not np.isfinite(largest):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite displacement")
@@ -435,7 +435,7 @@ class Simulator:
             max_displacement=_largest_norm(q_new - q),
             spring_energy=energy,
             max_joint_gap=max_gap,
-            contacts=int(np.sum(contacts)),
+            contacts=int(np.count_nonzero(contacts)),
             slipping=slipping,
             collision_pairs=n_pairs,
             min_collision_distance=dmin,
@@ -451,9 +451,10 @@ class Simulator:
         force: np.ndarray,
         contacts: np.ndarray,
         normal: np.ndarray,
-    ) -> tuple[np.ndarray, int]:
+    ) -> tuple[np.ndarray, np.ndarray, int]:
         """Stick/slip active set (module docstring, item 3) given the factorized reduced matrix
-        with stick springs at every contact. Updates the anchors. Returns (ξ (6N,), slipping)."""
+        with stick springs at every contact. Updates the anchors. Returns (ξ (6N,), its vertex
+        displacements J ξ (V, 3), number of slipping vertices)."""
         anchors = self._anchors
         anchors[~contacts] = np.nan
         new = contacts & np.isnan(anchors[:, 0])
@@ -462,13 +463,14 @@ class Simulator:
         pull = np.zeros_like(force)
         pull[:, :2] = np.where(touching, STICK_STIFFNESS * (anchors - q[:, :2]), 0.0)
         xi = lu.solve(frame.reduce_forces(force + pull))
+        dq = frame.expand(xi)
         holding = np.zeros_like(force)
-        holding[:, :2] = np.where(touching, STICK_STIFFNESS * (anchors - (q[:, :2] + frame.expand(xi)[:, :2])), 0.0)
+        holding[:, :2] = np.where(touching, STICK_STIFFNESS * (anchors - (q[:, :2] + dq[:, :2])), 0.0)
         friction, stick = coulomb_friction(holding, np.where(contacts, normal, 0.0), self.params.mu)
         slip = contacts & ~stick
         n_slip = int(np.count_nonzero(slip))
         if n_slip == 0:
-            return xi, 0
+            return xi, dq, 0
         # Slipping vertices: spring released, force μ|N| against the sliding instead. Releasing
         # the springs is a low-rank change, A − k_f·UᵣUᵣᵀ with Uᵣ = JᵀU: Woodbury, same factors;
         # for many slipping vertices (or a banded matrix) a fresh factorization is cheaper.
@@ -485,13 +487,14 @@ class Simulator:
             x0 = lu.solve(rhs)
             capacitance = np.eye(len(vertices)) / STICK_STIFFNESS - u_red.T @ a_inv_u
             xi = x0 + a_inv_u @ np.linalg.solve(capacitance, u_red.T @ x0)
-        anchors[slip] = q[slip, :2] + frame.expand(xi)[slip, :2]
-        return xi, n_slip
+        dq = frame.expand(xi)
+        anchors[slip] = q[slip, :2] + dq[slip, :2]
+        return xi, dq, n_slip
 
     def _check(self, q: np.ndarray) -> float:
         """Raise SimulationDiverged on a meaningless state; return the largest joint gap (m)."""
         side = self.truss.side
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite vertex positions")
         gap = 0.0
         if len(self._conns):

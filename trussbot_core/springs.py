@@ -56,15 +56,22 @@ class SpringModel:
         #: (V, M) sparse: column c holds +k_joint at the joint's first vertex, −k_joint at its second
         self._joint_scatter = sp.csr_matrix((signs, (rows, cols)), shape=(truss.n_vertices, m))
 
-    def energy_gradient(self, q: np.ndarray) -> tuple[float, np.ndarray]:
-        """Energy E (J) and gradient ∇E (V, 3) in N of the springs at ``q`` (V, 3), m."""
+    def energy_gradient(self, q: np.ndarray, edge_forces: bool = True) -> tuple[float, np.ndarray]:
+        """Energy E (J) and gradient ∇E (V, 3) in N of the springs at ``q`` (V, 3), m.
+
+        ``edge_forces=False`` leaves the edge springs out of the gradient (not of E): their
+        forces are internal to each module, pairs ±f along the edge, so they exert no net force
+        and no torque on it and add nothing to a rigid-module step (Jᵀ∇E_edge = 0)."""
         mods = q.reshape(-1, 4, 3)
-        d = mods[:, MODULE_EDGES[:, 0]] - mods[:, MODULE_EDGES[:, 1]]  # (N, 6, 3)
+        d = self._edge_incidence.T @ mods  # (N, 6, 3): p_a − p_b of every edge
         length = np.sqrt(np.einsum("nek,nek->ne", d, d))
         stretch = length - self.side
-        f_edge = (self.k_edge * stretch / length)[..., None] * d
-        grad = (self._edge_incidence @ f_edge).reshape(-1, 3)
         energy = 0.5 * self.k_edge * float(np.einsum("ne,ne->", stretch, stretch))
+        if edge_forces:
+            f_edge = (self.k_edge * stretch / length)[..., None] * d
+            grad = (self._edge_incidence @ f_edge).reshape(-1, 3)
+        else:
+            grad = np.zeros_like(q)
         if len(self._conns):
             gap = q[self._conns[:, 0]] - q[self._conns[:, 1]]
             energy += 0.5 * self.k_joint * float(np.einsum("mk,mk->", gap, gap))
