@@ -1,6 +1,6 @@
 """Simulator benchmarks: the paper's runs, a dense reference step, and cost against N.
 
-    .venv/bin/python bench/bench_sim.py [--quick] [--max-modules 1000] [--json out.json]
+    .venv/bin/python bench/bench_sim.py [--quick] [--max-modules 1000] [--json out.json] [--no-profile]
 
 Prints three tables:
 1. the paper's runs — gripper 2311 steps, ring 1200 steps (gait on) — wall time and steps/s,
@@ -9,7 +9,8 @@ Prints three tables:
    12N system with the edge springs, dense numpy solve, then projection);
 2. per-step cost against N (chains of N modules lying on the ground, gravity, friction,
    collision and two tendons on), with the fitted exponent of cost ∝ N^p;
-3. what a step spends its time on (profile of the ring).
+3. what a step spends its time on (cProfile of 200 ring steps, by own time; ``--no-profile``
+   skips it).
 Timings are wall-clock, best of a few repeats; ratios are taken within the same process.
 """
 
@@ -171,7 +172,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer repeats and steps")
     ap.add_argument("--max-modules", type=int, default=1000)
     ap.add_argument("--json", help="also write the tables to this file")
-    ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--no-profile", action="store_true", help="skip the profile of the ring step")
     args = ap.parse_args()
     with threadpool_limits(1, user_api="blas"):
         rows = paper_runs(args.quick)
@@ -187,7 +188,7 @@ def main() -> None:
         for s in scale:
             print(f"| {s['modules']} | {s['ms_per_step']:.2f} | {s['us_per_module_step']:.1f} |")
         print(f"\nfitted cost ∝ N^{exponent:.2f}")
-        if args.profile:
+        if not args.no_profile:
             print(profile_ring())
     if args.json:
         with open(args.json, "w") as fh:

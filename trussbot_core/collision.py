@@ -94,9 +94,10 @@ DEFAULT_BETA_MAX = 1.0e4
 """Cap of the dimensionless barrier, reached at d − d_min = (d_max − d_min)/101."""
 FEATURE_TOLERANCE = 1.0e-4
 """Barycentric weight above which a corner is in the closest feature (≈ 6 µm at s = 57.5 mm)."""
-BRUTE_FORCE_MAX_MODULES = 16
+BRUTE_FORCE_MAX_MODULES = 40
 """Up to this many modules the broad phase tests every non-excluded pair (listed once) instead
-of building a k-d tree: faster below ~20 modules (gripper: 8)."""
+of building a k-d tree: faster below ~45 modules (chains on the ground: 14 against 29 µs at 16
+modules, 24 against 33 µs at 31; 61 against 41 µs at 60)."""
 
 Direction = Literal["centroid", "witness"]
 

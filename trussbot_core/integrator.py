@@ -24,17 +24,24 @@ One step of length dt (paper: 0.05 s) from vertices q (V, 3):
    contact anchor (its tangential position when contact began) and a tangential stick spring
    k_f to it, solved implicitly with everything else. If the spring force after the step, the
    tangential force needed to hold the vertex, exceeds μ|N|, the vertex slips: its spring is
-   replaced by the force μ|N| against the sliding (a Woodbury low-rank re-solve with the same
-   LU) and its anchor moves with it. Sticking vertices therefore do not creep.
+   replaced by the force μ|N| against the sliding (a re-solve without those springs, see
+   below) and its anchor moves with it. Sticking vertices therefore do not creep.
 4. Update and projection: each module is moved by its exact rigid motion (rotation by the
    Rodrigues formula), then replaced by the regular tetrahedron of side s closest to it in the
-   least-squares sense (batched Kabsch, the exact minimiser of Σ|p − p̂|² over rigid placements),
-   which removes round-off: edge lengths hold to machine precision. Joints stay springs (they
-   are compliant by design: closing them exactly would lock the ring).
+   least-squares sense (batched Kabsch, the exact minimiser of Σ|p − p̂|² over rigid placements;
+   for modules already rigid to round-off its rotation is one Newton–Schulz polar step, see
+   ``move_and_project``), which removes round-off: edge lengths hold to machine precision.
+   Joints stay springs (they are compliant by design: closing them exactly would lock the ring).
 
-The sparse LU of the reduced matrix (6N × 6N) uses a minimum-degree ordering; the friction
-re-solve reuses it (low-rank update) instead of refactorizing. Divergence (non-finite state, a
-joint torn open by more than a side, runaway motion) raises ``SimulationDiverged``.
+The reduced matrix (6N × 6N) is factorized banded when the joints allow a narrow band
+(Cholesky, modules in a bandwidth-reducing order; tendons between distant modules and
+collision terms as a low-rank Woodbury term: the ring, chains), else dense (Cholesky, ≤ 40
+modules) or sparse (LU, minimum-degree ordering; see ``reduced``). The friction re-solve
+updates the factorization by a low-rank Woodbury term (dense; sparse with few slipping
+contacts) or refactorizes the released matrix (banded; sparse with many). Everything fixed by
+the topology (index arrays, block positions, the band order) is built once in the constructor.
+Divergence (non-finite state, a joint torn open by more than a side, runaway motion) raises
+``SimulationDiverged``.
 """
 
 from __future__ import annotations

@@ -8,8 +8,12 @@ a (module i) and b (module j) adds J_aᵀBJ_a to (i, i), J_bᵀBJ_b to (j, j) an
 small batched matrix products of the vertex Jacobians, scattered into the matrix through
 positions computed once per topology.
 
-Small systems (≤ ``DENSE_MAX`` unknowns) are assembled dense and Cholesky-factorized (LAPACK);
-larger ones go into a fixed sparse pattern and a sparse LU (SuperLU, minimum-degree ordering).
+Systems whose joints allow a narrow band (``band_order``, ``BANDED_RATIO``) are assembled in
+LAPACK band storage and Cholesky-factorized banded, with the couplings outside the band (tendons
+between distant modules, collision pairs) as a low-rank Woodbury term (``BandedCholesky``).
+Otherwise small systems (≤ ``DENSE_MAX`` unknowns) are assembled dense and Cholesky-factorized
+(LAPACK); larger ones go into a fixed sparse pattern and a sparse LU (SuperLU, minimum-degree
+ordering).
 """
 
 from __future__ import annotations
@@ -49,6 +53,13 @@ def cross_matrices(r: np.ndarray) -> np.ndarray:
     return out
 
 
+# entries (row, 3 + col) of −[r]× in J_v = [I, −[r]×]: r component and sign of each
+_SKEW_ROWS = np.array([0, 0, 1, 1, 2, 2])
+_SKEW_COLS = np.array([4, 5, 3, 5, 3, 4])
+_SKEW_FROM = np.array([2, 1, 2, 0, 1, 0])
+_SKEW_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
+
+
 class RigidFrame:
     """Lever arms of every vertex about its module centroid at one configuration ``q`` (4N, 3).
 
@@ -62,13 +73,9 @@ class RigidFrame:
         mods = q.reshape(-1, 4, 3)
         self.centre = mods.sum(axis=1) * 0.25
         self.r = (mods - self.centre[:, None, :]).reshape(-1, 3)
-        x, y, z = self.r.T
         self.jac = np.zeros((len(q), 3, 6))
         self.jac[:, [0, 1, 2], [0, 1, 2]] = 1.0
-        # −[r]× = [[0, z, −y], [−z, 0, x], [y, −x, 0]]
-        self.jac[:, 0, 4], self.jac[:, 0, 5] = z, -y
-        self.jac[:, 1, 3], self.jac[:, 1, 5] = -z, x
-        self.jac[:, 2, 3], self.jac[:, 2, 4] = y, -x
+        self.jac[:, _SKEW_ROWS, _SKEW_COLS] = self.r[:, _SKEW_FROM] * _SKEW_SIGN  # −[r]× = [[0, z, −y], [−z, 0, x], [y, −x, 0]]
         self._module_jac = self.jac.reshape(self.n_modules, 12, 6)
 
     def reduce_forces(self, f: np.ndarray) -> np.ndarray:
@@ -276,6 +283,8 @@ class ReducedAssembler:
             self._dof_position = np.empty(n, np.int64)
             self._dof_position[self._dofs] = np.arange(n)
             self._band = _Slots.of(tuple(self._band_slots(k) for k in self._layout))
+            #: (T, 12) permuted unknowns of each non-joint pair's two modules
+            self._pair_positions = self._pair_dofs(np.column_stack([bi, bj]))
         if not self.dense:
             unique, inverse = np.unique(keys, return_inverse=True)
             self._indices = (unique % n).astype(np.int32)
@@ -347,9 +356,8 @@ class ReducedAssembler:
         if len(far):
             bp = self.pairs[self.joints :][far]
             g = np.concatenate([frame.jac[bp[:, 0]], -frame.jac[bp[:, 1]]], axis=2)  # (F, 3, 12)
-            dofs = self._pair_dofs(bp // 4)
             cols = np.arange(3 * len(far)).reshape(-1, 3)
-            u[dofs[:, :, None], cols[:, None, :]] = np.swapaxes(g, 1, 2)
+            u[self._pair_positions[far][:, :, None], cols[:, None, :]] = np.swapaxes(g, 1, 2)
             c[cols[:, :, None], cols[:, None, :]] = pair_blocks[far_at]
         if rank_one is not None:
             pairs, grads, k = rank_one
