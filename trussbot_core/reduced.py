@@ -249,8 +249,8 @@ class ReducedAssembler:
         self.k_joint = k_joint
         n_vertices = 4 * n_modules
         jp, bp = pairs[:joints], pairs[joints:]
-        #: (V,) number of joints at each vertex: k_joint·count on the vertex diagonal
-        self._joint_count = np.bincount(jp.ravel(), minlength=n_vertices).astype(float)
+        #: (V, 1) k_joint × the number of joints at each vertex: their share of the vertex diagonal
+        self._joint_diag = k_joint * np.bincount(jp.ravel(), minlength=n_vertices).astype(float)[:, None]
         modules = np.arange(n_modules)
         ji, jj = jp[:, 0] // 4, jp[:, 1] // 4
         bi, bj = bp[:, 0] // 4, bp[:, 1] // 4
@@ -378,7 +378,7 @@ class ReducedAssembler:
         module diagonals, the joints and the block pairs ``which`` with ``pair_blocks``."""
         jac = frame.jac
         module_jac = jac.reshape(-1, 12, 6)
-        joint_diag = self.k_joint * self._joint_count[:, None]
+        joint_diag = self._joint_diag
         if diag_blocks.ndim == 2:
             scaled = module_jac * (diag_blocks + joint_diag).reshape(-1, 12, 1)
         else:
