@@ -1,21 +1,18 @@
 # The paper's 31-module ring (Section V-C, Fig. 4, 8-9): five tendon pairs actuated in sequence,
-# each pair releasing as the next contracts. Layout found by tools/ring_layout_search.py
-# (stage 1: greedy per phase in the full simulator; stage 3: contracted = 0.65 x phase-start
-# distance, iterated to a fixed point); see docs/ring-gait.md.
-# Each tendon's spool end (a) is on its own module: ten distinct motor modules.
-# 5 cycles (gravity, ground, friction on; self-collision off, see below): tracked edge (module 0,
-# v0-v1) -47.2, -27.0, -2.9, +0.8, -0.2 deg per cycle; mean over all modules -19.2, -10.8, -17.6,
-# -14.2, -11.6 deg per cycle; centroid drift 6.3 mm. The paper reports 360 deg per cycle: not
-# reached in this model (docs/ring-gait.md says why).
-#
-# params.self_collision is OFF, on purpose: with it on, solid-tetrahedron self-collision (GJK on
-# the modules' convex hulls) jams this ring's eversion — even a uniform torque of 0.2 N m per
-# module about the mean circle turns the modules only ~6 deg before touching modules (3 pairs)
-# stop it, while without collision the same torque everts the ring continuously. The hardware
-# modules are open frames of six bars, through which corners of neighbours can pass; solid
-# tetrahedra are a conservative stand-in. With collision on, this gait gives the numbers in
-# docs/ring-gait.md ("with self-collision").
-# Tendon 'a' end = spool (motor module), 'b' end = the far joint; lengths in m.
+# each pair releasing as the next contracts. The ring is the notes' ring (config.RING_STARTS[0]:
+# energy 3.69e-4 at s = 1, three lobes, an exact eversion mechanism). Layout found by
+# tools/ring_layout_search.py (stage 1: greedy per phase in the full simulator; stage 2:
+# hill-climbing on cycles 2-3, run with self-collision off; stage 3: contracted = 0.65 x
+# phase-start distance, iterated to a fixed point); released = 1.1 x the longest each tendon
+# gets in 5 cycles + 5 mm. See docs/ring-gait.md.
+# Each tendon's spool end (a) is on its own module: ten distinct motor modules. 'b' = the far
+# end (three tendons tie off at corner (26, v3)). Lengths in m.
+# Everything on (gravity, ground, friction, self-collision: the defaults). 5 cycles:
+#   module mean -30.3, -1.4, -0.7, -0.0, -0.1 deg per cycle
+#   tracked edge (module 0, v0-v1) -8.0, -3.4, -2.0, -1.7, -1.9 deg per cycle
+#   centroid drift 5.0 mm, net rotation 4.1 deg.
+# The paper reports 360 deg per cycle: not reached. The gait opens the joints, modules that
+# share no joint touch, and the contact locks the eversion (docs/ring-gait.md).
 name: ring31
 description: 31-module prestressed ring with five tendon pairs (layout from tools/ring_layout_search.py)
 experiment: ring
@@ -25,18 +22,17 @@ truss:
   side: 0.0575
 mass:
   module: 0.025
-params: {self_collision: false}
 tendons:
-  - {name: pair1_a, a: [6, 0], b: [30, 3], min_length: 0.005, max_length: 0.3}
-  - {name: pair1_b, a: [19, 0], b: [25, 2], min_length: 0.005, max_length: 0.3}
-  - {name: pair2_a, a: [2, 0], b: [28, 2], min_length: 0.005, max_length: 0.3}
-  - {name: pair2_b, a: [4, 3], b: [14, 2], min_length: 0.005, max_length: 0.3}
-  - {name: pair3_a, a: [14, 1], b: [19, 3], min_length: 0.005, max_length: 0.3}
-  - {name: pair3_b, a: [17, 2], b: [23, 2], min_length: 0.005, max_length: 0.3}
-  - {name: pair4_a, a: [0, 3], b: [23, 2], min_length: 0.005, max_length: 0.3}
-  - {name: pair4_b, a: [15, 2], b: [18, 2], min_length: 0.005, max_length: 0.3}
-  - {name: pair5_a, a: [13, 3], b: [19, 2], min_length: 0.005, max_length: 0.3}
-  - {name: pair5_b, a: [16, 3], b: [22, 2], min_length: 0.005, max_length: 0.3}
+  - {name: pair1_a, a: [2, 3], b: [6, 2], min_length: 0.005, max_length: 0.3}
+  - {name: pair1_b, a: [4, 3], b: [28, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair2_a, a: [21, 0], b: [26, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair2_b, a: [11, 2], b: [13, 2], min_length: 0.005, max_length: 0.3}
+  - {name: pair3_a, a: [17, 3], b: [8, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair3_b, a: [23, 2], b: [25, 2], min_length: 0.005, max_length: 0.3}
+  - {name: pair4_a, a: [5, 2], b: [26, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair4_b, a: [8, 3], b: [15, 2], min_length: 0.005, max_length: 0.3}
+  - {name: pair5_a, a: [19, 2], b: [26, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair5_b, a: [3, 2], b: [29, 3], min_length: 0.005, max_length: 0.3}
 gait:
   steps_per_phase: 48
   phases:
@@ -45,5 +41,5 @@ gait:
     - [pair3_a, pair3_b]
     - [pair4_a, pair4_b]
     - [pair5_a, pair5_b]
-  contracted: {pair1_a: 0.0629, pair1_b: 0.0366, pair2_a: 0.0336, pair2_b: 0.0159, pair3_a: 0.0568, pair3_b: 0.0238, pair4_a: 0.0486, pair4_b: 0.0352, pair5_a: 0.0331, pair5_b: 0.0435}
-  released: {pair1_a: 0.1340, pair1_b: 0.1881, pair2_a: 0.1095, pair2_b: 0.1551, pair3_a: 0.1664, pair3_b: 0.1082, pair4_a: 0.1548, pair4_b: 0.0946, pair5_a: 0.1241, pair5_b: 0.1644}
+  contracted: {pair1_a: 0.0528, pair1_b: 0.0410, pair2_a: 0.0338, pair2_b: 0.0554, pair3_a: 0.0360, pair3_b: 0.0099, pair4_a: 0.0363, pair4_b: 0.0387, pair5_a: 0.0288, pair5_b: 0.0347}
+  released: {pair1_a: 0.1015, pair1_b: 0.1425, pair2_a: 0.1778, pair2_b: 0.0969, pair3_a: 0.2138, pair3_b: 0.0606, pair4_a: 0.1702, pair4_b: 0.1785, pair5_a: 0.1608, pair5_b: 0.1372}

@@ -94,7 +94,7 @@ def test_analyze_ring(ring_report: dict) -> None:
     assert data["rigidity_nullity"] == 6 and data["internal_dof"] == 0
     assert (data["zero_modes"], data["rigid_modes"], data["internal_modes"]) == (6, 6, 0)
     assert data["stiffness_eigenvalues"][6] >= 1e4 * data["zero_tolerance"]
-    assert 0 < data["max_joint_gap_m"] < 0.025 * S  # 1.15 mm measured (test_geometry: ring gaps)
+    assert 0 < data["max_joint_gap_m"] < 1e-3  # 0.81 mm measured (test_geometry: ring gaps)
     assert data["interpenetration_m"] == 0.0
     assert data["max_edge_strain"] < 1e-4
     assert data["module_regularity_error_m"] == pytest.approx(data["max_edge_strain"] * S)

@@ -10,6 +10,7 @@ of about 1:8). Runs are shortened where the claim does not depend on the length.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 import subprocess
@@ -21,7 +22,7 @@ import numpy as np
 import pytest
 
 from trussbot_core import scenarios as S
-from trussbot_core.config import load_scenario
+from trussbot_core.config import Scenario, load_scenario
 from trussbot_core.integrator import SimulationDiverged, Simulator
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -224,7 +225,7 @@ def test_two_chain_settles_before_actuation(two_chain_run: S.TwoChainResult) -> 
 # ---------------------------------------------------------------------------------------------
 # ring gait (Fig. 9)
 
-RING_CYCLES = 2
+RING_CYCLES = 3
 
 
 @pytest.fixture(scope="module")
@@ -247,19 +248,48 @@ def test_ring_layout_is_buildable() -> None:
         assert sc.gait.released[n] > sc.gait.contracted[n]
 
 
-def test_ring_twists_consistently_each_cycle(ring_run: S.RingResult) -> None:
+def test_ring_twists_in_one_sense(ring_run: S.RingResult) -> None:
     m = ring_run.metrics
     assert ring_run.completed, ring_run.reason
     per = np.array(m["mean_twist_per_cycle_deg"])
     assert len(per) == RING_CYCLES
-    # the same sense every cycle and a clear twist: what this model achieves with the committed
-    # layout (docs/ring-gait.md: about -10 to -20 deg per cycle of the module mean; the paper's
-    # 360 deg per cycle is not reached)
-    assert np.all(per < -RING_MIN_TWIST_DEG)
-    tracked = np.array(m["twist_per_cycle_deg"])
-    assert np.all(tracked < 0)
-    # some modules turn far more than the mean (the eversion is not uniform here)
-    assert m["module_twist_total_deg"]["min"] < 3 * per.sum()
+    # what this model achieves with the committed layout (docs/ring-gait.md): a clear twist in
+    # the first cycle, never backwards; the paper's 360 deg per cycle is not reached, and after
+    # the first cycle self-contact locks the eversion (next test)
+    assert per[0] < -RING_MIN_TWIST_DEG
+    assert np.all(per < 1.0)
+    assert np.all(np.array(m["twist_per_cycle_deg"]) < 1.0)
+
+
+def _couple_turn(base: Scenario, q: np.ndarray, self_collision: bool, steps: int = 100) -> tuple[float, int]:
+    """Mean module turn (deg) under a uniform eversion couple of 0.05 N·m from ``q``, no tendons,
+    everything else on; and the number of steps with modules in contact."""
+    params = base.params.with_overrides(self_collision=self_collision)
+    sim = Simulator(dataclasses.replace(base, truss=base.truss.with_tendons(()), gait=None, params=params))
+    sim.q = np.array(q)
+    qs, touching = [sim.q.copy()], 0
+    for _ in range(steps):
+        sim.external_forces[:] = S.eversion_couple(sim.q, 0.05)
+        touching += sim.step().collision_pairs > 0
+        qs.append(sim.q.copy())
+    turned = S.all_edge_angle_series(np.asarray(qs))
+    return float(np.degrees(np.mean(turned[-1] - turned[0]))), touching
+
+
+def test_ring_gait_locks_the_eversion_by_self_contact(ring_run: S.RingResult) -> None:
+    """docs/ring-gait.md ("Why the tendon pairs do not drive it", 5): the gait opens the joints,
+    modules that share no joint come into contact, and that contact, not the tendons, stops the
+    mechanism: after the gait even the uniform couple hardly turns the ring, while it turns the
+    undeformed ring, and the same deformed ring with self-collision off, by a lot."""
+    base = load_scenario("ring")
+    assert base.params.self_collision
+    end = np.asarray(ring_run.trajectory.q[-1])
+    fresh, _ = _couple_turn(base, base.q0, self_collision=True)
+    locked, touching = _couple_turn(base, end, self_collision=True)
+    unlocked, _ = _couple_turn(base, end, self_collision=False)
+    assert abs(fresh) > 100.0
+    assert abs(locked) < 10.0 and touching > 50
+    assert abs(unlocked) > 100.0
 
 
 def test_ring_centroid_and_heading_stay_put(ring_run: S.RingResult) -> None:
@@ -278,7 +308,7 @@ def test_ring_released_tendons_stay_slack(ring_run: S.RingResult) -> None:
         assert lengths[:, k].max() <= sc.gait.released[name]  # released >= the longest it gets
 
 
-#: Smallest magnitude of the mean twist per cycle (deg) the committed layout keeps.
+#: Smallest magnitude of the first cycle's mean twist (deg) the committed layout keeps.
 RING_MIN_TWIST_DEG = 5.0
 
 # ---------------------------------------------------------------------------------------------

@@ -177,10 +177,9 @@ def test_measurements_on_a_perturbed_chain() -> None:
 def test_ring_joint_gaps_and_strain(ring31: tuple[topology.Truss, np.ndarray]) -> None:
     truss, q = ring31
     gaps = geometry.connection_gaps(truss, q)
-    # notes/truss-geometry.md reports < ~1 mm for the ring it found; ours (the only start of the
-    # scan in config.RING_MODULES_PER_TURN without overlapping modules) measures 1.15 mm: joint
-    # gaps stay at 2 % of a side, rubber-band joints stretched by ~0.16 N.
-    assert gaps.max() < 0.025 * S, "joint gaps a small fraction of a side"
+    # notes/truss-geometry.md: joint gaps under ~1 mm at s = 57.5 mm; the notes' ring
+    # (config.RING_STARTS[0]) measures 0.81 mm, rubber-band joints stretched by ~0.11 N
+    assert gaps.max() < 1e-3, "joint gaps under a millimetre"
     assert gaps.min() > 0, "a closed ring is prestressed: no joint closes exactly"
     strain = np.abs(geometry.edge_lengths(q) - S) / S
     assert strain.max() < 1e-4

@@ -116,25 +116,62 @@ class Scenario:
 # geometry of the builders
 
 
-#: Closed starts for the ring, tried in order: (modules per turn of the helix, corrective
-#: turns of its twist when bent into a circle). For N = 31 a scan over 14…22.2 modules per turn
-#: and −1…3 turns found that every start but (16|18|20, 1) relaxes into a ring whose non-joined
-#: modules overlap (by up to 0.7 s); (18, 1) gives the non-overlapping ring used here: spring
-#: energy 4.9e-4 (s = 1), largest joint gap 0.020 s, closest non-joined modules 0.010 s apart,
-#: rigidity nullity 6. Other sizes take the first start that relaxes without overlap.
-RING_STARTS: tuple[tuple[float, int], ...] = ((18.0, 1), (18.0, 2), (14.0, 2), (18.0, 0), (14.0, 1), (18.0, 3), (22.24, 1), (22.24, 2))
+@dataclass(frozen=True)
+class RingStart:
+    """A closed start for the ring: a helix (``modules_per_turn``; None = the equal four-bar,
+    the most modules per turn a rigid helix has, 22.25) with its axis on a circle
+    (``lobes`` = 0) or on a (1, ``lobes``) torus curve of relative ``tube_radius``, its twist
+    corrected to ``turns`` full turns."""
+
+    modules_per_turn: float | None
+    turns: int
+    lobes: int = 0
+    tube_radius: float = 0.0
+
+    def __str__(self) -> str:
+        helix = "equal four-bar" if self.modules_per_turn is None else f"{self.modules_per_turn:g}/turn"
+        axis = f"{self.lobes}-lobed torus curve r={self.tube_radius:g}" if self.lobes else "circle"
+        return f"{helix} on a {axis}, {self.turns} turn(s)"
+
+
+#: Closed starts for the ring, tried in order until one relaxes without overlapping modules.
+#: The first is the ring of notes/ring-eversion-and-units.md: the equal four-bar helix on a
+#: 3-lobed torus curve, twist corrected to 2 turns. For N = 31 it relaxes to spring energy
+#: 3.69e-4 (s = 1), mean centroid radius 1.96 s, largest joint gap 0.014 s, no overlap, and its
+#: full spring Hessian has a 7th eigenvalue ≈ 0 (next 7.0e-5): an exact mechanism, the eversion
+#: (docs/ring-gait.md). The others are the helix bent onto a plain circle (14…22.25 modules per
+#: turn, 0…3 corrective turns); for N = 31, (18, 1) relaxes without overlap (energy 4.9e-4, a
+#: soft mode but no mechanism). Other sizes take the first start that relaxes without overlap.
+RING_STARTS: tuple[RingStart, ...] = (
+    RingStart(None, 2, lobes=3, tube_radius=0.15),
+    RingStart(18.0, 1),
+    RingStart(18.0, 2),
+    RingStart(14.0, 2),
+    RingStart(18.0, 0),
+    RingStart(14.0, 1),
+    RingStart(18.0, 3),
+    RingStart(None, 1),
+    RingStart(None, 2),
+)
+
+
+#: Relaxation tolerance of the ring (largest vertex force / (k_edge·side), side-1 units).
+RING_GTOL = 1e-11
 
 
 class RingAssemblyError(ValueError):
     """No closed start relaxed into a ring without overlapping modules."""
 
 
-def _relax_ring(n_modules: int, modules_per_turn: float, turns: int) -> np.ndarray:
-    # 22.2+ per turn: the equal four-bar, the most modules per turn a rigid helix has
-    equal = modules_per_turn >= 22.2
-    psi = geometry.equal_four_bar_psi() if equal else geometry.psi_odd_for_modules_per_turn(modules_per_turn)
-    start = geometry.bent_helix(n_modules, 1.0, psi, twist_turns=turns)
-    q, _, _ = springs.relax(ring(n_modules, 1.0), start, 100.0, 0.14, gtol=1e-6 * 0.14 / 100.0, max_iter=3000)
+def _relax_ring(n_modules: int, start: RingStart) -> np.ndarray:
+    psi = geometry.equal_four_bar_psi() if start.modules_per_turn is None else geometry.psi_odd_for_modules_per_turn(start.modules_per_turn)
+    if start.lobes:
+        q0 = geometry.lobed_helix(n_modules, 1.0, psi, start.lobes, start.tube_radius, start.turns)
+    else:
+        q0 = geometry.bent_helix(n_modules, 1.0, psi, twist_turns=start.turns)
+    # tight: largest vertex force 1e-9 (k_joint·gap ~ 2e-3) resolves the mechanism's
+    # eigenvalue down to ~3e-11 (at 1.4e-7 it reads 2e-8)
+    q, _, _ = springs.relax(ring(n_modules, 1.0), q0, 100.0, 0.14, gtol=RING_GTOL, max_iter=20000)
     return q
 
 
@@ -151,17 +188,17 @@ def _overlap(n_modules: int, q: np.ndarray) -> float:
 def _relaxed_ring_unit(n_modules: int, allow_overlap: bool) -> np.ndarray:
     """Prestressed ring of side 1 (relaxed spring energy, edge/joint stiffness ratio 100/0.14)."""
     tried = []
-    for turns_per, turns in RING_STARTS:
-        q = _relax_ring(n_modules, turns_per, turns)
+    for start in RING_STARTS:
+        q = _relax_ring(n_modules, start)
         depth = _overlap(n_modules, q)
         if depth == 0.0 or allow_overlap:
             return q
-        tried.append(f"{turns_per:g}/turn + {turns} turn(s): overlap {depth:.3g} s")
+        tried.append(f"{start}: overlap {depth:.3g} s")
     raise RingAssemblyError(f"no non-overlapping prestressed ring of {n_modules} modules from the starts tried ({'; '.join(tried)})")
 
 
 def ring_vertices(n_modules: int, side: float, allow_overlap: bool = False) -> np.ndarray:
-    """(4N, 3) prestressed ring (m): a helix bent into a circle and relaxed (see RING_STARTS).
+    """(4N, 3) prestressed ring (m): a closed helix, relaxed (see RING_STARTS).
 
     Geometry is scale-free (all springs are quadratic), so it is relaxed at side 1 and scaled.
     Raises RingAssemblyError if every start relaxes into overlapping modules, unless

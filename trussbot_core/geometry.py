@@ -312,3 +312,55 @@ def bent_helix(
     z = np.sin(a) * q[:, 1] + np.cos(a) * q[:, 2]
     phi = 2 * np.pi * x / length
     return np.stack([(radius + y) * np.cos(phi), (radius + y) * np.sin(phi), z], axis=1)
+
+
+def _lobed_circle(length: float, lobes: int, tube_radius: float, samples: int) -> np.ndarray:
+    """(samples, 3) closed curve of the given length: a circle in the xy plane whose points
+    wind ``lobes`` times around it at ``tube_radius`` (a (1, lobes) torus curve), first point
+    repeated last."""
+    t = np.linspace(0.0, 2 * np.pi, samples)
+    curve = np.stack(
+        [np.cos(t) + tube_radius * np.cos(lobes * t) * np.cos(t), np.sin(t) + tube_radius * np.cos(lobes * t) * np.sin(t), tube_radius * np.sin(lobes * t)],
+        axis=1,
+    )
+    scale = length / np.sum(np.linalg.norm(np.diff(curve, axis=0), axis=1))
+    return np.asarray(curve * scale)
+
+
+def _transported_frame(curve: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normals U and binormals V (each (S, 3)) of a parallel-transported (twist-free) frame
+    along a closed polyline (S, 3)."""
+    tangent = np.gradient(curve, axis=0)
+    tangent[0] = tangent[-1] = curve[1] - curve[-2]
+    tangent /= np.linalg.norm(tangent, axis=1)[:, None]
+    normal = np.empty_like(tangent)
+    helper = np.array([0.0, 0.0, 1.0]) if abs(tangent[0, 2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    normal[0] = np.cross(tangent[0], helper)
+    normal[0] /= np.linalg.norm(normal[0])
+    for k in range(1, len(curve)):  # sequential by nature: each frame transports the previous one
+        u = normal[k - 1] - (normal[k - 1] @ tangent[k]) * tangent[k]
+        normal[k] = u / np.linalg.norm(u)
+    return normal, np.cross(tangent, normal)
+
+
+def lobed_helix(n_modules: int, side: float, psi_odd: float, lobes: int, tube_radius: float, twist_turns: int, samples: int = 4001) -> np.ndarray:
+    """(4N, 3) closed start for a ring: the helix's axis laid along a (1, ``lobes``) torus curve.
+
+    The curve (:func:`_lobed_circle`, ``tube_radius`` in units of the mean radius) has the length
+    of N modules' rise; the helix's cross-section is carried along it by parallel transport and
+    counter-rotated uniformly so that its twist over N modules becomes ``twist_turns`` full turns.
+    The ends then meet up to the transported frame's holonomy, which the relaxation closes.
+    Not an equilibrium: relax it.
+    """
+    screw = screw_of(helix_chain_vertices(6, side, psi_odd=psi_odd))
+    q = helix_chain_vertices(n_modules, side, psi_odd=psi_odd, align=True)
+    length = n_modules * screw.rise_per_module
+    curve = _lobed_circle(length, lobes, tube_radius, samples)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+    normal, binormal = _transported_frame(curve)
+    x = q[:, 0] - q[:, 0].min()
+    at = np.clip(np.searchsorted(arc, x), 0, samples - 1)
+    a = (twist_turns * 2 * np.pi - n_modules * screw.twist_per_module) * x / length
+    y = np.cos(a) * q[:, 1] - np.sin(a) * q[:, 2]
+    z = np.sin(a) * q[:, 1] + np.cos(a) * q[:, 2]
+    return np.asarray(curve[at] + y[:, None] * normal[at] + z[:, None] * binormal[at])

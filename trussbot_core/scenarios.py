@@ -621,6 +621,25 @@ def all_edge_angle_series(qs: np.ndarray, corners: tuple[int, int] = (0, 1)) -> 
     return np.asarray(np.unwrap(ang, axis=0))
 
 
+def eversion_couple(q: np.ndarray, torque: float) -> np.ndarray:
+    """(V, 3) forces (N): a pure couple of ``torque`` (N·m, signed) on every module about the
+    ring's mean circle (axis: the horizontal tangent of the circle about the vertical through
+    the ring's centroid, at the module's centroid). Each module's forces f = ω × r (r from its
+    centroid) sum to zero; their moment is Σ(|r|² − (r·t)²)ω = ``torque`` along the tangent t
+    (and has no other component: the vertex inertia of a regular tetrahedron is isotropic).
+    The load that drives the ring's eversion uniformly (docs/ring-gait.md)."""
+    m = np.asarray(q).reshape(-1, 4, 3)
+    centroid = m.mean(axis=1)
+    radial = np.zeros_like(centroid)
+    radial[:, :2] = centroid[:, :2] - centroid[:, :2].mean(axis=0)
+    radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-300)
+    tangent = np.cross(np.array([0.0, 0.0, 1.0]), radial)
+    arm = m - centroid[:, None, :]
+    perpendicular = arm - np.einsum("mvi,mi->mv", arm, tangent)[:, :, None] * tangent[:, None, :]
+    scale = torque / np.sum(perpendicular**2, axis=(1, 2))
+    return np.asarray((scale[:, None, None] * np.cross(tangent[:, None, :], arm)).reshape(-1, 3))
+
+
 def per_cycle(series: np.ndarray, samples_per_cycle: int) -> list[float]:
     """Change of ``series`` over each complete cycle of ``samples_per_cycle`` samples."""
     n = (len(series) - 1) // samples_per_cycle
