@@ -680,7 +680,7 @@ class SelfCollision:
             return out
         pairs = result.pairs[act]
         d = result.distances[act]
-        cent = mods.mean(axis=1)
+        cent = mods.sum(axis=1) * 0.25
         u = cent[pairs[:, 0]] - cent[pairs[:, 1]]
         un = np.linalg.norm(u, axis=1)
         u[un < 1e-15] = (1.0, 0.0, 0.0)  # coincident centroids (deep overlap): any fixed axis
@@ -692,15 +692,11 @@ class SelfCollision:
             use = (d > max(self.d_min, 0.0)) & (wn > 1e-12)
             u[use] = w[use] / wn[use, None]
         f = (self.gamma_beta * barrier(d, self.d_min, self.d_max, self.beta_max))[:, None] * u
-        for side, sign, mask in (
-            (0, 1.0, result.vertices_i[act]),
-            (1, -1.0, result.vertices_j[act]),
-        ):
-            share = mask / mask.sum(axis=1, keepdims=True)  # (K, 4): 1/|V_p| on the feature
-            idx = (4 * pairs[:, side, None] + np.arange(4)).ravel()
-            contrib = (sign * share[..., None] * f[:, None, :]).reshape(-1, 3)
-            for c in range(3):
-                out[:, c] += np.bincount(idx, weights=contrib[:, c], minlength=4 * self.n_modules)
+        # f_ij on the feature of module i, −f_ij on that of j, both sides at once: rows i then j
+        mask = np.concatenate([result.vertices_i[act], result.vertices_j[act]])
+        share = mask / mask.sum(axis=1, keepdims=True)  # (2K, 4): 1/|V_p| on the feature
+        idx = (4 * pairs.T.ravel()[:, None] + np.arange(4)).ravel()
+        np.add.at(out, idx, (share[..., None] * np.concatenate([f, -f])[:, None, :]).reshape(-1, 3))
         return out
 
     def forces(self, q: np.ndarray) -> np.ndarray:
