@@ -502,7 +502,8 @@ class CollisionResult:
     - pairs: (K, 2) module indices, i < j; distances: (K,) signed, m (< 0: overlap depth).
     - points_i / points_j: (K, 3) closest points on module i / j, m.
     - vertices_i / vertices_j: (K, 4) bool, corners of the closest feature (vertex, edge or face)
-      of module i / j; all four for penetrating pairs.
+      of module i / j for the pairs within d_max (those that receive a force); all four for
+      penetrating pairs and for pairs beyond d_max (their features are not resolved).
     - n_penetrating: pairs with d ≤ d_min; n_capped: pairs within d_max whose barrier hit β_max
       (penetrating ones included); d_max: the force cutoff used, m.
     """
@@ -643,19 +644,21 @@ class SelfCollision:
         pairs = self._broad(mods, cent)
         if pairs.shape[0]:
             d, pi, pj = self._narrow(mods, pairs)
-            both = closest_vertex_sets(mods[pairs.T.ravel()], np.concatenate([pi, pj]), self.feature_tol)
-            vi, vj = both[: len(pairs)], both[len(pairs) :]
         else:
             d = np.zeros(0)
             pi = pj = np.zeros((0, 3))
-            vi = vj = np.zeros((0, 4), dtype=bool)
         pen = d <= self.d_min
-        vi[pen] = True
-        vj[pen] = True
         in_range = d < self.d_max
+        vi = np.ones((len(pairs), 4), dtype=bool)
+        vj = np.ones((len(pairs), 4), dtype=bool)
         n_capped = 0
         if in_range.any():
             n_capped = int(np.count_nonzero(in_range & (barrier(d, self.d_min, self.d_max, self.beta_max) >= self.beta_max)))
+            feature = np.flatnonzero(in_range & ~pen)  # the pairs pushed at their closest features
+            if len(feature):
+                sides = pairs[feature].T.ravel()
+                both = closest_vertex_sets(mods[sides], np.concatenate([pi[feature], pj[feature]]), self.feature_tol)
+                vi[feature], vj[feature] = both[: len(feature)], both[len(feature) :]
         self.result = CollisionResult(
             pairs=pairs,
             distances=d,
