@@ -46,6 +46,7 @@ Divergence (non-finite state, a joint torn open by more than a side, runaway mot
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -235,6 +236,7 @@ class Simulator:
         pairs = np.concatenate([self._conns, self._tendons]).astype(np.int64)
         self._assembler = ReducedAssembler(pairs, self.truss.n_modules, joints=len(self._conns), k_joint=self.params.k_joint)
         self._limits = np.array([[t.min_length, t.max_length] for t in self.truss.tendons]).reshape(-1, 2)
+        self._limit_pairs = [(float(lo), float(hi)) for lo, hi in self._limits]
         orient = module_orientations(scenario.q0)
         base = regular_template(self.truss.side)
         mirrored = base[[1, 0, 2, 3]]
@@ -297,10 +299,11 @@ class Simulator:
             if name not in self._tendon_index:
                 raise ValueError(f"unknown tendon {name!r}; known: {self.tendon_names}")
             v = float(value)
-            if not np.isfinite(v):
+            if not math.isfinite(v):
                 raise ValueError(f"tendon {name!r}: length must be finite, got {value!r}")
             k = self._tendon_index[name]
-            updates[k] = float(np.clip(v, *self._limits[k]))
+            lo, hi = self._limit_pairs[k]
+            updates[k] = min(max(v, lo), hi)  # plain floats: called every step by the drivers
         for k, v in updates.items():
             self._max_lengths[k] = v
 
