@@ -348,9 +348,19 @@ def tetra_distance_reference(
 def barycentric_weights(tets: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Barycentric weights (K, 4), rows summing to 1, of ``points`` (K, 3) in ``tets`` (K, 4, 3)."""
     tets = np.asarray(tets, dtype=float)
-    m = np.swapaxes(tets[:, 1:] - tets[:, :1], 1, 2)  # columns: edges from corner 0
-    x = np.linalg.solve(m, (np.asarray(points, dtype=float) - tets[:, 0])[..., None])[..., 0]
+    e1, e2, e3 = (tets[:, k] - tets[:, 0] for k in (1, 2, 3))  # edges from corner 0, (K, 3)
+    r = np.asarray(points, dtype=float) - tets[:, 0]
+    # Cramer's rule on [e1 e2 e3] x = r with triple products (a batched np.linalg.solve of a few
+    # 3 x 3 systems costs ~0.1 ms of call overhead, this ~10 µs)
+    c23 = _cross(e2, e3)
+    det = np.einsum("ki,ki->k", e1, c23)
+    x = np.stack([np.einsum("ki,ki->k", r, c23), np.einsum("ki,ki->k", e1, _cross(r, e3)), np.einsum("ki,ki->k", e1, _cross(e2, r))], axis=1) / det[:, None]
     return np.concatenate([1.0 - x.sum(axis=1, keepdims=True), x], axis=1)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (K, 3) arrays (np.cross has a large fixed overhead)."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
 
 
 def closest_vertex_sets(
