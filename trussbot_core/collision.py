@@ -66,6 +66,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
+from .reduced import cross
+
 __all__ = [
     "DEFAULT_BETA_MAX",
     "DEFAULT_D_MAX",
@@ -270,8 +272,8 @@ def _sat_separation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     eb = b[:, _TET_EDGES[:, 1]] - b[:, _TET_EDGES[:, 0]]
     na = np.cross(ea[:, [0, 0, 1, 3]], ea[:, [1, 2, 2, 4]])  # 4 face normals (any sign)
     nb = np.cross(eb[:, [0, 0, 1, 3]], eb[:, [1, 2, 2, 4]])
-    cross = np.cross(ea[:, :, None, :], eb[:, None, :, :]).reshape(-1, 36, 3)
-    axes = np.concatenate([na, nb, cross], axis=1)  # (K, 44, 3)
+    edge_axes = np.cross(ea[:, :, None, :], eb[:, None, :, :]).reshape(-1, 36, 3)
+    axes = np.concatenate([na, nb, edge_axes], axis=1)  # (K, 44, 3)
     norm = np.linalg.norm(axes, axis=-1)
     scale = np.max(np.einsum("kei,kei->ke", ea, ea), axis=1)[:, None]
     valid = norm > 1e-9 * scale
@@ -352,15 +354,11 @@ def barycentric_weights(tets: np.ndarray, points: np.ndarray) -> np.ndarray:
     r = np.asarray(points, dtype=float) - tets[:, 0]
     # Cramer's rule on [e1 e2 e3] x = r with triple products (a batched np.linalg.solve of a few
     # 3 x 3 systems costs ~0.1 ms of call overhead, this ~10 µs)
-    c23 = _cross(e2, e3)
+    c23 = cross(e2, e3)
     det = np.einsum("ki,ki->k", e1, c23)
-    x = np.stack([np.einsum("ki,ki->k", r, c23), np.einsum("ki,ki->k", e1, _cross(r, e3)), np.einsum("ki,ki->k", e1, _cross(e2, r))], axis=1) / det[:, None]
+    x = np.stack([np.einsum("ki,ki->k", r, c23), np.einsum("ki,ki->k", e1, cross(r, e3)), np.einsum("ki,ki->k", e1, cross(e2, r))], axis=1) / det[:, None]
     return np.concatenate([1.0 - x.sum(axis=1, keepdims=True), x], axis=1)
 
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (K, 3) arrays (np.cross has a large fixed overhead)."""
-    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
 
 
 def closest_vertex_sets(
