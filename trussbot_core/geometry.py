@@ -292,6 +292,21 @@ def module_centroids(q: np.ndarray) -> np.ndarray:
 # ring assembly
 
 
+def _twist_corrected_helix(n_modules: int, side: float, psi_odd: float, twist_turns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The aligned helix (axis x) with its cross-section counter-rotated uniformly so that its
+    twist over N modules becomes ``twist_turns`` full turns: arc position x (4N,) from 0, m,
+    cross-section coordinates y, z (4N,), m, and the length of N modules' rise, m."""
+    screw = screw_of(helix_chain_vertices(6, side, psi_odd=psi_odd))
+    q = helix_chain_vertices(n_modules, side, psi_odd=psi_odd, align=True)
+    length = n_modules * screw.rise_per_module
+    x = q[:, 0] - q[:, 0].min()
+    deficit = twist_turns * 2 * np.pi - n_modules * screw.twist_per_module
+    a = deficit * x / length
+    y = np.cos(a) * q[:, 1] - np.sin(a) * q[:, 2]
+    z = np.sin(a) * q[:, 1] + np.cos(a) * q[:, 2]
+    return x, y, z, length
+
+
 def bent_helix(
     n_modules: int, side: float, psi_odd: float, twist_turns: int
 ) -> np.ndarray:
@@ -301,15 +316,8 @@ def bent_helix(
     its cross-section is counter-rotated uniformly so the total twist over N modules becomes
     ``twist_turns`` full turns, letting the ends meet. Not an equilibrium: relax it.
     """
-    screw = screw_of(helix_chain_vertices(6, side, psi_odd=psi_odd))
-    q = helix_chain_vertices(n_modules, side, psi_odd=psi_odd, align=True)
-    length = n_modules * screw.rise_per_module
+    x, y, z, length = _twist_corrected_helix(n_modules, side, psi_odd, twist_turns)
     radius = length / (2 * np.pi)
-    x = q[:, 0] - q[:, 0].min()
-    deficit = twist_turns * 2 * np.pi - n_modules * screw.twist_per_module
-    a = deficit * x / length
-    y = np.cos(a) * q[:, 1] - np.sin(a) * q[:, 2]
-    z = np.sin(a) * q[:, 1] + np.cos(a) * q[:, 2]
     phi = 2 * np.pi * x / length
     return np.stack([(radius + y) * np.cos(phi), (radius + y) * np.sin(phi), z], axis=1)
 
@@ -352,15 +360,9 @@ def lobed_helix(n_modules: int, side: float, psi_odd: float, lobes: int, tube_ra
     The ends then meet up to the transported frame's holonomy, which the relaxation closes.
     Not an equilibrium: relax it.
     """
-    screw = screw_of(helix_chain_vertices(6, side, psi_odd=psi_odd))
-    q = helix_chain_vertices(n_modules, side, psi_odd=psi_odd, align=True)
-    length = n_modules * screw.rise_per_module
+    x, y, z, length = _twist_corrected_helix(n_modules, side, psi_odd, twist_turns)
     curve = _lobed_circle(length, lobes, tube_radius, samples)
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
     normal, binormal = _transported_frame(curve)
-    x = q[:, 0] - q[:, 0].min()
     at = np.clip(np.searchsorted(arc, x), 0, samples - 1)
-    a = (twist_turns * 2 * np.pi - n_modules * screw.twist_per_module) * x / length
-    y = np.cos(a) * q[:, 1] - np.sin(a) * q[:, 2]
-    z = np.sin(a) * q[:, 1] + np.cos(a) * q[:, 2]
     return np.asarray(curve[at] + y[:, None] * normal[at] + z[:, None] * binormal[at])
