@@ -267,13 +267,9 @@ def _couple_turn(base: Scenario, q: np.ndarray, self_collision: bool, steps: int
     params = base.params.with_overrides(self_collision=self_collision)
     sim = Simulator(dataclasses.replace(base, truss=base.truss.with_tendons(()), gait=None, params=params))
     sim.q = np.array(q)
-    qs, touching = [sim.q.copy()], 0
-    for _ in range(steps):
-        sim.external_forces[:] = S.eversion_couple(sim.q, 0.05)
-        touching += sim.step().collision_pairs > 0
-        qs.append(sim.q.copy())
-    turned = S.all_edge_angle_series(np.asarray(qs))
-    return float(np.degrees(np.mean(turned[-1] - turned[0]))), touching
+    qs, infos = S.drive_with_couple(sim, 0.05, steps)
+    turned = S.all_edge_angle_series(qs)
+    return float(np.degrees(np.mean(turned[-1] - turned[0]))), sum(info.collision_pairs > 0 for info in infos)
 
 
 def test_ring_gait_locks_the_eversion_by_self_contact(ring_run: S.RingResult) -> None:

@@ -92,13 +92,9 @@ def test_uniform_couple_everts_the_ring_with_everything_on() -> None:
     base = config.load_scenario("ring")
     params = base.params.with_overrides(self_collision=True, gravity=9.81, ground=True, friction=True)
     sim = Simulator(dataclasses.replace(base, truss=base.truss.with_tendons(()), gait=None, params=params))
-    qs = [sim.q.copy()]
-    for _ in range(300):
-        sim.external_forces[:] = scenarios.eversion_couple(sim.q, 0.05)
-        info = sim.step()
-        qs.append(sim.q.copy())
-        assert info.min_collision_distance >= 0.0 or info.collision_pairs == 0
-    turned = np.degrees(scenarios.all_edge_angle_series(np.asarray(qs)))
+    qs, infos = scenarios.drive_with_couple(sim, 0.05, 300)
+    assert all(info.min_collision_distance >= 0.0 or info.collision_pairs == 0 for info in infos)
+    turned = np.degrees(scenarios.all_edge_angle_series(qs))
     turned -= turned[0]
     mean = turned.mean(axis=1)
     assert abs(mean[-1]) > 420.0, "the ring turns more than once inside out"

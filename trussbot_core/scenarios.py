@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .config import Scenario, load_scenario
-from .integrator import SimulationDiverged, Simulator
+from .integrator import SimulationDiverged, Simulator, StepInfo
 
 #: on_step(sim, step_index (1-based), total_steps, phase label) — progress / incremental output.
 StepCallback = Callable[[Simulator, int, int, str], None]
@@ -638,6 +638,19 @@ def eversion_couple(q: np.ndarray, torque: float) -> np.ndarray:
     perpendicular = arm - np.einsum("mvi,mi->mv", arm, tangent)[:, :, None] * tangent[:, None, :]
     scale = torque / np.sum(perpendicular**2, axis=(1, 2))
     return np.asarray((scale[:, None, None] * np.cross(tangent[:, None, :], arm)).reshape(-1, 3))
+
+
+def drive_with_couple(sim: Simulator, torque: float, steps: int) -> tuple[np.ndarray, list[StepInfo]]:
+    """Step ``sim`` ``steps`` times under :func:`eversion_couple` (re-aimed every step;
+    ``external_forces`` is overwritten). Returns the samples (steps + 1, V, 3), m, and each
+    step's diagnostics."""
+    qs = [sim.q.copy()]
+    infos = []
+    for _ in range(steps):
+        sim.external_forces[:] = eversion_couple(sim.q, torque)
+        infos.append(sim.step())
+        qs.append(sim.q.copy())
+    return np.asarray(qs), infos
 
 
 def per_cycle(series: np.ndarray, samples_per_cycle: int) -> list[float]:
