@@ -18,6 +18,7 @@ from trussbot_core.collision import (
     brute_force_pairs,
     closest_vertex_sets,
     segment_closest_points,
+    separation_lower_bounds,
     tetra_distance_reference,
 )
 
@@ -433,6 +434,47 @@ def test_many_modules_backends_agree_and_conserve_momentum(direction: str) -> No
     np.testing.assert_allclose(out["coal"], out["numpy"], atol=1e-9)
     if HAVE_FCL:
         np.testing.assert_allclose(out["fcl"], out["numpy"], atol=1e-9)
+
+
+def test_separation_bound_is_a_lower_bound_and_tight_for_corner_face() -> None:
+    a, b = random_pairs(300, 3, 0.9 * R_CIRC, 3.0 * R_CIRC)
+    mods = np.concatenate([a, b])
+    pairs = np.column_stack([np.arange(300), 300 + np.arange(300)])
+    bound = separation_lower_bounds(mods, mods.mean(axis=1), pairs)
+    exact, _, _ = tetra_distance_reference(a, b)
+    disjoint = exact > 0
+    assert disjoint.sum() > 100 and (bound > 0).sum() > 50
+    assert np.all(bound[disjoint] <= exact[disjoint] + 1e-12)
+    assert np.all(bound[~disjoint] <= 1e-12)  # overlapping pairs never get a positive bound
+    # corner 3 of B straight above the centre of A's face (0, 1, 2): the centroid axis is the
+    # face normal, and the bound is the distance
+    a1, b1 = vertex_face(4e-3)
+    one = separation_lower_bounds(np.stack([a1, b1]), np.stack([a1, b1]).mean(axis=1), np.array([[0, 1]]))
+    assert one[0] == pytest.approx(4e-3, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_exact_within_skips_only_pairs_proven_far(seed: int) -> None:
+    n = 50
+    q = random_cloud(n, seed, box=0.3)
+    ex = chain_excl(n)
+    full = SelfCollision(n, ex, D_MIN, D_MAX, 1.0)
+    fast = SelfCollision(n, ex, D_MIN, D_MAX, 1.0, exact_within=8e-3)
+    f_full, f_fast = full.forces(q), fast.forces(q)
+    r_full, r_fast = full.result, fast.result
+    assert r_full is not None and r_fast is not None
+    np.testing.assert_array_equal(r_full.pairs, r_fast.pairs)
+    assert r_full.exact.all() and 0 < r_fast.exact.sum() < len(r_fast.pairs)
+    # resolved pairs: the same distances; skipped ones: a bound ≥ exact_within, below the truth
+    np.testing.assert_array_equal(r_fast.distances[r_fast.exact], r_full.distances[r_fast.exact])
+    skipped = ~r_fast.exact
+    assert np.all(r_fast.distances[skipped] >= 8e-3)
+    assert np.all(r_fast.distances[skipped] <= r_full.distances[skipped] + 1e-12)
+    assert np.isnan(r_fast.points_i[skipped]).all()
+    assert r_full.active.any()
+    np.testing.assert_array_equal(f_fast, f_full)
+    with pytest.raises(ValueError, match="exact_within"):
+        SelfCollision(n, ex, D_MIN, D_MAX, 1.0, exact_within=1e-3)
 
 
 def test_input_validation() -> None:

@@ -15,8 +15,11 @@ Pipeline of :meth:`SelfCollision.forces` for vertices ``q`` (4N, 3), metres:
    and one ``coal.ComputeDistance`` functor, so nothing is rebuilt per call), ``fcl``
    (python-fcl, which cannot update vertices, so one ``fcl.Convex`` is built per involved module
    and step) or ``numpy`` (:func:`tetra_distance_reference`, exact, vectorised: the test oracle).
-   Penetration gives a negative (signed) distance. (A vectorised separating-axis pre-filter was
-   tried and removed: at ~2 µs per coal call it cost as much as the calls it saved.)
+   Penetration gives a negative (signed) distance. With ``exact_within`` finite (the simulator:
+   max(d_max, d_min + 4·max_step)), a vectorised separating-axis bound comes first
+   (:func:`separation_lower_bounds`, along the centroid axis); pairs whose bound is already
+   ≥ ``exact_within`` keep that bound as their distance and skip GJK (31-ring gait: 18 of ~35
+   candidates a step, ~60 µs of coal calls for ~16 µs of numpy).
 3. **Forces** – for pairs with d < d_max, f_ij = γ_β β(d) û on the vertices of module i that span
    the feature (vertex, edge or face) containing p_i, split equally, and f_ji = −f_ij on the
    feature of module j containing p_j (read from the barycentric coordinates of p_i, p_j). Total
@@ -74,6 +77,7 @@ __all__ = [
     "DEFAULT_D_MIN",
     "DEFAULT_GAMMA_BETA",
     "FEATURE_TOLERANCE",
+    "CollisionForces",
     "CollisionResult",
     "SelfCollision",
     "barrier",
@@ -83,6 +87,7 @@ __all__ = [
     "brute_force_pairs",
     "closest_vertex_sets",
     "segment_closest_points",
+    "separation_lower_bounds",
     "tetra_distance_reference",
 ]
 
@@ -282,6 +287,20 @@ def _sat_separation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     pb = axes @ b.transpose(0, 2, 1)
     gap = np.maximum(pb.min(-1) - pa.max(-1), pa.min(-1) - pb.max(-1))
     return np.asarray(np.where(valid, gap, -np.inf).max(axis=1))
+
+
+def separation_lower_bounds(mods: np.ndarray, centroids: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Lower bounds (K,) of the distance between the tetrahedra of module ``pairs`` (K, 2), m:
+    the gap between their corners' projections onto the axis through their ``centroids``
+    (N, 3) (separation along any unit axis is ≤ the distance; ≤ 0 says nothing). ``mods``
+    (N, 4, 3) corners, m. One axis only: a numpy call costs as much as hundreds of corner
+    projections, and on the 31-ring gait the centroid axis alone proves 18 of the ~35
+    broad-phase candidates farther than 8 mm (the eight face normals added four more for
+    twice the cost)."""
+    u = centroids[pairs[:, 1]] - centroids[pairs[:, 0]]
+    u /= np.maximum(np.sqrt(np.einsum("kc,kc->k", u, u)), 1e-300)[:, None]
+    proj = mods[pairs] @ u[:, None, :, None]  # (K, 2, 4, 1): corners of i, then of j
+    return np.asarray(proj[:, 1].min(axis=1) - proj[:, 0].max(axis=1)).reshape(-1)
 
 
 def _tetra_distance_chunk(
@@ -507,8 +526,10 @@ _BACKENDS: dict[str, Callable[[], NarrowPhase]] = {
 class CollisionResult:
     """Narrow-phase outcome of one step for the K broad-phase candidate pairs.
 
-    - pairs: (K, 2) module indices, i < j; distances: (K,) signed, m (< 0: overlap depth).
-    - points_i / points_j: (K, 3) closest points on module i / j, m.
+    - pairs: (K, 2) module indices, i < j; distances: (K,) signed, m (< 0: overlap depth);
+      exact where ``exact`` (K,) bool, otherwise a separating-axis lower bound ≥ the detector's
+      ``exact_within`` (such pairs get no force: ``exact_within`` ≥ d_max).
+    - points_i / points_j: (K, 3) closest points on module i / j, m (NaN where not ``exact``).
     - vertices_i / vertices_j: (K, 4) bool, corners of the closest feature (vertex, edge or face)
       of module i / j for the pairs within d_max (those that receive a force); all four for
       penetrating pairs and for pairs beyond d_max (their features are not resolved).
@@ -525,6 +546,7 @@ class CollisionResult:
     n_penetrating: int
     n_capped: int
     d_max: float
+    exact: np.ndarray
 
     @property
     def active(self) -> np.ndarray:
@@ -533,8 +555,29 @@ class CollisionResult:
 
     @property
     def min_distance(self) -> float:
-        """Smallest distance over the candidate pairs, m (inf if none)."""
+        """Smallest distance over the candidate pairs, m (inf if none; a lower bound ≥
+        ``exact_within`` when no pair was resolved exactly)."""
         return float(self.distances.min()) if self.distances.size else float("inf")
+
+
+@dataclass(frozen=True)
+class CollisionForces:
+    """Barrier forces of one configuration, and per pair that receives one what its stiffness
+    needs (the simulator's rank-one terms).
+
+    - forces: (4N, 3) N on every vertex.
+    - pairs: (K, 2) the pairs with d < d_max; slopes: (K,) dβ/dd of their barrier, 1/m.
+    - directions: (K, 3) unit û: module i is pushed along +û, module j along −û.
+    - shares_i / shares_j: (K, 4) the fraction of the pair force on each corner of module i / j
+      (1/|V_p| on the closest feature, 0 elsewhere).
+    """
+
+    forces: np.ndarray
+    pairs: np.ndarray
+    slopes: np.ndarray
+    directions: np.ndarray
+    shares_i: np.ndarray
+    shares_j: np.ndarray
 
 
 class SelfCollision:
@@ -543,7 +586,9 @@ class SelfCollision:
     Parameters: ``n_modules`` N; ``excluded_pairs`` (P, 2) module pairs that share a joint (any
     order); ``d_min`` < ``d_max`` distances, m; ``gamma_beta`` γ_β, N; ``backend`` "coal" |
     "fcl" | "numpy"; ``direction`` "centroid" (paper) | "witness"; ``beta_max`` barrier cap;
-    ``feature_tol`` barycentric threshold of the closest-feature corners.
+    ``feature_tol`` barycentric threshold of the closest-feature corners; ``margin`` (m) extra
+    broad-phase reach; ``exact_within`` (m, ≥ d_max): candidate pairs whose separating-axis
+    lower bound is already ≥ this skip the narrow phase (inf: every candidate is resolved).
     """
 
     def __init__(
@@ -559,6 +604,7 @@ class SelfCollision:
         beta_max: float = DEFAULT_BETA_MAX,
         feature_tol: float = FEATURE_TOLERANCE,
         margin: float = 0.0,
+        exact_within: float = np.inf,
     ) -> None:
         if n_modules < 1:
             raise ValueError(f"n_modules must be >= 1, got {n_modules}")
@@ -585,6 +631,10 @@ class SelfCollision:
         #: extra broad-phase reach, m: pairs up to d_max + margin apart get distances (no force
         #: beyond d_max), so a caller can limit a step before a pair crosses the barrier range.
         self.margin = float(margin)
+        if not exact_within >= d_max:
+            raise ValueError(f"exact_within must be >= d_max = {d_max}, got {exact_within}")
+        #: candidates proven at least this far apart (m) are not passed to the narrow phase
+        self.exact_within = float(exact_within)
         self._excluded = np.unique(_pair_keys(ex, n_modules))
         #: (K, 2) every pair i < j not excluded, lexicographic, for the brute-force broad phase
         self._all_pairs: np.ndarray | None = None
@@ -647,22 +697,34 @@ class SelfCollision:
         """Broad + narrow phase for vertices ``q`` (4N, 3), m; also stored in :attr:`result`."""
         return self._detect(self._modules(q))
 
+    def _distances(self, mods: np.ndarray, cent: np.ndarray, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Signed distances (K,), closest points (K, 3) ×2 and exactness (K,) of ``pairs`` of
+        modules ``mods`` (N, 4, 3) with centroids ``cent`` (N, 3):
+        the narrow phase for every pair whose separating-axis bound is below ``exact_within``."""
+        k = len(pairs)
+        if not np.isfinite(self.exact_within) or k == 0:
+            d, pi, pj = self._narrow(mods, pairs) if k else (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
+            return d, pi, pj, np.ones(k, dtype=bool)
+        d = separation_lower_bounds(mods, cent, pairs)
+        exact = d < self.exact_within
+        pi = np.full((k, 3), np.nan)
+        pj = np.full((k, 3), np.nan)
+        if exact.any():
+            d[exact], pi[exact], pj[exact] = self._narrow(mods, pairs[exact])
+        return d, pi, pj, exact
+
     def _detect(self, mods: np.ndarray) -> CollisionResult:
         cent = mods.sum(axis=1) * 0.25
         pairs = self._broad(mods, cent)
-        if pairs.shape[0]:
-            d, pi, pj = self._narrow(mods, pairs)
-        else:
-            d = np.zeros(0)
-            pi = pj = np.zeros((0, 3))
+        d, pi, pj, exact = self._distances(mods, cent, pairs)
         pen = d <= self.d_min
-        in_range = d < self.d_max
+        in_range = np.flatnonzero(d < self.d_max)
         vi = np.ones((len(pairs), 4), dtype=bool)
         vj = np.ones((len(pairs), 4), dtype=bool)
         n_capped = 0
-        if in_range.any():
-            n_capped = int(np.count_nonzero(in_range & (barrier(d, self.d_min, self.d_max, self.beta_max) >= self.beta_max)))
-            feature = np.flatnonzero(in_range & ~pen)  # the pairs pushed at their closest features
+        if len(in_range):
+            n_capped = int(np.count_nonzero(barrier(d[in_range], self.d_min, self.d_max, self.beta_max) >= self.beta_max))
+            feature = in_range[~pen[in_range]]  # the pairs pushed at their closest features
             if len(feature):
                 sides = pairs[feature].T.ravel()
                 both = closest_vertex_sets(mods[sides], np.concatenate([pi[feature], pj[feature]]), self.feature_tol)
@@ -677,18 +739,20 @@ class SelfCollision:
             n_penetrating=int(pen.sum()),
             n_capped=n_capped,
             d_max=self.d_max,
+            exact=exact,
         )
         return self.result
 
     def forces_from(self, q: np.ndarray, result: CollisionResult) -> np.ndarray:
         """Per-vertex forces (4N, 3), N, for a :class:`CollisionResult` of the same ``q``."""
-        return self._forces_from(self._modules(q), result)
+        return self._forces_from(self._modules(q), result).forces
 
-    def _forces_from(self, mods: np.ndarray, result: CollisionResult) -> np.ndarray:
-        out = np.zeros((4 * self.n_modules, 3))
-        act = result.active
-        if not act.any():
-            return out
+    def _forces_from(self, mods: np.ndarray, result: CollisionResult) -> CollisionForces:
+        out = np.zeros(12 * self.n_modules)
+        act = np.flatnonzero(result.distances < result.d_max)
+        if not len(act):
+            none = np.zeros((0, 4))
+            return CollisionForces(out.reshape(-1, 3), np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, 3)), none, none)
         pairs = result.pairs[act]
         d = result.distances[act]
         cent = mods.sum(axis=1) * 0.25
@@ -702,16 +766,24 @@ class SelfCollision:
             wn = np.linalg.norm(w, axis=1)
             use = (d > max(self.d_min, 0.0)) & (wn > 1e-12)
             u[use] = w[use] / wn[use, None]
-        f = (self.gamma_beta * barrier(d, self.d_min, self.d_max, self.beta_max))[:, None] * u
+        beta, slope = barrier_with_derivative(d, self.d_min, self.d_max, self.beta_max)
+        f = (self.gamma_beta * beta)[:, None] * u
         # f_ij on the feature of module i, −f_ij on that of j, both sides at once: rows i then j
         mask = np.concatenate([result.vertices_i[act], result.vertices_j[act]])
         share = mask / mask.sum(axis=1, keepdims=True)  # (2K, 4): 1/|V_p| on the feature
-        idx = (4 * pairs.T.ravel()[:, None] + np.arange(4)).ravel()
-        np.add.at(out, idx, (share[..., None] * np.concatenate([f, -f])[:, None, :]).reshape(-1, 3))
-        return out
+        coords = (12 * pairs.T.ravel()[:, None] + np.arange(12)).ravel()  # (2K·12,) flat x, y, z of the 4 corners
+        values = share[..., None] * np.concatenate([f, -f])[:, None, :]  # (2K, 4, 3)
+        out += np.bincount(coords, weights=values.ravel(), minlength=len(out))
+        k = len(act)
+        return CollisionForces(out.reshape(-1, 3), pairs, slope, u, share[:k], share[k:])
 
     def forces(self, q: np.ndarray) -> np.ndarray:
         """Self-collision forces (4N, 3), N, on vertices ``q`` (4N, 3), m; see :attr:`result`."""
+        return self.contact_forces(q).forces
+
+    def contact_forces(self, q: np.ndarray) -> CollisionForces:
+        """Detection (stored in :attr:`result`) and barrier forces for vertices ``q`` (4N, 3), m,
+        with the per-pair terms a stiffness needs (:class:`CollisionForces`)."""
         mods = self._modules(q)
         return self._forces_from(mods, self._detect(mods))
 

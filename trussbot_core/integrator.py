@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-from .collision import SelfCollision, barrier_derivative
+from .collision import SelfCollision
 from .config import Scenario
 from .forces import TendonForces, coulomb_friction, gravity_forces, ground_contact, tendon_forces
 from .reduced import BandedCholesky, Factorization, ReducedAssembler, RigidFrame, cross, cross_matrices
@@ -251,11 +251,20 @@ class Simulator:
                 gamma_beta=self.params.gamma_beta,
                 backend=collision_backend,
                 margin=2.0 * self.params.max_step,
+                exact_within=self.exact_collision_range(),
             )
             if self.params.self_collision
             else None
         )
         self.reset()
+
+    def exact_collision_range(self) -> float:
+        """Distance (m) below which candidate pairs are resolved exactly: max(d_max, d_min +
+        4·max_step). Farther pairs get no force (d ≥ d_max) and cannot limit the step (a step
+        closes a gap by at most 2·max_step and is limited to half of it), so a lower bound of
+        their distance is all a step needs from them."""
+        p = self.params
+        return max(p.collision_d_max, p.collision_d_min + 4.0 * p.max_step)
 
     def collision_exclusions(self) -> np.ndarray:
         """(P, 2) module pairs never tested for collision: those sharing a joint, and those that
@@ -345,28 +354,21 @@ class Simulator:
         coordinates, g = ∂(gap along û)/∂ξ of the two modules (12,)."""
         if self._collision is None:
             return np.zeros_like(q), None, 0, np.inf
-        forces = self._collision.forces(q)
+        contact = self._collision.contact_forces(q)
         res = self._collision.result
         if res is None or len(res.pairs) == 0:
-            return forces, None, 0, np.inf
-        active = res.active
+            return contact.forces, None, 0, np.inf
         dmin = float(res.min_distance)
-        if not active.any():
-            return forces, None, 0, dmin
-        k = np.flatnonzero(active)
-        pairs = res.pairs[k]
-        cent = q.reshape(-1, 4, 3).mean(axis=1)
-        u = cent[pairs[:, 0]] - cent[pairs[:, 1]]
-        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-15)
-        stiff = -self.params.gamma_beta * barrier_derivative(res.distances[k], self.params.collision_d_min, self.params.collision_d_max)
-        wi = res.vertices_i[k] / np.maximum(res.vertices_i[k].sum(axis=1, keepdims=True), 1)
-        wj = res.vertices_j[k] / np.maximum(res.vertices_j[k].sum(axis=1, keepdims=True), 1)
+        pairs, u = contact.pairs, contact.directions
+        if not len(pairs):
+            return contact.forces, None, 0, dmin
         r = frame.r.reshape(-1, 4, 3)
         # gap rate = Σ_a wi_a û·δp_a − Σ_b wj_b û·δp_b; per module: û·δt + (Σ w r × û)·δθ
-        lever_i = cross(np.einsum("ka,kac->kc", wi, r[pairs[:, 0]]), u)
-        lever_j = cross(np.einsum("ka,kac->kc", wj, r[pairs[:, 1]]), u)
+        lever_i = cross(np.einsum("ka,kac->kc", contact.shares_i, r[pairs[:, 0]]), u)
+        lever_j = cross(np.einsum("ka,kac->kc", contact.shares_j, r[pairs[:, 1]]), u)
         grads = np.concatenate([u, lever_i, -u, -lever_j], axis=1)
-        return forces, _CollisionTerms(pairs, grads, stiff), int(active.sum()), dmin
+        stiff = -self.params.gamma_beta * contact.slopes
+        return contact.forces, _CollisionTerms(pairs, grads, stiff), len(pairs), dmin
 
     def _collision_step_limit(self, dq: np.ndarray) -> float:
         """Largest fraction (≤ 1) of ``dq`` that closes no candidate pair's gap by more than half
