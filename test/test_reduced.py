@@ -23,6 +23,8 @@ def test_jacobian_is_the_rigid_motion_of_each_module() -> None:
     x = xi.reshape(3, 6)
     expected = np.repeat(x[:, :3], 4, axis=0) + np.cross(np.repeat(x[:, 3:], 4, axis=0), frame.r)
     np.testing.assert_allclose(frame.expand(xi), expected, atol=1e-14)
+    some = np.array([10, 0, 5, 5])
+    np.testing.assert_allclose(frame.expand_at(xi, some), expected[some], atol=1e-14)
     jac = explicit_jacobian(frame)
     f = rng.normal(size=(12, 3))
     np.testing.assert_allclose(frame.reduce_forces(f), jac.T @ f.ravel(), atol=1e-13)

@@ -176,7 +176,16 @@ def move_modules(q: np.ndarray, xi: np.ndarray) -> np.ndarray:
     return np.asarray(moved.reshape(-1, 3))
 
 
-def move_and_project(frame: RigidFrame, xi: np.ndarray, templates: np.ndarray) -> np.ndarray:
+def template_scales(templates: np.ndarray) -> np.ndarray:
+    """(N, 1, 1) σ = |T|²/3 of centred regular tetrahedra ``templates`` (N, 4, 3): TᵀT = σI."""
+    return np.asarray((np.einsum("nkj,nkj->n", templates, templates) / 3.0)[:, None, None])
+
+
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
+
+
+def move_and_project(frame: RigidFrame, xi: np.ndarray, templates: np.ndarray, scales: np.ndarray | None = None) -> np.ndarray:
     """``project_modules(move_modules(q, xi), templates)`` up to round-off for the configuration
     q of ``frame``, without an SVD when its modules are rigid placements of their ``templates``
     (N, 4, 3) up to round-off (every state the step produces). Returns (4N, 3).
@@ -185,16 +194,16 @@ def move_and_project(frame: RigidFrame, xi: np.ndarray, templates: np.ndarray) -
     m = TR₀ + c moved by the rotation R, Tᵀ(m − c)Rᵀ = σR₀Rᵀ, and Kabsch's rotation is the polar
     factor of X = Tᵀ(m − c)Rᵀ/σ: one Newton–Schulz step X(3I − XᵀX)/2 when |XᵀX − I| ≤
     ``POLAR_TOLERANCE``; the centroid moves to c + δt. Any other input (a module deformed by
-    more than that, or mirrored) takes the SVD of ``project_modules``.
+    more than that, or mirrored) takes the SVD of ``project_modules``. ``scales``: the
+    templates' :func:`template_scales`, if precomputed.
     """
     x = xi.reshape(-1, 6)
     rot_t = np.swapaxes(rodrigues(x[:, 3:]), 1, 2)
     arms = frame.r.reshape(-1, 4, 3)
     moved_centre = frame.centre[:, None, :] + x[:, None, :3]
-    sigma = np.einsum("nkj,nkj->n", templates, templates) / 3.0
-    h = (np.swapaxes(templates, 1, 2) @ arms) @ rot_t / sigma[:, None, None]
+    h = (np.swapaxes(templates, 1, 2) @ arms) @ rot_t / (template_scales(templates) if scales is None else scales)
     hth = np.swapaxes(h, 1, 2) @ h
-    eye = np.eye(3)
+    eye = _EYE3
     if np.abs(hth - eye).max() > POLAR_TOLERANCE or (np.linalg.det(h) <= 0.0).any():
         return project_modules((arms @ rot_t + moved_centre).reshape(-1, 3), templates)
     placed = templates @ (h @ (1.5 * eye - 0.5 * hth)) + moved_centre
@@ -241,6 +250,7 @@ class Simulator:
         base = regular_template(self.truss.side)
         mirrored = base[[1, 0, 2, 3]]
         self._templates = np.where(orient[:, None, None] > 0, base[None], mirrored[None])
+        self._template_scales = template_scales(self._templates)
         self._gravity = gravity_forces(self.truss.module_mass, self.params.gravity)
         self._collision = (
             SelfCollision(
@@ -376,11 +386,13 @@ class Simulator:
         res = self._collision.result if self._collision is not None else None
         if res is None or len(res.pairs) == 0:
             return 1.0
-        motion = np.linalg.norm(dq, axis=1).reshape(-1, 4).max(axis=1)
+        motion = np.sqrt(np.add.reduce(dq * dq, axis=1).reshape(-1, 4).max(axis=1))  # (N,) largest corner travel (np.linalg.norm's bits)
         closing = motion[res.pairs[:, 0]] + motion[res.pairs[:, 1]]
-        gap = res.distances - self.params.collision_d_min
-        limits = np.where(closing > 0, 0.5 * np.maximum(gap, 0.0) / np.maximum(closing, 1e-300), np.inf)
-        return float(min(1.0, limits.min()))
+        allowed = 0.5 * np.maximum(res.distances - self.params.collision_d_min, 0.0)
+        limited = np.flatnonzero(closing > allowed)
+        if not len(limited):
+            return 1.0
+        return float(min(1.0, (allowed[limited] / closing[limited]).min()))
 
     def step(self) -> StepInfo:
         """Advance one time step ``params.dt``; returns diagnostics. Raises SimulationDiverged.
@@ -436,7 +448,7 @@ class Simulator:
         scale = min(1.0, p.max_step / largest) if largest > 0 else 1.0
         scale *= self._collision_step_limit(scale * dq)
         xi *= scale
-        q_new = move_and_project(frame, xi, self._templates)
+        q_new = move_and_project(frame, xi, self._templates, self._template_scales)
         max_gap = self._check(q_new)
         self.q = q_new
         self.steps += 1
@@ -468,31 +480,40 @@ class Simulator:
         with stick springs at every contact. Updates the anchors. Returns (ξ (6N,), its vertex
         displacements J ξ (V, 3), number of slipping vertices)."""
         anchors = self._anchors
-        anchors[~contacts] = np.nan
-        new = contacts & np.isnan(anchors[:, 0])
-        anchors[new] = q[new, :2]
-        touching = contacts[:, None]
-        pull = np.zeros_like(force)
-        pull[:, :2] = np.where(touching, STICK_STIFFNESS * (anchors - q[:, :2]), 0.0)
-        xi = lu.solve(frame.reduce_forces(force + pull))
-        dq = frame.expand(xi)
-        holding = np.zeros_like(force)
-        holding[:, :2] = np.where(touching, STICK_STIFFNESS * (anchors - (q[:, :2] + dq[:, :2])), 0.0)
-        friction, stick = coulomb_friction(holding, np.where(contacts, normal, 0.0), self.params.mu)
-        slip = contacts & ~stick
-        n_slip = int(np.count_nonzero(slip))
+        at = np.flatnonzero(contacts)  # (C,) the touching vertices
+        held = anchors[at]
+        fresh = np.isnan(held[:, 0])
+        held[fresh] = q[at[fresh], :2]  # contact begins: anchor where the vertex touched down
+        anchors[:] = np.nan
+        anchors[at] = held
+        planar = q[at, :2]
+        pull = STICK_STIFFNESS * (held - planar)  # (C, 2) stick-spring forces at the step start
+        sticking_force = force.copy()
+        sticking_force[at, :2] += pull
+        xi = lu.solve(frame.reduce_forces(sticking_force))
+        moved = frame.expand_at(xi, at)  # (C, 3)
+        holding = np.zeros((len(at), 3))
+        holding[:, :2] = STICK_STIFFNESS * (held - (planar + moved[:, :2]))
+        friction, stick = coulomb_friction(holding, normal[at], self.params.mu)
+        n_slip = len(at) - int(np.count_nonzero(stick))
         if n_slip == 0:
-            return xi, dq, 0
+            return xi, frame.expand(xi), 0
         # Slipping vertices: spring released, force μ|N| against the sliding instead. Releasing
         # the springs is a low-rank change, A − k_f·UᵣUᵣᵀ with Uᵣ = JᵀU: Woodbury, same factors;
         # for many slipping vertices (or a banded matrix) a fresh factorization is cheaper.
-        rhs = frame.reduce_forces(force + np.where(stick[:, None], pull, 0.0) + np.where(slip[:, None], friction, 0.0))
-        vertices = np.repeat(np.flatnonzero(slip), 2)
+        slip_at = at[~stick]
+        released_force = force.copy()
+        released_force[at[stick], :2] += pull[stick]
+        released_force[slip_at] += friction[~stick]
+        rhs = frame.reduce_forces(released_force)
+        vertices = np.repeat(slip_at, 2)
         axes = np.arange(2 * n_slip) % 2
         if isinstance(lu, BandedCholesky):
             xi = self._assembler.released(lu, frame, vertices, axes, STICK_STIFFNESS).solve(rhs)
         elif len(vertices) > WOODBURY_MAX_RANK and not self._assembler.dense:
-            xi = refactor(stick).solve(rhs)
+            stick_mask = np.zeros(len(q), bool)
+            stick_mask[at[stick]] = True
+            xi = refactor(stick_mask).solve(rhs)
         else:
             u_red = frame.rows(vertices, axes)  # (6N, s)
             a_inv_u = lu.solve(u_red)
@@ -500,22 +521,22 @@ class Simulator:
             capacitance = np.eye(len(vertices)) / STICK_STIFFNESS - u_red.T @ a_inv_u
             xi = x0 + a_inv_u @ np.linalg.solve(capacitance, u_red.T @ x0)
         dq = frame.expand(xi)
-        anchors[slip] = q[slip, :2] + dq[slip, :2]
+        anchors[slip_at] = q[slip_at, :2] + dq[slip_at, :2]
         return xi, dq, n_slip
 
     def _check(self, q: np.ndarray) -> float:
         """Raise SimulationDiverged on a meaningless state; return the largest joint gap (m)."""
         side = self.truss.side
-        if not np.isfinite(q).all():
+        drift = float(np.abs(q - self._start_centroid).max())  # NaN if any coordinate is
+        if not np.isfinite(drift):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite vertex positions")
+        if drift > 1e3 * side * max(1, self.truss.n_modules):
+            raise SimulationDiverged(f"step {self.steps + 1}: vertices ran away ({drift:.3g} m from the start along an axis)")
         gap = 0.0
         if len(self._conns):
             gap = _largest_norm(q[self._conns[:, 0]] - q[self._conns[:, 1]])
             if gap > side:
                 raise SimulationDiverged(f"step {self.steps + 1}: a joint opened to {gap:.4g} m (> one side {side} m): the truss came apart")
-        drift = _largest_norm(q - self._start_centroid)
-        if drift > 1e3 * side * max(1, self.truss.n_modules):
-            raise SimulationDiverged(f"step {self.steps + 1}: vertices ran away ({drift:.3g} m from the start)")
         return gap
 
     def edge_errors(self) -> np.ndarray:

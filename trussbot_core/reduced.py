@@ -18,6 +18,7 @@ ordering).
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -58,6 +59,16 @@ _SKEW_ROWS = np.array([0, 0, 1, 1, 2, 2])
 _SKEW_COLS = np.array([4, 5, 3, 5, 3, 4])
 _SKEW_FROM = np.array([2, 1, 2, 0, 1, 0])
 _SKEW_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
+_SKEW_FLAT = 6 * _SKEW_ROWS + _SKEW_COLS  # the same entries in a row-major (3 × 6) block
+
+
+@lru_cache(maxsize=8)
+def _translation_jacobians(n_vertices: int) -> np.ndarray:
+    """(V, 3, 6) [I, 0] for every vertex (read-only; :class:`RigidFrame` copies it)."""
+    jac = np.zeros((n_vertices, 3, 6))
+    jac[:, [0, 1, 2], [0, 1, 2]] = 1.0
+    jac.flags.writeable = False
+    return jac
 
 
 class RigidFrame:
@@ -73,9 +84,9 @@ class RigidFrame:
         mods = q.reshape(-1, 4, 3)
         self.centre = mods.sum(axis=1) * 0.25
         self.r = (mods - self.centre[:, None, :]).reshape(-1, 3)
-        self.jac = np.zeros((len(q), 3, 6))
-        self.jac[:, [0, 1, 2], [0, 1, 2]] = 1.0
-        self.jac[:, _SKEW_ROWS, _SKEW_COLS] = self.r[:, _SKEW_FROM] * _SKEW_SIGN  # −[r]× = [[0, z, −y], [−z, 0, x], [y, −x, 0]]
+        self.jac = _translation_jacobians(len(q)).copy()
+        # −[r]× = [[0, z, −y], [−z, 0, x], [y, −x, 0]] in columns 3..5
+        self.jac.reshape(-1, 18)[:, _SKEW_FLAT] = self.r[:, _SKEW_FROM] * _SKEW_SIGN
         self._module_jac = self.jac.reshape(self.n_modules, 12, 6)
 
     def reduce_forces(self, f: np.ndarray) -> np.ndarray:
@@ -86,6 +97,11 @@ class RigidFrame:
         """J ξ (V, 3): linearised vertex displacements of module motions ``xi`` (6N,) or (6N, k)."""
         moved = self._module_jac @ xi.reshape(self.n_modules, 6, -1)  # (N, 12, k)
         return np.asarray(moved.reshape(-1, 3) if xi.ndim == 1 else moved.reshape(-1, 3, moved.shape[-1]))
+
+    def expand_at(self, xi: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+        """(K, 3) linearised displacements J_v ξ of ``vertices`` (K,) only, for ``xi`` (6N,)."""
+        moved = self.jac[vertices] @ xi.reshape(self.n_modules, 6)[vertices // 4][:, :, None]
+        return np.asarray(moved[:, :, 0])
 
     def rows(self, vertices: np.ndarray, axes: np.ndarray) -> np.ndarray:
         """(6N, K) columns Jᵀe for unit vectors e on coordinate ``axes`` of ``vertices`` (K,)."""
@@ -203,6 +219,9 @@ class _Slots(NamedTuple):
 
     fixed: np.ndarray  # (36·(N + 2M),) module diagonal blocks, then joint blocks (i, j), (j, i)
     pairs: np.ndarray  # (T, 144) the (12, 12) block of each non-joint pair
+    #: the band keeps only each joint's lower-triangle block: ``fixed`` is (36·(N + M),), module
+    #: diagonals then the block (i, j) of each joint (a, b) oriented by ``lower_joint_ends``
+    lower_joints: bool = False
 
     @classmethod
     def of(cls, layout: tuple[np.ndarray, ...]) -> _Slots:
@@ -282,7 +301,13 @@ class ReducedAssembler:
             self._dofs = (6 * order[:, None] + np.arange(6)).ravel()
             self._dof_position = np.empty(n, np.int64)
             self._dof_position[self._dofs] = np.arange(n)
-            self._band = _Slots.of(tuple(self._band_slots(k) for k in self._layout))
+            # each joint's block in the lower triangle of the band: (i, j) with i later in the order
+            later = position[ji] > position[jj]
+            #: (2, M) the joint ends (a, b) swapped where needed so that −k J_aᵀJ_b is that block
+            self._lower_joint_ends = np.where(later, jp.T, jp[:, ::-1].T)
+            lower_i, lower_j = self._lower_joint_ends // 4
+            band_fixed = [self._band_slots(self._layout[0]), self._band_slots(_block_keys(lower_i, lower_j, n))]
+            self._band = _Slots(np.concatenate([part.ravel() for part in band_fixed]), self._band_slots(self._layout[3]), lower_joints=True)
             #: (T, 12) permuted unknowns of each non-joint pair's two modules
             self._pair_positions = self._pair_dofs(np.column_stack([bi, bj]))
         if not self.dense:
@@ -385,9 +410,11 @@ class ReducedAssembler:
             full = diag_blocks + joint_diag[:, :, None] * np.eye(3)
             scaled = (full @ jac).reshape(-1, 12, 6)
         module_diag = np.swapaxes(module_jac, 1, 2) @ scaled  # (N, 6, 6)
-        jp = self.pairs[: self.joints]
-        off = (-self.k_joint) * (np.swapaxes(jac[jp[:, 0]], 1, 2) @ jac[jp[:, 1]])  # (M, 6, 6): −J_aᵀ k J_b
-        parts = [module_diag.ravel(), off.ravel(), np.swapaxes(off, 1, 2).ravel()]
+        ends = self._lower_joint_ends if slots.lower_joints else self.pairs[: self.joints].T
+        off = (-self.k_joint) * (np.swapaxes(jac[ends[0]], 1, 2) @ jac[ends[1]])  # (M, 6, 6): −J_aᵀ k J_b
+        parts = [module_diag.ravel(), off.ravel()]
+        if not slots.lower_joints:
+            parts.append(np.swapaxes(off, 1, 2).ravel())
         if not len(which):
             return np.concatenate(parts), slots.fixed
         bp = self.pairs[self.joints :][which]
