@@ -373,10 +373,12 @@ class Simulator:
         if not len(pairs):
             return contact.forces, None, 0, dmin
         r = frame.r.reshape(-1, 4, 3)
-        # gap rate = Σ_a wi_a û·δp_a − Σ_b wj_b û·δp_b; per module: û·δt + (Σ w r × û)·δθ
-        lever_i = cross(np.einsum("ka,kac->kc", contact.shares_i, r[pairs[:, 0]]), u)
-        lever_j = cross(np.einsum("ka,kac->kc", contact.shares_j, r[pairs[:, 1]]), u)
-        grads = np.concatenate([u, lever_i, -u, -lever_j], axis=1)
+        # gap rate = Σ_a wi_a û·δp_a − Σ_b wj_b û·δp_b; per module: û·δt + (Σ w r × û)·δθ;
+        # both sides at once: rows 0..K−1 module i, K..2K−1 module j
+        arms = np.einsum("ka,kac->kc", np.concatenate([contact.shares_i, contact.shares_j]), r[pairs.T.ravel()])
+        lever = cross(arms, np.concatenate([u, u]))
+        k = len(pairs)
+        grads = np.concatenate([u, lever[:k], -u, -lever[k:]], axis=1)
         stiff = -self.params.gamma_beta * contact.slopes
         return contact.forces, _CollisionTerms(pairs, grads, stiff), len(pairs), dmin
 

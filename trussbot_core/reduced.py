@@ -376,20 +376,20 @@ class ReducedAssembler:
         near_at = np.flatnonzero(~is_far)
         vals, slots = self._values(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._band)
         band = np.bincount(slots, weights=vals, minlength=(self.kd + 1) * self.n + 1)
-        u = np.zeros((self.n, n_low))
+        ut = np.zeros((n_low, self.n))  # Uᵀ, so that U = ut.T is in the Fortran order LAPACK takes
         c = np.zeros((n_low, n_low))
         if len(far):
             bp = self.pairs[self.joints :][far]
             g = np.concatenate([frame.jac[bp[:, 0]], -frame.jac[bp[:, 1]]], axis=2)  # (F, 3, 12)
             cols = np.arange(3 * len(far)).reshape(-1, 3)
-            u[self._pair_positions[far][:, :, None], cols[:, None, :]] = np.swapaxes(g, 1, 2)
+            ut[cols[:, :, None], self._pair_positions[far][:, None, :]] = g
             c[cols[:, :, None], cols[:, None, :]] = pair_blocks[far_at]
         if rank_one is not None:
             pairs, grads, k = rank_one
             single = 3 * len(far) + np.arange(len(k))
-            u[self._pair_dofs(pairs), single[:, None]] = grads
+            ut[single[:, None], self._pair_dofs(pairs)] = grads
             c[single, single] = k
-        return BandedCholesky(band, self.kd, self._dofs, u, c)
+        return BandedCholesky(band, self.kd, self._dofs, ut.T, c)
 
     def _pair_dofs(self, module_pairs: np.ndarray) -> np.ndarray:
         """(K, 12) permuted unknowns of module pairs (K, 2): the 6 of the first, then the second."""
