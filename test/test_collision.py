@@ -17,6 +17,7 @@ from trussbot_core.collision import (
     barycentric_weights,
     brute_force_pairs,
     closest_vertex_sets,
+    regular_barycentric_weights,
     segment_closest_points,
     separation_lower_bounds,
     tetra_distance_reference,
@@ -475,6 +476,53 @@ def test_exact_within_skips_only_pairs_proven_far(seed: int) -> None:
     np.testing.assert_array_equal(f_fast, f_full)
     with pytest.raises(ValueError, match="exact_within"):
         SelfCollision(n, ex, D_MIN, D_MAX, 1.0, exact_within=1e-3)
+
+
+def test_regular_barycentric_weights_equal_cramer() -> None:
+    rng = np.random.default_rng(11)
+    for side in (S, 0.01, 1.3):
+        tets = np.stack([T0 @ rot(500 + n).T for n in range(200)]) * (side / S) + rng.normal(size=(200, 1, 3))
+        points = tets.mean(axis=1) + rng.normal(scale=side, size=(200, 3))  # inside and outside
+        cent = tets.mean(axis=1)
+        closed = regular_barycentric_weights(tets - cent[:, None], points - cent, side)
+        np.testing.assert_allclose(closed, barycentric_weights(tets, points), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(closed.sum(axis=1), 1.0, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("direction", ["centroid", "witness"])
+@pytest.mark.parametrize("exact_within", [np.inf, 8e-3])
+@pytest.mark.parametrize(("n", "seed"), [(30, 3), (50, 7)])  # brute-force and k-d tree broad phase
+def test_regular_side_gives_the_general_result(direction: str, exact_within: float, n: int, seed: int) -> None:
+    q = random_cloud(n, seed, box=0.3 * (n / 50) ** (1 / 3))
+    ex = chain_excl(n)
+    general = SelfCollision(n, ex, D_MIN, 5e-3, 1.0, direction=direction, exact_within=exact_within)
+    regular = SelfCollision(n, ex, D_MIN, 5e-3, 1.0, direction=direction, exact_within=exact_within, regular_side=S)
+    fg, fr = general.contact_forces(q), regular.contact_forces(q)
+    rg, rr = general.result, regular.result
+    assert rg is not None and rr is not None and len(fg.pairs) >= 2
+    np.testing.assert_array_equal(rr.vertices_i, rg.vertices_i)
+    np.testing.assert_array_equal(rr.vertices_j, rg.vertices_j)
+    for name in ("forces", "pairs", "slopes", "directions", "shares_i", "shares_j"):
+        np.testing.assert_array_equal(getattr(fr, name), getattr(fg, name))
+    # the public two-step route gives the same forces as contact_forces
+    np.testing.assert_array_equal(regular.forces_from(q, regular.detect(q)), fr.forces)
+    np.testing.assert_array_equal(general.forces_from(q, general.detect(q)), fg.forces)
+
+
+def test_regular_side_rejects_other_shapes() -> None:
+    a, b = vertex_face(1e-3)
+    q = two_module_q(a, b)
+    with pytest.raises(ValueError, match="regular_side"):
+        SelfCollision(2, np.zeros((0, 2)), regular_side=0.0)
+    with pytest.raises(ValueError, match="regular_side"):
+        SelfCollision(2, np.zeros((0, 2)), regular_side=1.01 * S).forces(q)
+    stretched = q.copy()
+    stretched[0] *= 1.01  # one corner moved away from the centroid
+    with pytest.raises(ValueError, match="regular_side"):
+        SelfCollision(2, np.zeros((0, 2)), regular_side=S).forces(stretched)
+    f = SelfCollision(2, np.zeros((0, 2)), regular_side=S).forces(q)
+    np.testing.assert_array_equal(f, SelfCollision(2, np.zeros((0, 2))).forces(q))
+    assert np.abs(f).max() > 0
 
 
 def test_input_validation() -> None:

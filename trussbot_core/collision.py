@@ -61,9 +61,10 @@ together with force F settles at d − d_min = (d_max − d_min)/(1 + √(F/γ_�
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal, cast
+from typing import Any, Literal, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -86,6 +87,7 @@ __all__ = [
     "barycentric_weights",
     "brute_force_pairs",
     "closest_vertex_sets",
+    "regular_barycentric_weights",
     "segment_closest_points",
     "separation_lower_bounds",
     "tetra_distance_reference",
@@ -112,6 +114,8 @@ Direction = Literal["centroid", "witness"]
 _TET_FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
 _TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 _CHUNK = 4096
+_CORNER_COORDS = np.arange(12)  # flat x, y, z offsets of a module's 4 corners in q.ravel()
+_CIRCUMRADIUS = math.sqrt(6.0) / 4.0  # circumradius of the regular tetrahedron of unit edge
 
 
 # ---------------------------------------------------------------------------------------------
@@ -188,6 +192,20 @@ def barrier_with_derivative(
         slope[inside] = np.where(square < beta_max, -2.0 * ratio * (d_max - d_min) / (g * g), 0.0)
     beta[~touching & ~np.isnan(d)] = beta_max
     return beta, slope
+
+
+def _barrier_in_range(
+    d: np.ndarray, d_min: float, d_max: float, beta_max: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`barrier_with_derivative` (same bits) of distances ``d`` (K,), m, all < ``d_max``
+    (the pairs that receive a force), with fewer array operations when none is ≤ ``d_min``."""
+    gap = d - d_min
+    if not len(d) or not gap.min() > 0.0:
+        return barrier_with_derivative(d, d_min, d_max, beta_max)
+    ratio = (d_max - d) / gap
+    square = ratio * ratio
+    slope = np.where(square < beta_max, -2.0 * ratio * (d_max - d_min) / (gap * gap), 0.0)
+    return np.minimum(square, beta_max), slope
 
 
 # ---------------------------------------------------------------------------------------------
@@ -297,10 +315,17 @@ def separation_lower_bounds(mods: np.ndarray, centroids: np.ndarray, pairs: np.n
     projections, and on the 31-ring gait the centroid axis alone proves 18 of the ~35
     broad-phase candidates farther than 8 mm (the eight face normals added four more for
     twice the cost)."""
-    u = centroids[pairs[:, 1]] - centroids[pairs[:, 0]]
-    u /= np.maximum(np.sqrt(np.einsum("kc,kc->k", u, u)), 1e-300)[:, None]
-    proj = mods[pairs] @ u[:, None, :, None]  # (K, 2, 4, 1): corners of i, then of j
-    return np.asarray(proj[:, 1].min(axis=1) - proj[:, 0].max(axis=1)).reshape(-1)
+    offsets = centroids[pairs[:, 0]] - centroids[pairs[:, 1]]
+    return _axis_gaps(mods, pairs, offsets, np.einsum("kc,kc->k", offsets, offsets))
+
+
+def _axis_gaps(mods: np.ndarray, pairs: np.ndarray, offsets: np.ndarray, lengths2: np.ndarray) -> np.ndarray:
+    """:func:`separation_lower_bounds` from the centroid offsets c_i − c_j (K, 3), m, of the
+    ``pairs`` and their squared lengths (K,), m²: corners projected on u = (c_i − c_j)/‖·‖
+    (corner index first, so the min / max run over the leading axis, not a short last one)."""
+    u = offsets / np.maximum(np.sqrt(lengths2), 1e-300)[:, None]
+    proj = np.einsum("kpvc,kc->pvk", mods[pairs], u)  # (2, 4, K): corners of i, then of j
+    return np.asarray(proj[0].min(axis=0) - proj[1].max(axis=0))
 
 
 def _tetra_distance_chunk(
@@ -379,6 +404,27 @@ def barycentric_weights(tets: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.concatenate([1.0 - x.sum(axis=1, keepdims=True), x], axis=1)
 
 
+def regular_barycentric_weights(corners: np.ndarray, offsets: np.ndarray, side: float) -> np.ndarray:
+    """Barycentric weights (K, 4) of points in *regular* tetrahedra of edge ``side`` (m), closed
+    form: w_b = 1/4 + 3 (p − c)·(v_b − c) / (4 R²) = 1/4 + 2 (p − c)·(v_b − c) / s².
+
+    ``corners`` (K, 4, 3) are v_b − c and ``offsets`` (K, 3) are p − c, m, relative to each
+    tetrahedron's centroid c. Exact for regular tetrahedra, whose corners satisfy
+    (v_a − c)·(v_b − c) = R² for a = b and −R²/3 otherwise (R² = 3 s²/8); for others use
+    :func:`barycentric_weights`.
+    """
+    return np.asarray(0.25 + (2.0 / (side * side)) * np.einsum("kvc,kc->kv", corners, offsets))
+
+
+def _feature_mask(weights: np.ndarray, tol: float) -> np.ndarray:
+    """Corners (K, 4) bool with weight > ``tol``, plus the corner of largest weight. The weights
+    of a row sum to 1, so the largest is ≥ 1/4 (up to round-off) and already included for any
+    ``tol`` < 0.2: the argmax is only taken above that."""
+    mask = weights > tol
+    if not tol < 0.2:
+        mask[np.arange(weights.shape[0]), np.argmax(weights, axis=1)] = True
+    return mask
+
 
 def closest_vertex_sets(
     tets: np.ndarray, points: np.ndarray, tol: float = FEATURE_TOLERANCE
@@ -388,10 +434,7 @@ def closest_vertex_sets(
     A corner belongs to the set when its barycentric weight exceeds ``tol``; never empty (the
     corner of largest weight is always included).
     """
-    w = barycentric_weights(tets, points)
-    mask = w > tol
-    mask[np.arange(w.shape[0]), np.argmax(w, axis=1)] = True
-    return mask
+    return _feature_mask(barycentric_weights(tets, points), tol)
 
 
 def brute_force_pairs(
@@ -457,21 +500,18 @@ class _CoalNarrow:
     def __call__(
         self, mods: np.ndarray, pairs: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        k = pairs.shape[0]
-        d = np.empty(k)
-        pa = np.empty((k, 3))
-        pb = np.empty((k, 3))
         va, vb, fn, req, res, tf = self._va, self._vb, self._fn, self._req, self._res, self._tf
-        a_all = mods[pairs[:, 0]]
-        b_all = mods[pairs[:, 1]]
-        for n in range(k):
-            va[:] = a_all[n]
-            vb[:] = b_all[n]
+        d: list[float] = []
+        points: list[np.ndarray] = []  # p_i, p_j of each pair in turn
+        for a, b in zip(mods[pairs[:, 0]], mods[pairs[:, 1]], strict=True):
+            va[...] = a
+            vb[...] = b
             res.clear()  # a reused DistanceResult otherwise keeps the smaller earlier minimum
-            d[n] = fn(tf, tf, req, res)
-            pa[n] = res.getNearestPoint1()
-            pb[n] = res.getNearestPoint2()
-        return d, pa, pb
+            d.append(fn(tf, tf, req, res))
+            points.append(res.getNearestPoint1())
+            points.append(res.getNearestPoint2())
+        p = np.array(points, dtype=float).reshape(-1, 2, 3)
+        return np.array(d, dtype=float), p[:, 0], p[:, 1]
 
 
 class _FclNarrow:
@@ -580,6 +620,19 @@ class CollisionForces:
     shares_j: np.ndarray
 
 
+class _Active(NamedTuple):
+    """The pairs of a :class:`CollisionResult` that receive a force (d < d_max), as the force
+    pass needs them: ``rows`` (A,) into the result's pairs; ``offsets`` (A, 3) centroid offsets
+    c_i − c_j, m; ``beta``, ``slope`` (A,) barrier and dβ/dd (1/m); ``masks`` (2A, 4) bool
+    closest-feature corners, rows of module i then of module j."""
+
+    rows: np.ndarray
+    offsets: np.ndarray
+    beta: np.ndarray
+    slope: np.ndarray
+    masks: np.ndarray
+
+
 class SelfCollision:
     """Barrier forces between solid tetrahedral modules that do not share a joint.
 
@@ -588,7 +641,10 @@ class SelfCollision:
     "fcl" | "numpy"; ``direction`` "centroid" (paper) | "witness"; ``beta_max`` barrier cap;
     ``feature_tol`` barycentric threshold of the closest-feature corners; ``margin`` (m) extra
     broad-phase reach; ``exact_within`` (m, ≥ d_max): candidate pairs whose separating-axis
-    lower bound is already ≥ this skip the narrow phase (inf: every candidate is resolved).
+    lower bound is already ≥ this skip the narrow phase (inf: every candidate is resolved);
+    ``regular_side`` (m or None): every module is a regular tetrahedron of this edge length (up
+    to round-off), so the closest features come from the closed-form
+    :func:`regular_barycentric_weights` instead of a Cramer solve per point (None: any shape).
     """
 
     def __init__(
@@ -605,6 +661,7 @@ class SelfCollision:
         feature_tol: float = FEATURE_TOLERANCE,
         margin: float = 0.0,
         exact_within: float = np.inf,
+        regular_side: float | None = None,
     ) -> None:
         if n_modules < 1:
             raise ValueError(f"n_modules must be >= 1, got {n_modules}")
@@ -642,6 +699,12 @@ class SelfCollision:
             i, j = np.triu_indices(n_modules, 1)
             all_pairs = np.stack([i, j], axis=1).astype(np.int64)
             self._all_pairs = all_pairs[~np.isin(i * n_modules + j, self._excluded)]
+            self._all_i = np.ascontiguousarray(self._all_pairs[:, 0])
+            self._all_j = np.ascontiguousarray(self._all_pairs[:, 1])
+        if regular_side is not None and not regular_side > 0.0:
+            raise ValueError(f"regular_side must be > 0 (m) or None, got {regular_side}")
+        #: edge length of the regular modules, m (None: general tetrahedra)
+        self.regular_side = None if regular_side is None else float(regular_side)
         self._narrow: NarrowPhase = _BACKENDS[backend]()
         self.result: CollisionResult | None = None
 
@@ -658,32 +721,46 @@ class SelfCollision:
     def cutoff(self, q: np.ndarray) -> float:
         """Broad-phase centroid cutoff 2R + d_max + margin, m; R = largest centroid–corner distance."""
         mods = self._modules(q)
-        return self._cutoff(mods, mods.mean(axis=1))
+        return self._cutoff(mods - mods.mean(axis=1)[:, None])
 
-    def _cutoff(self, mods: np.ndarray, cent: np.ndarray) -> float:
-        radius = float(np.sqrt(((mods - cent[:, None]) ** 2).sum(axis=-1).max()))
+    def _cutoff(self, rel: np.ndarray) -> float:
+        """Cutoff from the corners relative to their centroids ``rel`` (N, 4, 3), m; with
+        ``regular_side`` also checks R against the regular circumradius s·√6/4."""
+        radius = math.sqrt(float((rel**2).sum(axis=-1).max()))
+        if self.regular_side is not None and abs(radius - self.regular_side * _CIRCUMRADIUS) > 1e-6 * self.regular_side:
+            raise ValueError(
+                f"regular_side={self.regular_side} m but a module corner is {radius} m from its centroid "
+                f"(regular: {self.regular_side * _CIRCUMRADIUS} m)"
+            )
         return 2.0 * radius + max(self.d_max, 0.0) + self.margin
 
     def broad_phase(self, q: np.ndarray) -> np.ndarray:
         """Candidate pairs (K, 2), i < j, lexicographically sorted: centroid distance ≤
         :meth:`cutoff`, excluded pairs removed."""
         mods = self._modules(q)
-        return self._broad(mods, mods.mean(axis=1))
+        cent = mods.mean(axis=1)
+        return self._broad(mods - cent[:, None], cent)[0]
 
-    def _broad(self, mods: np.ndarray, cent: np.ndarray) -> np.ndarray:
+    def _broad(self, rel: np.ndarray, cent: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Candidate pairs (K, 2) for corners ``rel`` (N, 4, 3) relative to centroids ``cent``
+        (N, 3), m, with their centroid offsets c_i − c_j (K, 3), m, and squared lengths (K,), m²."""
         if self.n_modules < 2:
-            return np.zeros((0, 2), dtype=np.int64)
+            return np.zeros((0, 2), dtype=np.int64), np.zeros((0, 3)), np.zeros(0)
         if self._all_pairs is not None:
-            gap = cent[self._all_pairs[:, 0]] - cent[self._all_pairs[:, 1]]
-            cutoff = self._cutoff(mods, cent)
-            return np.asarray(self._all_pairs[np.einsum("kc,kc->k", gap, gap) <= cutoff * cutoff])
-        pairs = cKDTree(cent).query_pairs(self._cutoff(mods, cent), output_type="ndarray")
+            offsets = cent[self._all_i] - cent[self._all_j]
+            lengths2 = np.einsum("kc,kc->k", offsets, offsets)
+            cutoff = self._cutoff(rel)
+            keep = np.flatnonzero(lengths2 <= cutoff * cutoff)
+            return self._all_pairs[keep], offsets[keep], lengths2[keep]
+        pairs = cKDTree(cent).query_pairs(self._cutoff(rel), output_type="ndarray")
         pairs = np.sort(pairs.astype(np.int64).reshape(-1, 2), axis=1)
         if self._excluded.size and pairs.size:
             keys = pairs[:, 0] * self.n_modules + pairs[:, 1]
             pos = np.minimum(np.searchsorted(self._excluded, keys), self._excluded.size - 1)
             pairs = pairs[self._excluded[pos] != keys]
-        return np.asarray(pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))])
+        pairs = np.asarray(pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))])
+        offsets = cent[pairs[:, 0]] - cent[pairs[:, 1]]
+        return pairs, offsets, np.einsum("kc,kc->k", offsets, offsets)
 
     def narrow_phase(
         self, q: np.ndarray, pairs: np.ndarray
@@ -695,87 +772,107 @@ class SelfCollision:
 
     def detect(self, q: np.ndarray) -> CollisionResult:
         """Broad + narrow phase for vertices ``q`` (4N, 3), m; also stored in :attr:`result`."""
-        return self._detect(self._modules(q))
+        return self._detect(self._modules(q))[0]
 
-    def _distances(self, mods: np.ndarray, cent: np.ndarray, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _distances(
+        self, mods: np.ndarray, pairs: np.ndarray, offsets: np.ndarray, lengths2: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Signed distances (K,), closest points (K, 3) ×2 and exactness (K,) of ``pairs`` of
-        modules ``mods`` (N, 4, 3) with centroids ``cent`` (N, 3):
+        modules ``mods`` (N, 4, 3) with centroid offsets (K, 3) and their squared lengths (K,):
         the narrow phase for every pair whose separating-axis bound is below ``exact_within``."""
         k = len(pairs)
         if not np.isfinite(self.exact_within) or k == 0:
             d, pi, pj = self._narrow(mods, pairs) if k else (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
             return d, pi, pj, np.ones(k, dtype=bool)
-        d = separation_lower_bounds(mods, cent, pairs)
+        d = _axis_gaps(mods, pairs, offsets, lengths2)
         exact = d < self.exact_within
         pi = np.full((k, 3), np.nan)
         pj = np.full((k, 3), np.nan)
-        if exact.any():
-            d[exact], pi[exact], pj[exact] = self._narrow(mods, pairs[exact])
+        idx = np.flatnonzero(exact)
+        if len(idx):
+            d[idx], pi[idx], pj[idx] = self._narrow(mods, pairs[idx])
         return d, pi, pj, exact
 
-    def _detect(self, mods: np.ndarray) -> CollisionResult:
+    def _detect(self, mods: np.ndarray) -> tuple[CollisionResult, _Active]:
+        """:class:`CollisionResult` of modules ``mods`` (N, 4, 3), m (stored in :attr:`result`),
+        and what the forces of its pairs within d_max need (:class:`_Active`)."""
         cent = mods.sum(axis=1) * 0.25
-        pairs = self._broad(mods, cent)
-        d, pi, pj, exact = self._distances(mods, cent, pairs)
-        pen = d <= self.d_min
-        in_range = np.flatnonzero(d < self.d_max)
-        vi = np.ones((len(pairs), 4), dtype=bool)
-        vj = np.ones((len(pairs), 4), dtype=bool)
-        n_capped = 0
-        if len(in_range):
-            n_capped = int(np.count_nonzero(barrier(d[in_range], self.d_min, self.d_max, self.beta_max) >= self.beta_max))
-            feature = in_range[~pen[in_range]]  # the pairs pushed at their closest features
-            if len(feature):
-                sides = pairs[feature].T.ravel()
-                both = closest_vertex_sets(mods[sides], np.concatenate([pi[feature], pj[feature]]), self.feature_tol)
-                vi[feature], vj[feature] = both[: len(feature)], both[len(feature) :]
+        rel = mods - cent[:, None]
+        pairs, offsets, lengths2 = self._broad(rel, cent)
+        d, pi, pj, exact = self._distances(mods, pairs, offsets, lengths2)
+        act = np.flatnonzero(d < self.d_max)
+        beta, slope = _barrier_in_range(d[act], self.d_min, self.d_max, self.beta_max)
+        verts = np.ones((2, len(pairs), 4), dtype=bool)  # corners of the closest features of i, j
+        feature = act[d[act] > self.d_min]  # the pairs pushed at their closest features
+        if len(feature):
+            sides = pairs[feature].T.ravel()
+            points = np.concatenate([pi[feature], pj[feature]])
+            verts[:, feature] = self._feature_sets(mods, rel, cent, sides, points).reshape(2, -1, 4)
         self.result = CollisionResult(
             pairs=pairs,
             distances=d,
             points_i=pi,
             points_j=pj,
-            vertices_i=vi,
-            vertices_j=vj,
-            n_penetrating=int(pen.sum()),
-            n_capped=n_capped,
+            vertices_i=verts[0],
+            vertices_j=verts[1],
+            n_penetrating=int(np.count_nonzero(d <= self.d_min)),
+            n_capped=int(np.count_nonzero(beta >= self.beta_max)),
             d_max=self.d_max,
             exact=exact,
         )
-        return self.result
+        return self.result, _Active(act, offsets[act], beta, slope, verts[:, act].reshape(-1, 4))
+
+    def _feature_sets(
+        self, mods: np.ndarray, rel: np.ndarray, cent: np.ndarray, sides: np.ndarray, points: np.ndarray
+    ) -> np.ndarray:
+        """:func:`closest_vertex_sets` (M, 4) of ``points`` (M, 3), m, on modules ``sides`` (M,)."""
+        if self.regular_side is None:
+            weights = barycentric_weights(mods[sides], points)
+        else:
+            weights = regular_barycentric_weights(rel[sides], points - cent[sides], self.regular_side)
+        return _feature_mask(weights, self.feature_tol)
 
     def forces_from(self, q: np.ndarray, result: CollisionResult) -> np.ndarray:
         """Per-vertex forces (4N, 3), N, for a :class:`CollisionResult` of the same ``q``."""
         return self._forces_from(self._modules(q), result).forces
 
     def _forces_from(self, mods: np.ndarray, result: CollisionResult) -> CollisionForces:
-        out = np.zeros(12 * self.n_modules)
         act = np.flatnonzero(result.distances < result.d_max)
+        pairs = result.pairs[act]
+        cent = mods.sum(axis=1) * 0.25
+        beta, slope = _barrier_in_range(result.distances[act], self.d_min, self.d_max, self.beta_max)
+        masks = np.concatenate([result.vertices_i[act], result.vertices_j[act]])
+        return self._forces(result, _Active(act, cent[pairs[:, 0]] - cent[pairs[:, 1]], beta, slope, masks))
+
+    def _forces(self, result: CollisionResult, active: _Active) -> CollisionForces:
+        """Barrier forces of the pairs ``active`` of ``result`` (:class:`CollisionForces`)."""
+        act = active.rows
         if not len(act):
             none = np.zeros((0, 4))
-            return CollisionForces(out.reshape(-1, 3), np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, 3)), none, none)
+            return CollisionForces(np.zeros((self.n_modules * 4, 3)), np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, 3)), none, none)
         pairs = result.pairs[act]
-        d = result.distances[act]
-        cent = mods.sum(axis=1) * 0.25
-        u = cent[pairs[:, 0]] - cent[pairs[:, 1]]
-        un = np.linalg.norm(u, axis=1)
-        u[un < 1e-15] = (1.0, 0.0, 0.0)  # coincident centroids (deep overlap): any fixed axis
-        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        axis = active.offsets
+        un = np.linalg.norm(axis, axis=1)
+        if un.min() < 1e-15:
+            axis = axis.copy()
+            axis[un < 1e-15] = (1.0, 0.0, 0.0)  # coincident centroids (deep overlap): any fixed axis
+            un = np.linalg.norm(axis, axis=1)
+        u = axis / un[:, None]
         if self.direction == "witness":
             # only for separated pairs: for overlaps, p_i − p_j points *into* the other body
             w = result.points_i[act] - result.points_j[act]
             wn = np.linalg.norm(w, axis=1)
-            use = (d > max(self.d_min, 0.0)) & (wn > 1e-12)
+            use = (result.distances[act] > max(self.d_min, 0.0)) & (wn > 1e-12)
             u[use] = w[use] / wn[use, None]
-        beta, slope = barrier_with_derivative(d, self.d_min, self.d_max, self.beta_max)
-        f = (self.gamma_beta * beta)[:, None] * u
+        f = (self.gamma_beta * active.beta)[:, None] * u
         # f_ij on the feature of module i, −f_ij on that of j, both sides at once: rows i then j
-        mask = np.concatenate([result.vertices_i[act], result.vertices_j[act]])
+        mask = active.masks
         share = mask / mask.sum(axis=1, keepdims=True)  # (2K, 4): 1/|V_p| on the feature
-        coords = (12 * pairs.T.ravel()[:, None] + np.arange(12)).ravel()  # (2K·12,) flat x, y, z of the 4 corners
+        coords = (12 * pairs.T.ravel()[:, None] + _CORNER_COORDS).ravel()  # (2K·12,) flat x, y, z of the 4 corners
         values = share[..., None] * np.concatenate([f, -f])[:, None, :]  # (2K, 4, 3)
-        out += np.bincount(coords, weights=values.ravel(), minlength=len(out))
+        out = np.bincount(coords, weights=values.ravel(), minlength=12 * self.n_modules)
         k = len(act)
-        return CollisionForces(out.reshape(-1, 3), pairs, slope, u, share[:k], share[k:])
+        return CollisionForces(out.reshape(-1, 3), pairs, active.slope, u, share[:k], share[k:])
 
     def forces(self, q: np.ndarray) -> np.ndarray:
         """Self-collision forces (4N, 3), N, on vertices ``q`` (4N, 3), m; see :attr:`result`."""
@@ -784,8 +881,7 @@ class SelfCollision:
     def contact_forces(self, q: np.ndarray) -> CollisionForces:
         """Detection (stored in :attr:`result`) and barrier forces for vertices ``q`` (4N, 3), m,
         with the per-pair terms a stiffness needs (:class:`CollisionForces`)."""
-        mods = self._modules(q)
-        return self._forces_from(mods, self._detect(mods))
+        return self._forces(*self._detect(self._modules(q)))
 
     @property
     def min_distance(self) -> float:
