@@ -852,11 +852,11 @@ class SelfCollision:
             return CollisionForces(np.zeros((self.n_modules * 4, 3)), np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, 3)), none, none)
         pairs = result.pairs[act]
         axis = active.offsets
-        un = np.linalg.norm(axis, axis=1)
+        un = np.sqrt((axis * axis).sum(axis=1))  # np.linalg.norm's bits without its overhead
         if un.min() < 1e-15:
             axis = axis.copy()
             axis[un < 1e-15] = (1.0, 0.0, 0.0)  # coincident centroids (deep overlap): any fixed axis
-            un = np.linalg.norm(axis, axis=1)
+            un = np.sqrt((axis * axis).sum(axis=1))
         u = axis / un[:, None]
         if self.direction == "witness":
             # only for separated pairs: for overlaps, p_i − p_j points *into* the other body
