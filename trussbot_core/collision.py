@@ -315,7 +315,7 @@ def separation_lower_bounds(mods: np.ndarray, centroids: np.ndarray, pairs: np.n
     projections, and on the 31-ring gait the centroid axis alone proves 18 of the ~35
     broad-phase candidates farther than 8 mm (the eight face normals added four more for
     twice the cost)."""
-    offsets = centroids[pairs[:, 0]] - centroids[pairs[:, 1]]
+    offsets = centroids.take(pairs[:, 0], axis=0) - centroids.take(pairs[:, 1], axis=0)
     return _axis_gaps(mods, pairs, offsets, np.einsum("kc,kc->k", offsets, offsets))
 
 
@@ -324,7 +324,7 @@ def _axis_gaps(mods: np.ndarray, pairs: np.ndarray, offsets: np.ndarray, lengths
     ``pairs`` and their squared lengths (K,), m²: corners projected on u = (c_i − c_j)/‖·‖
     (corner index first, so the min / max run over the leading axis, not a short last one)."""
     u = offsets / np.maximum(np.sqrt(lengths2), 1e-300)[:, None]
-    proj = np.einsum("kpvc,kc->pvk", mods[pairs], u)  # (2, 4, K): corners of i, then of j
+    proj = np.einsum("kpvc,kc->pvk", mods.take(pairs, axis=0), u)  # (2, 4, K): corners of i, then of j
     return np.asarray(proj[0].min(axis=0) - proj[1].max(axis=0))
 
 
@@ -503,7 +503,7 @@ class _CoalNarrow:
         va, vb, fn, req, res, tf = self._va, self._vb, self._fn, self._req, self._res, self._tf
         d: list[float] = []
         points: list[np.ndarray] = []  # p_i, p_j of each pair in turn
-        for a, b in zip(mods[pairs[:, 0]], mods[pairs[:, 1]], strict=True):
+        for a, b in zip(mods.take(pairs[:, 0], axis=0), mods.take(pairs[:, 1], axis=0), strict=True):
             va[...] = a
             vb[...] = b
             res.clear()  # a reused DistanceResult otherwise keeps the smaller earlier minimum
@@ -747,11 +747,12 @@ class SelfCollision:
         if self.n_modules < 2:
             return np.zeros((0, 2), dtype=np.int64), np.zeros((0, 3)), np.zeros(0)
         if self._all_pairs is not None:
-            offsets = cent[self._all_i] - cent[self._all_j]
+            # take(axis=0), not fancy indexing: the same rows, 3-5x less call overhead
+            offsets = cent.take(self._all_i, axis=0) - cent.take(self._all_j, axis=0)
             lengths2 = np.einsum("kc,kc->k", offsets, offsets)
             cutoff = self._cutoff(rel)
-            keep = np.flatnonzero(lengths2 <= cutoff * cutoff)
-            return self._all_pairs[keep], offsets[keep], lengths2[keep]
+            keep = (lengths2 <= cutoff * cutoff).nonzero()[0]
+            return self._all_pairs.take(keep, axis=0), offsets.take(keep, axis=0), lengths2[keep]
         pairs = cKDTree(cent).query_pairs(self._cutoff(rel), output_type="ndarray")
         pairs = np.sort(pairs.astype(np.int64).reshape(-1, 2), axis=1)
         if self._excluded.size and pairs.size:
@@ -759,7 +760,7 @@ class SelfCollision:
             pos = np.minimum(np.searchsorted(self._excluded, keys), self._excluded.size - 1)
             pairs = pairs[self._excluded[pos] != keys]
         pairs = np.asarray(pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))])
-        offsets = cent[pairs[:, 0]] - cent[pairs[:, 1]]
+        offsets = cent.take(pairs[:, 0], axis=0) - cent.take(pairs[:, 1], axis=0)
         return pairs, offsets, np.einsum("kc,kc->k", offsets, offsets)
 
     def narrow_phase(
@@ -788,9 +789,9 @@ class SelfCollision:
         exact = d < self.exact_within
         pi = np.full((k, 3), np.nan)
         pj = np.full((k, 3), np.nan)
-        idx = np.flatnonzero(exact)
+        idx = exact.nonzero()[0]
         if len(idx):
-            d[idx], pi[idx], pj[idx] = self._narrow(mods, pairs[idx])
+            d[idx], pi[idx], pj[idx] = self._narrow(mods, pairs.take(idx, axis=0))
         return d, pi, pj, exact
 
     def _detect(self, mods: np.ndarray) -> tuple[CollisionResult, _Active]:
@@ -800,13 +801,14 @@ class SelfCollision:
         rel = mods - cent[:, None]
         pairs, offsets, lengths2 = self._broad(rel, cent)
         d, pi, pj, exact = self._distances(mods, pairs, offsets, lengths2)
-        act = np.flatnonzero(d < self.d_max)
-        beta, slope = _barrier_in_range(d[act], self.d_min, self.d_max, self.beta_max)
+        act = (d < self.d_max).nonzero()[0]
+        d_act = d[act]
+        beta, slope = _barrier_in_range(d_act, self.d_min, self.d_max, self.beta_max)
         verts = np.ones((2, len(pairs), 4), dtype=bool)  # corners of the closest features of i, j
-        feature = act[d[act] > self.d_min]  # the pairs pushed at their closest features
+        feature = act[d_act > self.d_min]  # the pairs pushed at their closest features
         if len(feature):
-            sides = pairs[feature].T.ravel()
-            points = np.concatenate([pi[feature], pj[feature]])
+            sides = pairs.take(feature, axis=0).T.ravel()
+            points = np.concatenate([pi.take(feature, axis=0), pj.take(feature, axis=0)])
             verts[:, feature] = self._feature_sets(mods, rel, cent, sides, points).reshape(2, -1, 4)
         self.result = CollisionResult(
             pairs=pairs,
@@ -820,16 +822,17 @@ class SelfCollision:
             d_max=self.d_max,
             exact=exact,
         )
-        return self.result, _Active(act, offsets[act], beta, slope, verts[:, act].reshape(-1, 4))
+        return self.result, _Active(act, offsets.take(act, axis=0), beta, slope, verts.take(act, axis=1).reshape(-1, 4))
 
     def _feature_sets(
         self, mods: np.ndarray, rel: np.ndarray, cent: np.ndarray, sides: np.ndarray, points: np.ndarray
     ) -> np.ndarray:
         """:func:`closest_vertex_sets` (M, 4) of ``points`` (M, 3), m, on modules ``sides`` (M,)."""
         if self.regular_side is None:
-            weights = barycentric_weights(mods[sides], points)
+            weights = barycentric_weights(mods.take(sides, axis=0), points)
         else:
-            weights = regular_barycentric_weights(rel[sides], points - cent[sides], self.regular_side)
+            offsets = points - cent.take(sides, axis=0)
+            weights = regular_barycentric_weights(rel.take(sides, axis=0), offsets, self.regular_side)
         return _feature_mask(weights, self.feature_tol)
 
     def forces_from(self, q: np.ndarray, result: CollisionResult) -> np.ndarray:
@@ -850,7 +853,7 @@ class SelfCollision:
         if not len(act):
             none = np.zeros((0, 4))
             return CollisionForces(np.zeros((self.n_modules * 4, 3)), np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, 3)), none, none)
-        pairs = result.pairs[act]
+        pairs = result.pairs.take(act, axis=0)
         axis = active.offsets
         un = np.sqrt((axis * axis).sum(axis=1))  # np.linalg.norm's bits without its overhead
         if un.min() < 1e-15:
