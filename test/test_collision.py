@@ -14,6 +14,7 @@ from trussbot_core.collision import (
     SelfCollision,
     barrier,
     barrier_derivative,
+    barrier_with_derivative,
     barycentric_weights,
     brute_force_pairs,
     closest_vertex_sets,
@@ -265,6 +266,20 @@ def test_barrier_derivative_matches_finite_differences_and_is_c1_at_dmax() -> No
     np.testing.assert_allclose(an, fd, rtol=1e-5, atol=1e-3)
     # zero slope at d_max: the derivative tends to 0 from below
     assert abs(barrier_derivative(D_MAX - 1e-9, D_MIN, D_MAX)) < 1e-2
+
+
+@pytest.mark.parametrize(("d_min", "d_max"), [(0.0, 2e-3), (-1e-3, 1e-3), (0.5e-3, 3e-3)])
+def test_barrier_in_range_has_the_bits_of_barrier_with_derivative(d_min: float, d_max: float) -> None:
+    from trussbot_core.collision import _barrier_in_range
+
+    rng = np.random.default_rng(3)
+    inside = rng.uniform(d_min, d_max, 50)
+    capped = d_min + (d_max - d_min) * rng.uniform(0.0, 1.0 / 101.0, 5)
+    for d in (inside, np.concatenate([inside, capped]), np.concatenate([inside, [d_min, d_min - 1e-4]]), np.zeros(0)):
+        beta, slope = _barrier_in_range(d, d_min, d_max, DEFAULT_BETA_MAX)
+        ref_beta, ref_slope = barrier_with_derivative(d, d_min, d_max, DEFAULT_BETA_MAX)
+        np.testing.assert_array_equal(beta, ref_beta)
+        np.testing.assert_array_equal(slope, ref_slope)
 
 
 def test_barrier_scalar_and_shape() -> None:

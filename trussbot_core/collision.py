@@ -199,8 +199,10 @@ def _barrier_in_range(
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`barrier_with_derivative` (same bits) of distances ``d`` (K,), m, all < ``d_max``
     (the pairs that receive a force), with fewer array operations when none is ≤ ``d_min``."""
+    if not len(d):
+        return np.zeros(0), np.zeros(0)
     gap = d - d_min
-    if not len(d) or not gap.min() > 0.0:
+    if not gap.min() > 0.0:
         return barrier_with_derivative(d, d_min, d_max, beta_max)
     ratio = (d_max - d) / gap
     square = ratio * ratio
