@@ -493,6 +493,18 @@ def test_exact_within_skips_only_pairs_proven_far(seed: int) -> None:
         SelfCollision(n, ex, D_MIN, D_MAX, 1.0, exact_within=1e-3)
 
 
+def test_barycentric_weights_solve_the_corner_system() -> None:
+    rng = np.random.default_rng(12)
+    tets = rng.normal(scale=S, size=(300, 4, 3))
+    tets = tets[np.abs(np.linalg.det(tets[:, 1:] - tets[:, :1])) > 1e-3 * S**3]  # not flat
+    points = rng.normal(scale=S, size=(len(tets), 3))
+    w = barycentric_weights(tets, points)
+    system = np.concatenate([tets.transpose(0, 2, 1), np.ones((len(tets), 1, 4))], axis=1)  # (K, 4, 4)
+    expected = np.linalg.solve(system, np.concatenate([points, np.ones((len(tets), 1))], axis=1)[:, :, None])[:, :, 0]
+    np.testing.assert_allclose(w, expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.einsum("kv,kvc->kc", w, tets), points, rtol=0, atol=1e-14)
+
+
 def test_regular_barycentric_weights_equal_cramer() -> None:
     rng = np.random.default_rng(11)
     for side in (S, 0.01, 1.3):

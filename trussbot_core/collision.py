@@ -70,8 +70,6 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
-from .reduced import cross
-
 __all__ = [
     "DEFAULT_BETA_MAX",
     "DEFAULT_D_MAX",
@@ -116,6 +114,19 @@ _TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 _CHUNK = 4096
 _CORNER_COORDS = np.arange(12)  # flat x, y, z offsets of a module's 4 corners in q.ravel()
 _CIRCUMRADIUS = math.sqrt(6.0) / 4.0  # circumradius of the regular tetrahedron of unit edge
+
+
+def _adjugate_indices() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Flat indices into (e1, e2, e3) (9,) such that row j, component c of [e1 e2 e3]'s
+    adjugate (the cross product e_{j+1} × e_{j+2}, indices mod 3) is A·B − C·D."""
+    rows = np.repeat(np.arange(3), 3)
+    comp = np.tile(np.arange(3), 3)
+    first, second = 3 * ((rows + 1) % 3), 3 * ((rows + 2) % 3)
+    c1, c2 = (comp + 1) % 3, (comp + 2) % 3
+    return first + c1, second + c2, first + c2, second + c1
+
+
+_ADJ_A, _ADJ_B, _ADJ_C, _ADJ_D = _adjugate_indices()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -396,13 +407,15 @@ def tetra_distance_reference(
 def barycentric_weights(tets: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Barycentric weights (K, 4), rows summing to 1, of ``points`` (K, 3) in ``tets`` (K, 4, 3)."""
     tets = np.asarray(tets, dtype=float)
-    e1, e2, e3 = (tets[:, k] - tets[:, 0] for k in (1, 2, 3))  # edges from corner 0, (K, 3)
+    k = tets.shape[0]
+    edges = (tets[:, 1:] - tets[:, :1]).reshape(k, 9)  # e1, e2, e3 from corner 0, flat
     r = np.asarray(points, dtype=float) - tets[:, 0]
-    # Cramer's rule on [e1 e2 e3] x = r with triple products (a batched np.linalg.solve of a few
-    # 3 x 3 systems costs ~0.1 ms of call overhead, this ~10 µs)
-    c23 = cross(e2, e3)
-    det = np.einsum("ki,ki->k", e1, c23)
-    x = np.stack([np.einsum("ki,ki->k", r, c23), np.einsum("ki,ki->k", e1, cross(r, e3)), np.einsum("ki,ki->k", e1, cross(e2, r))], axis=1) / det[:, None]
+    # Cramer's rule on [e1 e2 e3] x = r: the rows of the adjugate are e2×e3, e3×e1, e1×e2, all
+    # nine components from four flat gathers (a batched np.linalg.solve of a few 3 x 3 systems
+    # costs ~0.1 ms of call overhead, this ~10 µs)
+    adj = (edges.take(_ADJ_A, axis=1) * edges.take(_ADJ_B, axis=1) - edges.take(_ADJ_C, axis=1) * edges.take(_ADJ_D, axis=1)).reshape(k, 3, 3)
+    det = np.einsum("ki,ki->k", edges[:, :3], adj[:, 0])
+    x = np.einsum("kji,ki->kj", adj, r) / det[:, None]
     return np.concatenate([1.0 - x.sum(axis=1, keepdims=True), x], axis=1)
 
 
