@@ -802,8 +802,7 @@ class SelfCollision:
             return d, pi, pj, np.ones(k, dtype=bool)
         d = _axis_gaps(mods, pairs, offsets, lengths2)
         exact = d < self.exact_within
-        pi = np.full((k, 3), np.nan)
-        pj = np.full((k, 3), np.nan)
+        pi, pj = np.full((2, k, 3), np.nan)
         idx = exact.nonzero()[0]
         if len(idx):
             d[idx], pi[idx], pj[idx] = self._narrow(mods, pairs.take(idx, axis=0))
@@ -832,7 +831,7 @@ class SelfCollision:
             points_j=pj,
             vertices_i=verts[0],
             vertices_j=verts[1],
-            n_penetrating=int(np.count_nonzero(d <= self.d_min)),
+            n_penetrating=len(act) - len(feature),  # d ≤ d_min < d_max: in range, no feature
             n_capped=int(np.count_nonzero(beta >= self.beta_max)),
             d_max=self.d_max,
             exact=exact,
