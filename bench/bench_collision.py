@@ -129,7 +129,7 @@ def main() -> None:
 
     header = (
         f"{'config':>8} {'N':>5} {'pairs':>6} {'active':>6} {'min d mm':>9} "
-        f"{'brute ms':>9} {'numpy ms':>9} {'fcl ms':>8} {'coal ms':>8} {'coal/np':>8} "
+        f"{'brute ms':>9} {'numpy ms':>9} {'fcl ms':>8} {'coal ms':>8} {'coal-reg':>8} {'coal/np':>8} "
         f"{'coal x fcl':>10} {'coal x brute':>12}"
     )
     print(header)
@@ -149,9 +149,10 @@ def main() -> None:
                 b: SelfCollision(n, ex, D_MIN, D_MAX, 1.0, backend=b)
                 for b in ("coal", "fcl", "numpy")
             }
+            sc["coal-reg"] = SelfCollision(n, ex, D_MIN, D_MAX, 1.0, backend="coal", regular_side=SIDE)
             t = {b: best_time(partial(s.forces, q), args.repeat) for b, s in sc.items()}
             ref = sc["numpy"].forces(q)
-            for b in ("coal", "fcl"):
+            for b in ("coal", "fcl", "coal-reg"):
                 err = np.abs(sc[b].forces(q) - ref).max()
                 assert err < 1e-9, f"{b} disagrees with the numpy reference: {err}"
             t_brute = float("nan")
@@ -162,12 +163,13 @@ def main() -> None:
             print(
                 f"{name:>8} {n:>5} {len(r.pairs):>6} {int(r.active.sum()):>6} "
                 f"{r.min_distance * 1e3:>9.3f} {t_brute * 1e3:>9.2f} {t['numpy'] * 1e3:>9.2f} "
-                f"{t['fcl'] * 1e3:>8.2f} {t['coal'] * 1e3:>8.2f} {t['numpy'] / t['coal']:>8.1f} "
+                f"{t['fcl'] * 1e3:>8.2f} {t['coal'] * 1e3:>8.2f} {t['coal-reg'] * 1e3:>8.2f} {t['numpy'] / t['coal']:>8.1f} "
                 f"{t['fcl'] / t['coal']:>10.1f} {t_brute / t['coal']:>12.1f}"
             )
     print(
         "\npairs: broad-phase candidates (narrow-phase calls); active: pairs within d_max; "
         "times: best of --repeat forces() calls; numpy = exact reference on the candidates; "
+        "coal-reg = coal with regular_side (closed-form closest features); "
         "brute = O(N^2) numpy on all pairs."
     )
 
