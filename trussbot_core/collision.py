@@ -19,12 +19,18 @@ Pipeline of :meth:`SelfCollision.forces` for vertices ``q`` (4N, 3), metres:
    max(d_max, d_min + 4·max_step)), a vectorised separating-axis bound comes first
    (:func:`separation_lower_bounds`, along the centroid axis); pairs whose bound is already
    ≥ ``exact_within`` keep that bound as their distance and skip GJK (31-ring gait: 18 of ~35
-   candidates a step, ~60 µs of coal calls for ~16 µs of numpy).
+   candidates a step). The bound reuses the broad phase's centroid offsets.
 3. **Forces** – for pairs with d < d_max, f_ij = γ_β β(d) û on the vertices of module i that span
    the feature (vertex, edge or face) containing p_i, split equally, and f_ji = −f_ij on the
-   feature of module j containing p_j (read from the barycentric coordinates of p_i, p_j). Total
+   feature of module j containing p_j (read from the barycentric coordinates of p_i, p_j:
+   Cramer's rule, or with ``regular_side`` the closed form for regular tetrahedra). Total
    force is zero for every pair (linear momentum is conserved; the pair torque is not zero in
-   general, as in the paper).
+   general, as in the paper). The barrier is evaluated once per step, for these pairs only.
+
+Cost (31-ring gait, 1200 recorded steps, :meth:`SelfCollision.contact_forces` alone): ~125 µs
+a step with ``regular_side``, ~135 µs without, of which ~35 µs are the ~17 coal calls; the rest
+is numpy call overhead (~1 µs a call on these small arrays; row gathers use ``take``, several
+times cheaper than fancy indexing here).
 
 Corrections to the printed equations:
 
