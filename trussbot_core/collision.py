@@ -863,7 +863,8 @@ class SelfCollision:
         act = np.flatnonzero(result.distances < result.d_max)
         pairs = result.pairs[act]
         cent = mods.sum(axis=1) * 0.25
-        beta, slope = _barrier_in_range(result.distances[act], self.d_min, self.d_max, self.beta_max)
+        # the general barrier: a result of another detector may hold distances ≥ this d_max
+        beta, slope = barrier_with_derivative(result.distances[act], self.d_min, self.d_max, self.beta_max)
         masks = np.concatenate([result.vertices_i[act], result.vertices_j[act]])
         return self._forces(result, _Active(act, cent[pairs[:, 0]] - cent[pairs[:, 1]], beta, slope, masks))
 
