@@ -36,8 +36,9 @@ class SpringModel:
 
     ``energy_gradient(q)`` is :func:`spring_energy` for this truss, without rebuilding the
     edge and connection lists or scattering with ``np.add.at`` at every call: the six edges of
-    every module are handled as an (N, 6, 3) array with a constant corner–edge incidence, the
-    joint gradient is one product with the (V, M) connection incidence (sparse).
+    every module are gathered with fixed index lists and scattered with a constant corner–edge
+    incidence; the joint gradient is k_joint·(p_v − p_partner) when every vertex is in at most
+    one joint (the standard patterns), else one product with the (V, M) connection incidence.
     """
 
     def __init__(self, truss: Truss, k_edge: float, k_joint: float) -> None:
@@ -50,11 +51,22 @@ class SpringModel:
         self._edge_incidence = np.zeros((4, 6))
         self._edge_incidence[MODULE_EDGES[:, 0], np.arange(6)] = 1.0
         self._edge_incidence[MODULE_EDGES[:, 1], np.arange(6)] = -1.0
+        edges = truss.edges()
+        #: (6N,) vertex indices of the ends a, b of every edge, module by module
+        self._edge_a, self._edge_b = edges[:, 0].copy(), edges[:, 1].copy()
         rows = np.concatenate([self._conns[:, 0], self._conns[:, 1]])
-        cols = np.concatenate([np.arange(m), np.arange(m)])
-        signs = np.concatenate([np.full(m, k_joint), np.full(m, -k_joint)])
-        #: (V, M) sparse: column c holds +k_joint at the joint's first vertex, −k_joint at its second
-        self._joint_scatter = sp.csr_matrix((signs, (rows, cols)), shape=(truss.n_vertices, m))
+        #: (V,) the vertex joined to each vertex (itself if none), if no vertex is in two joints
+        self._partner: np.ndarray | None = None
+        #: (V, M) sparse, otherwise: column c holds +k_joint at joint c's first vertex, −k_joint at its second
+        self._joint_scatter: sp.csr_matrix | None = None
+        if np.bincount(rows, minlength=truss.n_vertices).max(initial=0) <= 1:
+            self._partner = np.arange(truss.n_vertices)
+            self._partner[self._conns[:, 0]] = self._conns[:, 1]
+            self._partner[self._conns[:, 1]] = self._conns[:, 0]
+        else:
+            cols = np.concatenate([np.arange(m), np.arange(m)])
+            signs = np.concatenate([np.full(m, k_joint), np.full(m, -k_joint)])
+            self._joint_scatter = sp.csr_matrix((signs, (rows, cols)), shape=(truss.n_vertices, m))
 
     def energy_gradient(self, q: np.ndarray, edge_forces: bool = True) -> tuple[float, np.ndarray]:
         """Energy E (J) and gradient ∇E (V, 3) in N of the springs at ``q`` (V, 3), m.
@@ -62,21 +74,34 @@ class SpringModel:
         ``edge_forces=False`` leaves the edge springs out of the gradient (not of E): their
         forces are internal to each module, pairs ±f along the edge, so they exert no net force
         and no torque on it and add nothing to a rigid-module step (Jᵀ∇E_edge = 0)."""
-        mods = q.reshape(-1, 4, 3)
-        d = self._edge_incidence.T @ mods  # (N, 6, 3): p_a − p_b of every edge
-        length = np.sqrt(np.einsum("nek,nek->ne", d, d))
+        d = q.take(self._edge_a, axis=0) - q.take(self._edge_b, axis=0)  # (6N, 3): p_a − p_b
+        length = np.sqrt(np.einsum("ek,ek->e", d, d))
         stretch = length - self.side
-        energy = 0.5 * self.k_edge * float(np.einsum("ne,ne->", stretch, stretch))
+        energy = 0.5 * self.k_edge * float(np.einsum("e,e->", stretch, stretch))
         if edge_forces:
-            f_edge = (self.k_edge * stretch / length)[..., None] * d
-            grad = (self._edge_incidence @ f_edge).reshape(-1, 3)
+            f_edge = (self.k_edge * stretch / length)[:, None] * d
+            grad = (self._edge_incidence @ f_edge.reshape(-1, 6, 3)).reshape(-1, 3)
+            energy_j, grad_j = self._joints(q)
+            return energy + energy_j, grad + grad_j
+        energy_j, grad_j = self._joints(q)
+        return energy + energy_j, grad_j
+
+    def _joints(self, q: np.ndarray) -> tuple[float, np.ndarray]:
+        """Energy (J) and gradient (V, 3) N of the joint springs alone.
+
+        With every vertex in at most one joint, vertex v's gradient is k_joint·(p_v − p_partner)
+        (zero for a free vertex), the same bits as the scatter product; otherwise the scatter."""
+        if not len(self._conns):
+            return 0.0, np.zeros_like(q)
+        if self._partner is not None:
+            diff = q - q.take(self._partner, axis=0)  # row c0 of a joint (c0, c1) is its gap
+            gap = diff.take(self._conns[:, 0], axis=0)
+            grad = self.k_joint * diff
         else:
-            grad = np.zeros_like(q)
-        if len(self._conns):
+            assert self._joint_scatter is not None
             gap = q[self._conns[:, 0]] - q[self._conns[:, 1]]
-            energy += 0.5 * self.k_joint * float(np.einsum("mk,mk->", gap, gap))
-            grad += self._joint_scatter @ gap
-        return energy, grad
+            grad = self._joint_scatter @ gap
+        return 0.5 * self.k_joint * float(np.einsum("mk,mk->", gap, gap)), grad
 
 
 def spring_energy(truss: Truss, q: np.ndarray, k_edge: float, k_joint: float) -> tuple[float, np.ndarray]:
