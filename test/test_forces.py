@@ -58,3 +58,39 @@ def test_friction_sticks_below_mu_n_and_opposes_sliding_above() -> None:
     np.testing.assert_allclose(friction[0], [0.1, 0.0, 0.0])  # static: exactly what holds it
     np.testing.assert_allclose(friction[1], [0.0, -0.15, 0.0])  # kinetic: μ|N| along the hold
     assert np.all(friction[2] == 0.0)  # no normal force, no friction
+
+
+# ---------------------------------------------------------------------------------------------
+# the per-step fast formulations against the straightforward ones
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal bit for bit up to the sign of zero (NaN equal to NaN)."""
+    return a.shape == b.shape and bool(np.all((a == b) | (np.isnan(a) & np.isnan(b))))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_tendon_forces_equal_the_scatter_over_taut_tendons(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    q = rng.normal(scale=0.05, size=(12, 3))
+    pairs = rng.integers(0, 12, size=(9, 2))  # ends shared by several tendons
+    pairs[0, 1] = pairs[0, 0]  # a zero-length tendon: direction 0, never taut
+    lengths = np.linalg.norm(q[pairs[:, 1]] - q[pairs[:, 0]], axis=1)
+    max_lengths = lengths * rng.uniform(0.8, 1.2, size=len(pairs))
+    res = tendon_forces(q, pairs, max_lengths, gamma_t=5e4)
+    assert _same(res.lengths, lengths)
+    directions = (q[pairs[:, 1]] - q[pairs[:, 0]]) / np.maximum(lengths, 1e-15)[:, None]
+    assert _same(res.directions, directions)
+    tensions = 5e4 * np.maximum(lengths - max_lengths, 0.0)
+    assert _same(res.tensions, tensions)
+    forces = np.zeros_like(q)
+    taut = np.flatnonzero(tensions > 0.0)
+    f = tensions[taut, None] * directions[taut]
+    np.add.at(forces, pairs[taut].T.ravel(), np.concatenate([f, -f]))
+    assert _same(res.forces, forces)
+
+
+def test_no_tendons() -> None:
+    res = tendon_forces(np.ones((4, 3)), np.zeros((0, 2), dtype=int), np.zeros(0), gamma_t=5e4)
+    assert res.forces.shape == (4, 3) and np.all(res.forces == 0.0)
+    assert res.tensions.shape == res.lengths.shape == (0,) and res.directions.shape == (0, 3)

@@ -35,15 +35,15 @@ def tendon_forces(q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gam
     if len(pairs) == 0:
         empty = np.zeros(0)
         return TendonForces(np.zeros_like(q), empty, empty, np.zeros((0, 3)))
-    d = q[pairs[:, 1]] - q[pairs[:, 0]]
+    ends = pairs.T.ravel()  # (2T,) the a ends, then the b ends
+    at_ends = q.take(ends, axis=0)
+    d = at_ends[len(pairs):] - at_ends[: len(pairs)]
     lengths = np.sqrt(np.add.reduce(d * d, axis=1))  # np.linalg.norm(d, axis=1), same bits
     directions = d / np.maximum(lengths, 1e-15)[:, None]
     tensions = gamma_t * np.maximum(lengths - max_lengths, 0.0)
-    forces = np.zeros_like(q)
-    taut = np.flatnonzero(tensions > 0.0)  # slack tendons add nothing
-    if len(taut):
-        f = tensions[taut, None] * directions[taut]
-        np.add.at(forces, pairs[taut].T.ravel(), np.concatenate([f, -f]))
+    f = tensions[:, None] * directions  # zero for slack tendons: adding it changes no sum
+    forces = np.zeros(q.shape)
+    np.add.at(forces, ends, np.concatenate([f, -f]))
     return TendonForces(forces, tensions, lengths, directions)
 
 
