@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from trussbot_core import forces
+from trussbot_core.collision import barrier_with_derivative
 from trussbot_core.forces import coulomb_friction, gravity_forces, ground_contact, tendon_forces
 
 
@@ -94,3 +96,27 @@ def test_no_tendons() -> None:
     res = tendon_forces(np.ones((4, 3)), np.zeros((0, 2), dtype=int), np.zeros(0), gamma_t=5e4)
     assert res.forces.shape == (4, 3) and np.all(res.forces == 0.0)
     assert res.tensions.shape == res.lengths.shape == (0,) and res.directions.shape == (0, 3)
+
+
+@pytest.mark.parametrize(("d_min", "d_max", "beta_max"), [(0.0, 2e-3, 1e4), (-1e-3, 5e-3, 1e4), (1e-4, 3e-4, 25.0), (0.0, 1.0, 1e8)])
+def test_ground_barrier_equals_the_collision_barrier(d_min: float, d_max: float, beta_max: float) -> None:
+    """Every height, in range, capped, beyond, at the bounds, infinite or NaN: the same bits."""
+    rng = np.random.default_rng(5)
+    span = d_max - d_min
+    cap = span / (1.0 + np.sqrt(beta_max))  # the gap where β reaches β_max
+    special = [d_min, d_max, d_min + cap, d_min + 0.25 * cap, d_min - 1.0, np.nextafter(d_min, np.inf),
+               np.nextafter(d_max, -np.inf), np.inf, -np.inf, np.nan]
+    d = np.concatenate([
+        rng.uniform(d_min - 0.2 * span, d_max + 0.2 * span, 2000),
+        d_min + cap * rng.uniform(0.0, 2.0, 2000),
+        np.array(special),
+    ])
+    beta, slope = forces._ground_barrier(d, d_min, d_max, beta_max)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        ref_beta, ref_slope = barrier_with_derivative(d, d_min, d_max, beta_max)
+    assert _same(beta, ref_beta) and _same(slope, ref_slope)
+
+
+def test_ground_barrier_rejects_an_empty_range() -> None:
+    with pytest.raises(ValueError):
+        forces._ground_barrier(np.zeros(3), 2e-3, 2e-3)
