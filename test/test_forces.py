@@ -120,3 +120,28 @@ def test_ground_barrier_equals_the_collision_barrier(d_min: float, d_max: float,
 def test_ground_barrier_rejects_an_empty_range() -> None:
     with pytest.raises(ValueError):
         forces._ground_barrier(np.zeros(3), 2e-3, 2e-3)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_friction_equals_the_selection_formula(seed: int) -> None:
+    """Sticking, slipping, off the ground, zero and exactly-at-the-limit holds: the same bits
+    as selecting f_t, the capped f_t or 0 per vertex."""
+    rng = np.random.default_rng(seed)
+    n, mu = 200, 0.15
+    normal = np.where(rng.random(n) < 0.6, rng.uniform(0.0, 2.0, n), rng.choice([0.0, -1.0], n))
+    holding = rng.normal(scale=rng.choice([1e-3, 0.1, 1.0]), size=(n, 3))
+    holding[rng.random(n) < 0.1, :2] = 0.0
+    edge = rng.random(n) < 0.1  # |f_t| = μ|N| exactly, as far as the rounding goes
+    holding[edge, :2] = [mu, 0.0]
+    normal[edge] = 1.0
+    friction, stick = coulomb_friction(holding, normal, mu)
+    f_t = holding.copy()
+    f_t[:, 2] = 0.0
+    limit = mu * np.abs(normal)
+    magnitude = np.linalg.norm(f_t, axis=1)
+    ref_stick = (normal > 0.0) & (magnitude <= limit)
+    slip = (normal > 0.0) & ~ref_stick
+    capped = f_t * (limit / np.maximum(magnitude, 1e-300))[:, None]
+    ref = np.where(ref_stick[:, None], f_t, np.where(slip[:, None], capped, 0.0))
+    assert np.array_equal(stick, ref_stick)
+    assert _same(friction, ref)

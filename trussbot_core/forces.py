@@ -126,13 +126,17 @@ def coulomb_friction(holding_force: np.ndarray, normal: np.ndarray, mu: float) -
     displacement of a step in which the vertex sticks. Coulomb's law: if its magnitude is
     ≤ μ|N| the vertex sticks and friction is that force; otherwise it slips and friction is
     μ|N| along it, i.e. against the sliding. Returns (friction (V, 3) N, sticking (V,) bool).
+    The z component of ``holding_force`` is ignored; its x, y must be finite everywhere (zero
+    where there is no contact will do): off the ground, friction is 0 times the holding force.
     """
-    f_t = tangential(holding_force)
+    x, y = holding_force[:, 0], holding_force[:, 1]
     limit = mu * np.abs(normal)
-    magnitude = np.linalg.norm(f_t, axis=1)
+    magnitude = np.sqrt(x * x + y * y)  # np.linalg.norm(tangential(holding_force), axis=1): same bits
     touching = normal > 0.0
     stick = touching & (magnitude <= limit)
-    slip = touching & ~stick
-    capped = f_t * (limit / np.maximum(magnitude, 1e-300))[:, None]
-    friction = np.where(stick[:, None], f_t, np.where(slip[:, None], capped, 0.0))
+    # friction = scale·f_t: 1 sticking, μ|N|/|f_t| slipping, 0 off the ground (one (V,) factor
+    # instead of (V, 3) selections: f_t·1 and the capped f_t·(μ|N|/|f_t|) are the same bits)
+    scale = np.where(stick, 1.0, np.where(touching, limit / np.maximum(magnitude, 1e-300), 0.0))
+    friction = holding_force * scale[:, None]
+    friction[:, 2] = 0.0
     return friction, stick
