@@ -1,16 +1,19 @@
 """External and actuation forces (paper eq. 7, 12–15), each a small function on (V, 3) arrays.
 
 All positions in metres, forces in newtons. Self-collision (eq. 8–11) lives in ``collision``;
-its barrier β is reused here for the ground (eq. 13).
+its barrier β serves the ground too (eq. 13), evaluated here by an equivalent formulation with
+fewer numpy calls (these functions run at every step on small arrays, where the per-call
+overhead of numpy is the cost).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .collision import barrier_with_derivative
+from .collision import DEFAULT_BETA_MAX
 
 
 @dataclass(frozen=True)
@@ -35,15 +38,15 @@ def tendon_forces(q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gam
     if len(pairs) == 0:
         empty = np.zeros(0)
         return TendonForces(np.zeros_like(q), empty, empty, np.zeros((0, 3)))
-    d = q[pairs[:, 1]] - q[pairs[:, 0]]
+    ends = pairs.T.ravel()  # (2T,) the a ends, then the b ends
+    at_ends = q.take(ends, axis=0)
+    d = at_ends[len(pairs):] - at_ends[: len(pairs)]
     lengths = np.sqrt(np.add.reduce(d * d, axis=1))  # np.linalg.norm(d, axis=1), same bits
     directions = d / np.maximum(lengths, 1e-15)[:, None]
     tensions = gamma_t * np.maximum(lengths - max_lengths, 0.0)
-    forces = np.zeros_like(q)
-    taut = np.flatnonzero(tensions > 0.0)  # slack tendons add nothing
-    if len(taut):
-        f = tensions[taut, None] * directions[taut]
-        np.add.at(forces, pairs[taut].T.ravel(), np.concatenate([f, -f]))
+    f = tensions[:, None] * directions  # zero for slack tendons: adding it changes no sum
+    forces = np.zeros(q.shape)
+    np.add.at(forces, ends, np.concatenate([f, -f]))
     return TendonForces(forces, tensions, lengths, directions)
 
 
@@ -77,10 +80,35 @@ def ground_contact(q: np.ndarray, gamma_n: float, d_min: float, d_max: float, he
     bound (capped) as d → d_min and is zero with zero slope at d_max.
     """
     d = q[:, 2] - height
-    beta, slope = barrier_with_derivative(d, d_min, d_max)
+    beta, slope = _ground_barrier(d, d_min, d_max)
     normal = gamma_n * beta
     stiffness = -gamma_n * slope
     return GroundContact(normal=normal, stiffness=stiffness, in_contact=normal > 0.0, heights=d)
+
+
+def _ground_barrier(
+    d: np.ndarray, d_min: float, d_max: float, beta_max: float = DEFAULT_BETA_MAX
+) -> tuple[np.ndarray, np.ndarray]:
+    """``collision.barrier_with_derivative`` (β, dβ/dd in 1/m) of float heights ``d`` (V,) m,
+    the same values bit for bit (up to the sign of zero slopes), in half the numpy calls
+    (9 against 16 µs for the 124 vertices of the ring).
+
+    Every entry goes through the formula at a clamped height instead of selecting the ones in
+    range: heights ≥ d_max (and NaN) are clamped to d_max, where β = 0 with zero slope; heights
+    below d_min + g_cap/4, g_cap = (d_max − d_min)/(1 + √β_max) the gap where the cap starts,
+    to that height, deep inside the capped range, where β = β_max with zero slope as at and
+    below d_min. Heights in between are the barrier's own arguments.
+    """
+    if not d_max > d_min:
+        raise ValueError(f"need d_max > d_min, got d_min={d_min}, d_max={d_max}")
+    span = d_max - d_min
+    x = np.maximum(np.fmin(d, d_max), d_min + 0.25 * span / (1.0 + math.sqrt(beta_max)))
+    gap = x - d_min
+    ratio = (d_max - x) / gap
+    square = ratio * ratio
+    # −2·ratio·span/gap², written as ratio·(−2·span)/gap²: the same rounding (−2· is exact)
+    slope = np.where(square < beta_max, ratio * (-2.0 * span) / (gap * gap), 0.0)
+    return np.minimum(square, beta_max), slope
 
 
 def tangential(v: np.ndarray) -> np.ndarray:
@@ -98,13 +126,17 @@ def coulomb_friction(holding_force: np.ndarray, normal: np.ndarray, mu: float) -
     displacement of a step in which the vertex sticks. Coulomb's law: if its magnitude is
     ≤ μ|N| the vertex sticks and friction is that force; otherwise it slips and friction is
     μ|N| along it, i.e. against the sliding. Returns (friction (V, 3) N, sticking (V,) bool).
+    The z component of ``holding_force`` is ignored; its x, y must be finite everywhere (zero
+    where there is no contact will do): off the ground, friction is 0 times the holding force.
     """
-    f_t = tangential(holding_force)
+    x, y = holding_force[:, 0], holding_force[:, 1]
     limit = mu * np.abs(normal)
-    magnitude = np.linalg.norm(f_t, axis=1)
+    magnitude = np.sqrt(x * x + y * y)  # np.linalg.norm(tangential(holding_force), axis=1): same bits
     touching = normal > 0.0
     stick = touching & (magnitude <= limit)
-    slip = touching & ~stick
-    capped = f_t * (limit / np.maximum(magnitude, 1e-300))[:, None]
-    friction = np.where(stick[:, None], f_t, np.where(slip[:, None], capped, 0.0))
+    # friction = scale·f_t: 1 sticking, μ|N|/|f_t| slipping, 0 off the ground (one (V,) factor
+    # instead of (V, 3) selections: f_t·1 and the capped f_t·(μ|N|/|f_t|) are the same bits)
+    scale = np.where(stick, 1.0, np.where(touching, limit / np.maximum(magnitude, 1e-300), 0.0))
+    friction = holding_force * scale[:, None]
+    friction[:, 2] = 0.0
     return friction, stick
