@@ -262,6 +262,7 @@ class Simulator:
                 backend=collision_backend,
                 margin=2.0 * self.params.max_step,
                 exact_within=self.exact_collision_range(),
+                regular_side=self.truss.side,
             )
             if self.params.self_collision
             else None
