@@ -213,11 +213,11 @@ def move_and_project(frame: RigidFrame, xi: np.ndarray, templates: np.ndarray, s
 def _tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float) -> tuple[np.ndarray, np.ndarray]:
     """Stiffness of the taut tendons: (indices (K,), Hessian blocks (K, 3, 3) N/m)
     γ_t·ûûᵀ + γ_t·max(1 − l_k/L, 0)·(I − ûûᵀ) (the tension's geometric term); slack ones add nothing."""
-    taut = np.flatnonzero(tendons.tensions > 0)
-    u = tendons.directions[taut]
+    taut = (tendons.tensions > 0).nonzero()[0]
+    u = tendons.directions.take(taut, axis=0)
     outer = u[:, :, None] * u[:, None, :]
-    geo = gamma_t * np.maximum(1.0 - max_lengths[taut] / np.maximum(tendons.lengths[taut], 1e-15), 0.0)
-    return taut, gamma_t * outer + geo[:, None, None] * (np.eye(3) - outer)
+    geo = gamma_t * np.maximum(1.0 - max_lengths.take(taut) / np.maximum(tendons.lengths.take(taut), 1e-15), 0.0)
+    return taut, gamma_t * outer + geo[:, None, None] * (_EYE3 - outer)
 
 
 def _largest_norm(v: np.ndarray) -> float:
@@ -376,7 +376,7 @@ class Simulator:
         r = frame.r.reshape(-1, 4, 3)
         # gap rate = Σ_a wi_a û·δp_a − Σ_b wj_b û·δp_b; per module: û·δt + (Σ w r × û)·δθ;
         # both sides at once: rows 0..K−1 module i, K..2K−1 module j
-        arms = np.einsum("ka,kac->kc", np.concatenate([contact.shares_i, contact.shares_j]), r[pairs.T.ravel()])
+        arms = np.einsum("ka,kac->kc", np.concatenate([contact.shares_i, contact.shares_j]), r.take(pairs.T.ravel(), axis=0))
         lever = cross(arms, np.concatenate([u, u]))
         k = len(pairs)
         grads = np.concatenate([u, lever[:k], -u, -lever[k:]], axis=1)
@@ -484,12 +484,12 @@ class Simulator:
         displacements J ξ (V, 3), number of slipping vertices)."""
         anchors = self._anchors
         at = np.flatnonzero(contacts)  # (C,) the touching vertices
-        held = anchors[at]
+        held = anchors.take(at, axis=0)
         fresh = np.isnan(held[:, 0])
         held[fresh] = q[at[fresh], :2]  # contact begins: anchor where the vertex touched down
         anchors[:] = np.nan
         anchors[at] = held
-        planar = q[at, :2]
+        planar = q.take(at, axis=0)[:, :2]
         pull = STICK_STIFFNESS * (held - planar)  # (C, 2) stick-spring forces at the step start
         sticking_force = force.copy()
         sticking_force[at, :2] += pull

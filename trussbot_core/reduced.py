@@ -100,7 +100,7 @@ class RigidFrame:
 
     def expand_at(self, xi: np.ndarray, vertices: np.ndarray) -> np.ndarray:
         """(K, 3) linearised displacements J_v ξ of ``vertices`` (K,) only, for ``xi`` (6N,)."""
-        moved = self.jac[vertices] @ xi.reshape(self.n_modules, 6)[vertices // 4][:, :, None]
+        moved = self.jac.take(vertices, axis=0) @ xi.reshape(self.n_modules, 6).take(vertices // 4, axis=0)[:, :, None]
         return np.asarray(moved[:, :, 0])
 
     def rows(self, vertices: np.ndarray, axes: np.ndarray) -> np.ndarray:
@@ -149,11 +149,16 @@ class BandedCholesky:
     Woodbury identity (B + UCUᵀ)⁻¹ = B⁻¹ − B⁻¹U (I + C UᵀB⁻¹U)⁻¹ C UᵀB⁻¹ (no C⁻¹: C may be
     singular). With B = LLᵀ (LAPACK pbtrf) and V = L⁻¹U, a solve is
     x = L⁻ᵀ(y − V K Vᵀy), y = L⁻¹b, K = (I + C VᵀV)⁻¹ C: two banded triangular solves, as for B alone.
+    ``positions`` (n,): the inverse permutation of ``dofs`` (computed if not given).
     """
 
-    def __init__(self, band: np.ndarray, kd: int, dofs: np.ndarray, u: np.ndarray, c: np.ndarray) -> None:
+    def __init__(self, band: np.ndarray, kd: int, dofs: np.ndarray, u: np.ndarray, c: np.ndarray, positions: np.ndarray | None = None) -> None:
         self.band, self.kd, self.dofs, self.u, self.c = band, kd, dofs, u, c
         n = len(dofs)
+        if positions is None:
+            positions = np.empty_like(dofs)
+            positions[dofs] = np.arange(n)
+        self.positions = positions
         factor, info = _pbtrf(band[: (kd + 1) * n].reshape(kd + 1, n), lower=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"reduced matrix not positive definite (pbtrf info {info})")
@@ -175,13 +180,11 @@ class BandedCholesky:
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """A⁻¹ rhs for rhs (n,) or (n, k), in the natural order."""
-        y = self._triangular(rhs[self.dofs].reshape(len(self.dofs), -1), "N")
+        y = self._triangular(rhs.take(self.dofs, axis=0).reshape(len(self.dofs), -1), "N")
         if self._v is not None and self._k is not None:
             y = y - self._v @ (self._k @ (self._v.T @ y))
         x = self._triangular(y, "T")
-        out = np.empty_like(x)
-        out[self.dofs] = x
-        return out.reshape(rhs.shape)
+        return np.asarray(x.take(self.positions, axis=0).reshape(rhs.shape))
 
 
 def band_order(module_pairs: np.ndarray, n_modules: int) -> tuple[np.ndarray, int]:
@@ -380,7 +383,7 @@ class ReducedAssembler:
         c = np.zeros((n_low, n_low))
         if len(far):
             bp = self.pairs[self.joints :][far]
-            g = np.concatenate([frame.jac[bp[:, 0]], -frame.jac[bp[:, 1]]], axis=2)  # (F, 3, 12)
+            g = np.concatenate([frame.jac.take(bp[:, 0], axis=0), -frame.jac.take(bp[:, 1], axis=0)], axis=2)  # (F, 3, 12)
             cols = np.arange(3 * len(far)).reshape(-1, 3)
             ut[cols[:, :, None], self._pair_positions[far][:, None, :]] = g
             c[cols[:, :, None], cols[:, None, :]] = pair_blocks[far_at]
@@ -389,7 +392,7 @@ class ReducedAssembler:
             single = 3 * len(far) + np.arange(len(k))
             ut[single[:, None], self._pair_dofs(pairs)] = grads
             c[single, single] = k
-        return BandedCholesky(band, self.kd, self._dofs, ut.T, c)
+        return BandedCholesky(band, self.kd, self._dofs, ut.T, c, self._dof_position)
 
     def _pair_dofs(self, module_pairs: np.ndarray) -> np.ndarray:
         """(K, 12) permuted unknowns of module pairs (K, 2): the 6 of the first, then the second."""
@@ -411,14 +414,14 @@ class ReducedAssembler:
             scaled = (full @ jac).reshape(-1, 12, 6)
         module_diag = np.swapaxes(module_jac, 1, 2) @ scaled  # (N, 6, 6)
         ends = self._lower_joint_ends if slots.lower_joints else self.pairs[: self.joints].T
-        off = (-self.k_joint) * (np.swapaxes(jac[ends[0]], 1, 2) @ jac[ends[1]])  # (M, 6, 6): −J_aᵀ k J_b
+        off = (-self.k_joint) * (np.swapaxes(jac.take(ends[0], axis=0), 1, 2) @ jac.take(ends[1], axis=0))  # (M, 6, 6): −J_aᵀ k J_b
         parts = [module_diag.ravel(), off.ravel()]
         if not slots.lower_joints:
             parts.append(np.swapaxes(off, 1, 2).ravel())
         if not len(which):
             return np.concatenate(parts), slots.fixed
         bp = self.pairs[self.joints :][which]
-        g = np.concatenate([jac[bp[:, 0]], -jac[bp[:, 1]]], axis=2)  # (K, 3, 12): δ(p_a − p_b)/δξ
+        g = np.concatenate([jac.take(bp[:, 0], axis=0), -jac.take(bp[:, 1], axis=0)], axis=2)  # (K, 3, 12): δ(p_a − p_b)/δξ
         parts.append((np.swapaxes(g, 1, 2) @ (pair_blocks @ g)).ravel())
         return np.concatenate(parts), np.concatenate([slots.fixed, slots.pairs[which].ravel()])
 
@@ -434,7 +437,7 @@ class ReducedAssembler:
             assert self._band is not None  # a BandedCholesky comes from a banded assembler
             band = factorization.band.copy()
             np.add.at(band, self._band.module_diagonals(self.n // 6)[vertices // 4].ravel(), change)
-            return BandedCholesky(band, self.kd, self._dofs, factorization.u, factorization.c)
+            return BandedCholesky(band, self.kd, self._dofs, factorization.u, factorization.c, self._dof_position)
         mat = factorization.mat.copy()
         np.add.at(mat.reshape(-1), self._dense_slots.module_diagonals(self.n // 6)[vertices // 4].ravel(), change)
         return DenseCholesky(mat)
