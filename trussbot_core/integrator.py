@@ -54,12 +54,13 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 from threadpoolctl import ThreadpoolController
 
 from .collision import SelfCollision
 from .config import Scenario
 from .forces import TendonForces, coulomb_friction, gravity_forces, ground_contact, tendon_forces
-from .reduced import BandedCholesky, Factorization, ReducedAssembler, RigidFrame, cross, cross_matrices
+from .reduced import BandedCholesky, Factorization, ReducedAssembler, RigidFrame, cross
 from .springs import SpringModel
 from .topology import MODULE_EDGES
 
@@ -160,10 +161,9 @@ POLAR_TOLERANCE = 1e-8
 
 
 def rodrigues(theta: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation matrices by the angle |θ| about θ/|θ| for rotation vectors ``theta`` (N, 3)."""
-    angle = np.sqrt(np.einsum("nk,nk->n", theta, theta))
-    k = cross_matrices(theta / np.maximum(angle, 1e-300)[:, None])
-    return np.asarray(np.eye(3) + np.sin(angle)[:, None, None] * k + (1 - np.cos(angle))[:, None, None] * (k @ k))
+    """(N, 3, 3) rotation matrices by the angle |θ| about θ/|θ| for rotation vectors ``theta`` (N, 3)
+    (the exponential map, by scipy's ``Rotation.from_rotvec``: one compiled call)."""
+    return np.asarray(Rotation.from_rotvec(theta).as_matrix()).reshape(-1, 3, 3)
 
 
 def move_modules(q: np.ndarray, xi: np.ndarray) -> np.ndarray:

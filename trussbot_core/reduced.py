@@ -45,15 +45,6 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def cross_matrices(r: np.ndarray) -> np.ndarray:
-    """(V, 3, 3) [r]× for (V, 3) vectors: [r]× x = r × x."""
-    out = np.zeros((len(r), 3, 3))
-    out[:, 0, 1], out[:, 0, 2] = -r[:, 2], r[:, 1]
-    out[:, 1, 0], out[:, 1, 2] = r[:, 2], -r[:, 0]
-    out[:, 2, 0], out[:, 2, 1] = -r[:, 1], r[:, 0]
-    return out
-
-
 # entries (row, 3 + col) of −[r]× in J_v = [I, −[r]×]: r component and sign of each
 _SKEW_ROWS = np.array([0, 0, 1, 1, 2, 2])
 _SKEW_COLS = np.array([4, 5, 3, 5, 3, 4])
