@@ -235,6 +235,23 @@ def test_divergence_is_detected_not_propagated() -> None:
         sim.step()
 
 
+def test_assigned_states_are_placed_as_rigid_modules() -> None:
+    sim = Simulator(load_scenario("ring"))
+    rng = np.random.default_rng(3)
+    noisy = sim.q + rng.normal(scale=3e-7, size=sim.q.shape)  # e.g. a state stored in float32
+    sim.q = noisy
+    side = sim.truss.side
+    assert np.abs(edge_lengths(sim.q) - side).max() < 1e-12 * side
+    assert np.abs(sim.q - noisy).max() < 2e-6  # the closest placement, not another state
+    sim.step()  # the collision detector's regular-module path accepts it
+    with pytest.raises(ValueError, match="shape"):
+        sim.q = noisy[:-1]
+    bad = noisy.copy()
+    bad[5, 1] = np.inf
+    with pytest.raises(ValueError, match="finite"):
+        sim.q = bad
+
+
 def test_a_torn_truss_is_reported() -> None:
     sim = Simulator(load_scenario("gripper"))
     sim.q = sim.q.copy()

@@ -298,9 +298,27 @@ class Simulator:
 
     # -- state ----------------------------------------------------------------------------------
 
+    @property
+    def q(self) -> np.ndarray:
+        """(4N, 3) m: the current vertices, every module an exact regular tetrahedron."""
+        return self._q
+
+    @q.setter
+    def q(self, value: np.ndarray) -> None:
+        """Place every module's regular tetrahedron (its template) closest to the corners
+        ``value`` (4N, 3), m (batched Kabsch: the state stays a set of rigid modules, which the
+        step and the collision detector rely on). ValueError for a wrong shape or non-finite
+        values."""
+        value = np.asarray(value, dtype=float)
+        if value.shape != (self.truss.n_vertices, 3):
+            raise ValueError(f"q must have shape ({self.truss.n_vertices}, 3), got {value.shape}")
+        if not np.isfinite(value).all():
+            raise ValueError("q must be finite")
+        self._q = project_modules(value, self._templates)
+
     def reset(self) -> None:
         """Back to the scenario's initial vertices and tendon lengths, time 0."""
-        self.q = project_modules(self.scenario.q0, self._templates)
+        self.q = self.scenario.q0
         self.time = 0.0
         self.steps = 0
         self._max_lengths = np.array([t.length for t in self.truss.tendons], dtype=float)
@@ -409,7 +427,7 @@ class Simulator:
 
     def _step(self) -> StepInfo:
         p = self.params
-        q = self.q
+        q = self._q
         if not np.isfinite(q).all():
             raise SimulationDiverged(f"step {self.steps + 1}: the state holds non-finite vertex positions")
         energy, grad = self._springs.energy_gradient(q, edge_forces=False)  # Jᵀ∇E_edge = 0: rigid modules
@@ -453,7 +471,7 @@ class Simulator:
         xi *= scale
         q_new = move_and_project(frame, xi, self._templates, self._template_scales)
         max_gap = self._check(q_new)
-        self.q = q_new
+        self._q = q_new
         self.steps += 1
         self.time = self.steps * p.dt
         self.last_info = StepInfo(
