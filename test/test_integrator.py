@@ -258,3 +258,50 @@ def test_a_torn_truss_is_reported() -> None:
     sim.q[:4] += np.array([1.0, 0.0, 0.0])  # pull module 0 off the chain by 1 m
     with pytest.raises(SimulationDiverged, match="came apart"):
         sim.step()
+
+
+def test_rodrigues_of_the_negated_vector_is_the_exact_transpose() -> None:
+    """move_and_project takes Rᵀ as rodrigues(−θ): the same bits as transposing R(θ), which the
+    public scipy call also gives."""
+    from scipy.spatial.transform import Rotation
+
+    from trussbot_core.integrator import rodrigues
+
+    rng = np.random.default_rng(7)
+    for scale in (0.0, 1e-12, 1e-6, 1e-3, 0.3, 3.0):
+        theta = rng.normal(scale=scale, size=(31, 3))
+        rot = rodrigues(theta)
+        assert rot.shape == (31, 3, 3)
+        np.testing.assert_array_equal(rot, Rotation.from_rotvec(theta).as_matrix())
+        np.testing.assert_array_equal(rodrigues(-theta), np.swapaxes(rot, 1, 2))
+
+
+def test_small_determinants_match_numpy() -> None:
+    from trussbot_core.integrator import _determinants
+
+    a = np.random.default_rng(8).normal(size=(40, 3, 3))
+    np.testing.assert_allclose(_determinants(a), np.linalg.det(a), rtol=1e-13, atol=1e-14)
+
+
+def test_move_and_project_with_precomputed_templates_and_mirrored_modules() -> None:
+    """The precomputed scales and transposes give the same bits; a module mirrored relative to
+    its template (orthogonal X with det −1) takes the SVD path (the Kabsch placement of its
+    template, not a reflection)."""
+    from trussbot_core.integrator import template_scales
+
+    q0 = load_scenario("chain", modules=6).q0
+    orient = module_orientations(q0)
+    templates = np.where(orient[:, None, None] > 0, regular_template(SIDE)[None], regular_template(SIDE)[[1, 0, 2, 3]][None])
+    rigid = project_modules(q0, templates)
+    rng = np.random.default_rng(9)
+    xi = np.concatenate([rng.normal(scale=1e-3, size=(6, 3)), rng.normal(scale=0.05, size=(6, 3))], axis=1).ravel()
+    frame = RigidFrame(rigid)
+    plain = move_and_project(frame, xi, templates)
+    transposed = np.ascontiguousarray(np.swapaxes(templates, 1, 2))
+    np.testing.assert_array_equal(move_and_project(frame, xi, templates, template_scales(templates), transposed), plain)
+    mirrored = rigid.copy()
+    mirrored[4:8] = rigid[[5, 4, 6, 7]]  # module 1 reflected: same corners, opposite orientation
+    expected = project_modules(move_modules(mirrored, xi), templates)
+    out = move_and_project(RigidFrame(mirrored), xi, templates)
+    np.testing.assert_allclose(out, expected, atol=1e-15)
+    np.testing.assert_array_equal(module_orientations(out), orient)

@@ -160,10 +160,31 @@ def project_modules(q: np.ndarray, templates: np.ndarray) -> np.ndarray:
 POLAR_TOLERANCE = 1e-8
 
 
+def _scipy_rotvec_matrices() -> Callable[[np.ndarray], np.ndarray]:
+    """Rotation vectors (N, 3) → matrices (N, 3, 3) by scipy's compiled backend, the functions
+    ``Rotation.from_rotvec(θ).as_matrix()`` dispatches to for float64 (N, 3) input (same bits,
+    without its ~7 µs of array-API dispatch); the public call where that private module is
+    missing or different."""
+    try:
+        from scipy.spatial.transform import _rotation_cy as backend
+
+        probe = np.array([[0.1, -0.2, 0.3]])
+        if np.array_equal(np.asarray(backend.as_matrix(backend.from_rotvec(probe))), Rotation.from_rotvec(probe).as_matrix()):
+            return lambda theta: np.asarray(backend.as_matrix(backend.from_rotvec(theta)))
+    except (ImportError, AttributeError, TypeError, ValueError):
+        pass
+    return lambda theta: np.asarray(Rotation.from_rotvec(theta).as_matrix()).reshape(-1, 3, 3)
+
+
+_rotvec_matrices = _scipy_rotvec_matrices()
+
+
 def rodrigues(theta: np.ndarray) -> np.ndarray:
     """(N, 3, 3) rotation matrices by the angle |θ| about θ/|θ| for rotation vectors ``theta`` (N, 3)
-    (the exponential map, by scipy's ``Rotation.from_rotvec``: one compiled call)."""
-    return np.asarray(Rotation.from_rotvec(theta).as_matrix()).reshape(-1, 3, 3)
+    (the exponential map, by scipy's ``Rotation.from_rotvec``: one compiled call). Its formulas
+    are odd in θ's quaternion vector part, so ``rodrigues(-θ)`` is ``rodrigues(θ)`` transposed
+    bit for bit (``move_and_project`` takes Rᵀ that way, contiguous)."""
+    return _rotvec_matrices(theta)
 
 
 def move_modules(q: np.ndarray, xi: np.ndarray) -> np.ndarray:
@@ -183,9 +204,30 @@ def template_scales(templates: np.ndarray) -> np.ndarray:
 
 _EYE3 = np.eye(3)
 _EYE3.flags.writeable = False
+_EYE3_15 = 1.5 * _EYE3  # the Newton–Schulz step's 3I/2
+_EYE3_15.flags.writeable = False
+
+# det of (N, 3, 3) matrices flattened to (N, 9): Σ over the 6 permutations p of sign(p)·a₀ₚ₀a₁ₚ₁a₂ₚ₂
+_DET_ROW0 = np.array([0, 0, 1, 1, 2, 2])
+_DET_ROW1 = 3 + np.array([1, 2, 0, 2, 0, 1])
+_DET_ROW2 = 6 + np.array([2, 1, 2, 0, 1, 0])
+_DET_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
 
 
-def move_and_project(frame: RigidFrame, xi: np.ndarray, templates: np.ndarray, scales: np.ndarray | None = None) -> np.ndarray:
+def _determinants(a: np.ndarray) -> np.ndarray:
+    """(N,) determinants of ``a`` (N, 3, 3) by the Leibniz formula (np.linalg.det's LU costs
+    twice as much on small stacks; the two agree to round-off)."""
+    flat = a.reshape(-1, 9)
+    return np.asarray((flat.take(_DET_ROW0, axis=1) * flat.take(_DET_ROW1, axis=1) * flat.take(_DET_ROW2, axis=1)) @ _DET_SIGN)
+
+
+def move_and_project(
+    frame: RigidFrame,
+    xi: np.ndarray,
+    templates: np.ndarray,
+    scales: np.ndarray | None = None,
+    transposed: np.ndarray | None = None,
+) -> np.ndarray:
     """``project_modules(move_modules(q, xi), templates)`` up to round-off for the configuration
     q of ``frame``, without an SVD when its modules are rigid placements of their ``templates``
     (N, 4, 3) up to round-off (every state the step produces). Returns (4N, 3).
@@ -193,20 +235,21 @@ def move_and_project(frame: RigidFrame, xi: np.ndarray, templates: np.ndarray, s
     For a regular tetrahedron T (rows centred) TᵀT = σI, σ = |T|²/3, so for a placement
     m = TR₀ + c moved by the rotation R, Tᵀ(m − c)Rᵀ = σR₀Rᵀ, and Kabsch's rotation is the polar
     factor of X = Tᵀ(m − c)Rᵀ/σ: one Newton–Schulz step X(3I − XᵀX)/2 when |XᵀX − I| ≤
-    ``POLAR_TOLERANCE``; the centroid moves to c + δt. Any other input (a module deformed by
-    more than that, or mirrored) takes the SVD of ``project_modules``. ``scales``: the
-    templates' :func:`template_scales`, if precomputed.
+    ``POLAR_TOLERANCE`` and det X > 0; the centroid moves to c + δt. Any other input (a module
+    deformed by more than that, or mirrored) takes the SVD of ``project_modules``. ``scales``
+    (N, 1, 1) m² and ``transposed`` (N, 3, 4) m: the templates' :func:`template_scales` and
+    C-contiguous transposes Tᵀ, if precomputed (the simulator builds them once).
     """
     x = xi.reshape(-1, 6)
-    rot_t = np.swapaxes(rodrigues(x[:, 3:]), 1, 2)
+    rot_t = rodrigues(-x[:, 3:])  # (N, 3, 3) Rᵀ, contiguous
     arms = frame.r.reshape(-1, 4, 3)
+    t_t = np.swapaxes(templates, 1, 2) if transposed is None else transposed
+    h = (t_t @ arms) @ rot_t / (template_scales(templates) if scales is None else scales)
+    hth = np.ascontiguousarray(np.swapaxes(h, 1, 2)) @ h  # a contiguous Xᵀ halves the matmul
     moved_centre = frame.centre[:, None, :] + x[:, None, :3]
-    h = (np.swapaxes(templates, 1, 2) @ arms) @ rot_t / (template_scales(templates) if scales is None else scales)
-    hth = np.swapaxes(h, 1, 2) @ h
-    eye = _EYE3
-    if np.abs(hth - eye).max() > POLAR_TOLERANCE or (np.linalg.det(h) <= 0.0).any():
+    if np.abs(hth - _EYE3).max() > POLAR_TOLERANCE or (_determinants(h) <= 0.0).any():
         return project_modules((arms @ rot_t + moved_centre).reshape(-1, 3), templates)
-    placed = templates @ (h @ (1.5 * eye - 0.5 * hth)) + moved_centre
+    placed = templates @ (h @ (_EYE3_15 - 0.5 * hth)) + moved_centre
     return np.asarray(placed.reshape(-1, 3))
 
 
@@ -251,6 +294,7 @@ class Simulator:
         mirrored = base[[1, 0, 2, 3]]
         self._templates = np.where(orient[:, None, None] > 0, base[None], mirrored[None])
         self._template_scales = template_scales(self._templates)
+        self._templates_t = np.ascontiguousarray(np.swapaxes(self._templates, 1, 2))
         self._gravity = gravity_forces(self.truss.module_mass, self.params.gravity)
         self._collision = (
             SelfCollision(
@@ -469,7 +513,7 @@ class Simulator:
         scale = min(1.0, p.max_step / largest) if largest > 0 else 1.0
         scale *= self._collision_step_limit(scale * dq)
         xi *= scale
-        q_new = move_and_project(frame, xi, self._templates, self._template_scales)
+        q_new = move_and_project(frame, xi, self._templates, self._template_scales, self._templates_t)
         max_gap = self._check(q_new)
         self._q = q_new
         self.steps += 1
