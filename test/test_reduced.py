@@ -159,3 +159,21 @@ def test_released_springs_equal_a_fresh_assembly(banded: bool, monkeypatch: pyte
     released = assembler.released(assembler.assemble(frame, blocks, stick), frame, vertices, axes, 1e4)
     rhs = rng.normal(size=186)
     np.testing.assert_allclose(released.solve(rhs), assembler.assemble(frame, blocks, diag).solve(rhs), rtol=1e-9, atol=1e-12)
+
+
+def test_rigid_frame_centres_arms_and_jacobian_blocks() -> None:
+    """RigidFrame's products give the centroids (the corners' sum times ¼, same bits here; at
+    worst round-off elsewhere), exact lever arms and the blocks [I, −[r]×] exactly."""
+    rng = np.random.default_rng(11)
+    q = rng.normal(size=(4 * 31, 3))
+    frame = RigidFrame(q)
+    mods = q.reshape(-1, 4, 3)
+    np.testing.assert_allclose(frame.centre, mods.sum(axis=1) * 0.25, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(frame.r, (mods - frame.centre[:, None, :]).reshape(-1, 3))
+    assert frame.jac.shape == (4 * 31, 3, 6)
+    x, y, z = frame.r.T
+    zero = np.zeros_like(x)
+    skew = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], 1)
+    np.testing.assert_array_equal(frame.jac[:, :, :3], np.broadcast_to(np.eye(3), (4 * 31, 3, 3)))
+    np.testing.assert_array_equal(frame.jac[:, :, 3:], -skew)
+    np.testing.assert_array_equal(frame.jac.reshape(31, 12, 6), frame._module_jac)

@@ -70,14 +70,26 @@ class RigidFrame:
     ``jac.reshape(N, 12, 6)[i]``.
     """
 
+    #: (12, 3): a module's flattened corners (12,) → their mean (3,) (weights ¼, exact in binary)
+    _MEAN = np.kron(np.full((4, 1), 0.25), np.eye(3))
+    #: (3, 18): r → the entries of −[r]× in a row-major (3 × 6) J_v (each one ±r_c, the rest 0)
+    _SKEW = np.zeros((3, 18))
+    _SKEW[_SKEW_FROM, _SKEW_FLAT] = _SKEW_SIGN
+    #: (18,): the identity block [I, 0] of J_v, row-major
+    _TRANSLATION = np.concatenate([np.eye(3), np.zeros((3, 3))], axis=1).ravel()
+    _MEAN.flags.writeable = _SKEW.flags.writeable = _TRANSLATION.flags.writeable = False
+
     def __init__(self, q: np.ndarray) -> None:
         self.n_modules = len(q) // 4
         mods = q.reshape(-1, 4, 3)
-        self.centre = mods.sum(axis=1) * 0.25
+        # products with one ¼ or ±1 weight per output term and zeros elsewhere instead of a
+        # short-axis sum and a scatter (numpy's slowest paths here); OpenBLAS adds the terms in
+        # order, so the values are the same bits (another BLAS could differ by round-off)
+        self.centre = q.reshape(-1, 12) @ self._MEAN
         self.r = (mods - self.centre[:, None, :]).reshape(-1, 3)
-        self.jac = _translation_jacobians(len(q)).copy()
-        # −[r]× = [[0, z, −y], [−z, 0, x], [y, −x, 0]] in columns 3..5
-        self.jac.reshape(-1, 18)[:, _SKEW_FLAT] = self.r[:, _SKEW_FROM] * _SKEW_SIGN
+        jac = self.r @ self._SKEW
+        jac += self._TRANSLATION
+        self.jac = jac.reshape(-1, 3, 6)
         self._module_jac = self.jac.reshape(self.n_modules, 12, 6)
 
     def reduce_forces(self, f: np.ndarray) -> np.ndarray:
