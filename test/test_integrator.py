@@ -305,3 +305,55 @@ def test_move_and_project_with_precomputed_templates_and_mirrored_modules() -> N
     out = move_and_project(RigidFrame(mirrored), xi, templates)
     np.testing.assert_allclose(out, expected, atol=1e-15)
     np.testing.assert_array_equal(module_orientations(out), orient)
+
+
+def test_step_limits_blas_threads_and_restores_them() -> None:
+    from trussbot_core.integrator import _blas_libraries, _limit_blas_threads
+
+    libs = _blas_libraries()
+    before = [lib.num_threads for lib in libs]
+    sim = Simulator(load_scenario("gripper"))
+    seen: list[list[int]] = []
+    inner = sim._step
+
+    def spy() -> object:
+        seen.append([lib.num_threads for lib in libs])
+        return inner()
+
+    sim._step = spy  # type: ignore[method-assign]
+    sim.step()
+    assert seen == [[1] * len(libs)]
+    assert [lib.num_threads for lib in libs] == before
+    sim.q = sim.q.copy()
+    sim._q[0] = np.nan
+    with pytest.raises(SimulationDiverged):
+        sim.step()
+    assert [lib.num_threads for lib in libs] == before  # restored on errors too
+    changed = _limit_blas_threads(before[0] if libs else 1)
+    assert all(count != (before[0] if libs else 1) for _, count in changed)
+    for lib, count in changed:
+        lib.set_num_threads(count)
+
+
+def test_largest_norm_and_collision_step_limit_against_explicit_norms() -> None:
+    from trussbot_core.integrator import _largest_norm
+
+    rng = np.random.default_rng(12)
+    v = rng.normal(size=(124, 3))
+    assert _largest_norm(v) == pytest.approx(np.linalg.norm(v, axis=1).max(), rel=1e-15)
+    assert _largest_norm(np.zeros((0, 3))) == 0.0
+    v[7, 1] = np.nan
+    assert np.isnan(_largest_norm(v))
+    sim = Simulator(load_scenario("ring"))
+    for _ in range(11):  # the first candidate pair appears at step 11
+        sim.step()
+    res = sim._collision.result if sim._collision is not None else None
+    assert res is not None and len(res.pairs)
+    dq = rng.normal(scale=1e-2, size=sim.q.shape)
+    motion = np.linalg.norm(dq, axis=1).reshape(-1, 4).max(axis=1)
+    closing = motion[res.pairs[:, 0]] + motion[res.pairs[:, 1]]
+    allowed = 0.5 * np.maximum(res.distances - sim.params.collision_d_min, 0.0)
+    expected = min(1.0, float(np.min(allowed / closing)))
+    assert expected < 1.0  # the limit is active for this motion
+    assert sim._collision_step_limit(dq) == expected
+    assert sim._collision_step_limit(np.zeros_like(dq)) == 1.0

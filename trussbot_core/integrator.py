@@ -107,21 +107,28 @@ def _blas_libraries() -> tuple[Any, ...]:
     return tuple(lib for lib in ThreadpoolController().lib_controllers if lib.user_api == "blas")
 
 
-@contextmanager
-def _blas_threads(n: int) -> Iterator[None]:
-    """BLAS limited to ``n`` threads inside the block, restored after: threadpoolctl's
-    ``limit`` without its per-call library lookup (~1 µs instead of ~10 µs per step)."""
-    libs = _blas_libraries()
-    saved = [lib.num_threads for lib in libs]
-    for lib, count in zip(libs, saved, strict=True):
+def _limit_blas_threads(n: int) -> list[tuple[Any, int]]:
+    """Set every BLAS library not at ``n`` threads to ``n``; returns (library, previous count)
+    of those changed, for the caller to restore: threadpoolctl's ``limit`` without its per-call
+    library lookup and context manager (~1 µs instead of ~10 µs per step)."""
+    changed = []
+    for lib in _blas_libraries():
+        count = lib.num_threads
         if count != n:
             lib.set_num_threads(n)
+            changed.append((lib, count))
+    return changed
+
+
+@contextmanager
+def _blas_threads(n: int) -> Iterator[None]:
+    """BLAS limited to ``n`` threads inside the block, restored after (see ``_limit_blas_threads``)."""
+    changed = _limit_blas_threads(n)
     try:
         yield
     finally:
-        for lib, count in zip(libs, saved, strict=True):
-            if count != n:
-                lib.set_num_threads(count)
+        for lib, count in changed:
+            lib.set_num_threads(count)
 
 
 def regular_template(side: float) -> np.ndarray:
@@ -264,8 +271,12 @@ def _tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: floa
 
 
 def _largest_norm(v: np.ndarray) -> float:
-    """Largest row norm of ``v`` (K, 3) (0 for K = 0)."""
-    return float(np.sqrt(np.einsum("kc,kc->k", v, v).max(initial=0.0)))
+    """Largest row norm of ``v`` (K, 3) (0 for K = 0; NaN if ``v`` holds one)."""
+    return math.sqrt(np.einsum("kc,kc->k", v, v).max(initial=0.0))
+
+
+_ONES3 = np.ones(3)
+_ONES3.flags.writeable = False
 
 
 class Simulator:
@@ -451,10 +462,12 @@ class Simulator:
         res = self._collision.result if self._collision is not None else None
         if res is None or len(res.pairs) == 0:
             return 1.0
-        motion = np.sqrt(np.add.reduce(dq * dq, axis=1).reshape(-1, 4).max(axis=1))  # (N,) largest corner travel (np.linalg.norm's bits)
-        closing = motion[res.pairs[:, 0]] + motion[res.pairs[:, 1]]
+        # (N,) largest corner travel; the row sums by a product with ones (in order: np.linalg.norm's bits)
+        motion = np.sqrt(((dq * dq) @ _ONES3).reshape(-1, 4).max(axis=1))
+        ends = motion.take(res.pairs)  # (K, 2)
+        closing = ends[:, 0] + ends[:, 1]
         allowed = 0.5 * np.maximum(res.distances - self.params.collision_d_min, 0.0)
-        limited = np.flatnonzero(closing > allowed)
+        limited = (closing > allowed).nonzero()[0]
         if not len(limited):
             return 1.0
         return float(min(1.0, (allowed[limited] / closing[limited]).min()))
@@ -466,8 +479,12 @@ class Simulator:
         and on a loaded 2-core machine a multi-threaded BLAS made the ring step 2.5× slower."""
         if self.blas_threads is None:
             return self._step()
-        with _blas_threads(self.blas_threads):
+        changed = _limit_blas_threads(self.blas_threads)  # inline ``_blas_threads``: ~1.5 µs less
+        try:
             return self._step()
+        finally:
+            for lib, count in changed:
+                lib.set_num_threads(count)
 
     def _step(self) -> StepInfo:
         p = self.params
@@ -511,8 +528,9 @@ class Simulator:
         if not np.isfinite(largest):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite displacement")
         scale = min(1.0, p.max_step / largest) if largest > 0 else 1.0
-        scale *= self._collision_step_limit(scale * dq)
-        xi *= scale
+        scale *= self._collision_step_limit(dq if scale == 1.0 else scale * dq)
+        if scale != 1.0:
+            xi *= scale
         q_new = move_and_project(frame, xi, self._templates, self._template_scales, self._templates_t)
         max_gap = self._check(q_new)
         self._q = q_new
@@ -599,7 +617,7 @@ class Simulator:
             raise SimulationDiverged(f"step {self.steps + 1}: vertices ran away ({drift:.3g} m from the start along an axis)")
         gap = 0.0
         if len(self._conns):
-            gap = _largest_norm(q[self._conns[:, 0]] - q[self._conns[:, 1]])
+            gap = _largest_norm(q.take(self._conns[:, 0], axis=0) - q.take(self._conns[:, 1], axis=0))
             if gap > side:
                 raise SimulationDiverged(f"step {self.steps + 1}: a joint opened to {gap:.4g} m (> one side {side} m): the truss came apart")
         return gap
