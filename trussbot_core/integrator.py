@@ -167,31 +167,12 @@ def project_modules(q: np.ndarray, templates: np.ndarray) -> np.ndarray:
 POLAR_TOLERANCE = 1e-8
 
 
-def _scipy_rotvec_matrices() -> Callable[[np.ndarray], np.ndarray]:
-    """Rotation vectors (N, 3) → matrices (N, 3, 3) by scipy's compiled backend, the functions
-    ``Rotation.from_rotvec(θ).as_matrix()`` dispatches to for float64 (N, 3) input (same bits,
-    without its ~7 µs of array-API dispatch); the public call where that private module is
-    missing or different."""
-    try:
-        from scipy.spatial.transform import _rotation_cy as backend
-
-        probe = np.array([[0.1, -0.2, 0.3]])
-        if np.array_equal(np.asarray(backend.as_matrix(backend.from_rotvec(probe))), Rotation.from_rotvec(probe).as_matrix()):
-            return lambda theta: np.asarray(backend.as_matrix(backend.from_rotvec(theta)))
-    except (ImportError, AttributeError, TypeError, ValueError):
-        pass
-    return lambda theta: np.asarray(Rotation.from_rotvec(theta).as_matrix()).reshape(-1, 3, 3)
-
-
-_rotvec_matrices = _scipy_rotvec_matrices()
-
-
 def rodrigues(theta: np.ndarray) -> np.ndarray:
     """(N, 3, 3) rotation matrices by the angle |θ| about θ/|θ| for rotation vectors ``theta`` (N, 3)
     (the exponential map, by scipy's ``Rotation.from_rotvec``: one compiled call). Its formulas
     are odd in θ's quaternion vector part, so ``rodrigues(-θ)`` is ``rodrigues(θ)`` transposed
     bit for bit (``move_and_project`` takes Rᵀ that way, contiguous)."""
-    return _rotvec_matrices(theta)
+    return np.asarray(Rotation.from_rotvec(theta).as_matrix()).reshape(-1, 3, 3)
 
 
 def move_modules(q: np.ndarray, xi: np.ndarray) -> np.ndarray:

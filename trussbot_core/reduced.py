@@ -18,7 +18,6 @@ ordering).
 
 from __future__ import annotations
 
-from functools import lru_cache
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -51,15 +50,6 @@ _SKEW_COLS = np.array([4, 5, 3, 5, 3, 4])
 _SKEW_FROM = np.array([2, 1, 2, 0, 1, 0])
 _SKEW_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
 _SKEW_FLAT = 6 * _SKEW_ROWS + _SKEW_COLS  # the same entries in a row-major (3 × 6) block
-
-
-@lru_cache(maxsize=8)
-def _translation_jacobians(n_vertices: int) -> np.ndarray:
-    """(V, 3, 6) [I, 0] for every vertex (read-only; :class:`RigidFrame` copies it)."""
-    jac = np.zeros((n_vertices, 3, 6))
-    jac[:, [0, 1, 2], [0, 1, 2]] = 1.0
-    jac.flags.writeable = False
-    return jac
 
 
 class RigidFrame:
