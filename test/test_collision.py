@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+import pickle
 from collections.abc import Callable
 
 import numpy as np
@@ -534,6 +537,78 @@ def test_regular_side_gives_the_general_result(direction: str, exact_within: flo
     # the public two-step route gives the same forces as contact_forces
     np.testing.assert_array_equal(regular.forces_from(q, regular.detect(q)), fr.forces)
     np.testing.assert_array_equal(general.forces_from(q, general.detect(q)), fg.forces)
+
+
+def straightforward_forces(q: np.ndarray, pairs: np.ndarray, d_min: float, d_max: float, beta_max: float) -> np.ndarray:
+    """Eq. 8–11 (corrected) pair by pair from the numpy reference: γ_β = 1 N, centroid axis,
+    closest features, or all four corners for penetrating pairs (d ≤ d_min)."""
+    mods = q.reshape(-1, 4, 3)
+    f = np.zeros_like(q)
+    for i, j in pairs:
+        d, pi, pj = tetra_distance_reference(mods[i][None], mods[j][None])
+        if not d[0] < d_max:
+            continue
+        axis = mods[i].mean(axis=0) - mods[j].mean(axis=0)
+        push = barrier(d, d_min, d_max, beta_max)[0] * axis / np.linalg.norm(axis)
+        for m, point, sign in ((i, pi, 1.0), (j, pj, -1.0)):
+            corners = closest_vertex_sets(mods[m][None], point)[0] if d[0] > d_min else np.ones(4, bool)
+            f[4 * m : 4 * m + 4][corners] += sign * push / corners.sum()
+    return f
+
+
+@pytest.mark.parametrize("backend", ["coal", "numpy"])
+@pytest.mark.parametrize("exact_within", [np.inf, 8e-3])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_contact_forces_equal_the_straightforward_pair_formula(backend: str, exact_within: float, seed: int) -> None:
+    """Penetrating pairs, pairs pushed at their features and pairs beyond d_max in one step."""
+    n = 20
+    q = random_cloud(n, seed, box=0.2)
+    ex = chain_excl(n)
+    for regular_side in (None, S):
+        sc = SelfCollision(n, ex, D_MIN, 6e-3, 1.0, backend=backend, exact_within=exact_within, regular_side=regular_side)
+        contact = sc.contact_forces(q)
+        r = sc.result
+        assert r is not None and 0 < r.n_penetrating < len(contact.pairs) < r.exact.sum()
+        np.testing.assert_allclose(contact.forces, straightforward_forces(q, r.pairs, D_MIN, 6e-3, DEFAULT_BETA_MAX), rtol=1e-9, atol=1e-9)
+        np.testing.assert_array_equal(sc.forces_from(q, sc.detect(q)), contact.forces)
+
+
+@pytest.mark.parametrize("backend", [*BACKENDS, "numpy"])
+def test_deferred_result_fields_equal_eager_ones(backend: str) -> None:
+    """Closest points, feature corners and n_capped of a SelfCollision result are computed on
+    first read (the exact pairs beyond d_max by the narrow phase again): the eager values."""
+    n = 20
+    q = random_cloud(n, 0, box=0.2)
+    sc = SelfCollision(n, chain_excl(n), D_MIN, 6e-3, 1.0, backend=backend, exact_within=8e-3, beta_max=50.0)
+    contact = sc.contact_forces(q)
+    r = sc.result
+    assert r is not None
+    exact, active = r.exact, r.active
+    assert 0 < active.sum() < exact.sum() < len(r.pairs)
+    _, pi, pj = sc.narrow_phase(q, r.pairs[exact])
+    np.testing.assert_array_equal(r.points_i[exact], pi)
+    np.testing.assert_array_equal(r.points_j[exact], pj)
+    assert np.isnan(r.points_i[~exact]).all() and np.isnan(r.points_j[~exact]).all()
+    mods = q.reshape(n, 4, 3)
+    featured = active & (r.distances > D_MIN)
+    np.testing.assert_array_equal(r.vertices_i[featured], closest_vertex_sets(mods[r.pairs[featured, 0]], r.points_i[featured]))
+    np.testing.assert_array_equal(r.vertices_j[featured], closest_vertex_sets(mods[r.pairs[featured, 1]], r.points_j[featured]))
+    assert r.vertices_i[~featured].all() and r.vertices_j[~featured].all()
+    assert r.n_capped == np.count_nonzero(barrier(r.distances[active], D_MIN, 6e-3, 50.0) >= 50.0) > 0
+    np.testing.assert_array_equal(contact.shares_i > 0, r.vertices_i[active])
+    # a resolved result is an ordinary one: copies, pickles and dataclasses.replace keep every field
+    for other in (copy.deepcopy(r), pickle.loads(pickle.dumps(r)), dataclasses.replace(r)):
+        for f in dataclasses.fields(r):
+            np.testing.assert_array_equal(getattr(other, f.name), getattr(r, f.name))
+    with pytest.raises(AttributeError):
+        _ = r.no_such_field
+    # unread deferred fields do not see later changes of the caller's q
+    sc.contact_forces(q)
+    fresh = sc.result
+    assert fresh is not None
+    q += 1.0
+    np.testing.assert_array_equal(fresh.points_i[exact], pi)
+    np.testing.assert_array_equal(fresh.points_j[exact], pj)
 
 
 def test_regular_side_rejects_other_shapes() -> None:

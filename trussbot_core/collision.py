@@ -26,9 +26,13 @@ Pipeline of :meth:`SelfCollision.forces` for vertices ``q`` (4N, 3), metres:
    Cramer's rule, or with ``regular_side`` the closed form for regular tetrahedra). Total
    force is zero for every pair (linear momentum is conserved; the pair torque is not zero in
    general, as in the paper). The barrier is evaluated once per step, for these pairs only.
+   Only they need closest points (coal returns each as a Python-level copy): the
+   :class:`CollisionResult` fields the step does not read (closest points, feature corners,
+   ``n_capped``) are filled on first access, the closest points of the exact pairs beyond
+   d_max by the narrow phase run again.
 
-Cost (31-ring gait, 1200 recorded steps, :meth:`SelfCollision.contact_forces` alone): ~125 µs
-a step with ``regular_side``, ~135 µs without, of which ~35 µs are the ~17 coal calls; the rest
+Cost (31-ring gait, 1200 recorded steps, :meth:`SelfCollision.contact_forces` alone): ~100 µs
+a step with ``regular_side``, ~112 µs without, of which ~25 µs are the ~17 coal calls; the rest
 is numpy call overhead (~1 µs a call on these small arrays; row gathers use ``take``, several
 times cheaper than fancy indexing here).
 
@@ -69,7 +73,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from functools import partial
 from typing import Any, Literal, NamedTuple, cast
 
 import numpy as np
@@ -202,11 +207,7 @@ def barrier_with_derivative(
     touching = gap > 0.0
     inside = np.flatnonzero(touching & (d < d_max))
     if len(inside):
-        g = gap[inside]
-        ratio = (d_max - d[inside]) / g
-        square = ratio * ratio
-        beta[inside] = np.minimum(square, beta_max)
-        slope[inside] = np.where(square < beta_max, -2.0 * ratio * (d_max - d_min) / (g * g), 0.0)
+        beta[inside], slope[inside] = _barrier_open(d[inside], d_min, d_max, beta_max)
     beta[~touching & ~np.isnan(d)] = beta_max
     return beta, slope
 
@@ -218,12 +219,21 @@ def _barrier_in_range(
     (the pairs that receive a force), with fewer array operations when none is ≤ ``d_min``."""
     if not len(d):
         return np.zeros(0), np.zeros(0)
-    gap = d - d_min
-    if not gap.min() > 0.0:
+    if not d.min() > d_min:  # (d − d_min > 0 exactly when d > d_min)
         return barrier_with_derivative(d, d_min, d_max, beta_max)
+    return _barrier_open(d, d_min, d_max, beta_max)
+
+
+def _barrier_open(
+    d: np.ndarray, d_min: float, d_max: float, beta_max: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """β and dβ/dd (1/m) of distances ``d`` (any shape), m, all in (d_min, d_max]: the rational
+    barrier's formula, the one place every other barrier evaluation takes its bits from."""
+    gap = d - d_min
     ratio = (d_max - d) / gap
     square = ratio * ratio
-    slope = np.where(square < beta_max, -2.0 * ratio * (d_max - d_min) / (gap * gap), 0.0)
+    # −2·ratio·(d_max − d_min)/gap², as ratio·(−2·(d_max − d_min))/gap²: the same rounding (−2· is exact)
+    slope = np.where(square < beta_max, ratio * (-2.0 * (d_max - d_min)) / (gap * gap), 0.0)
     return np.minimum(square, beta_max), slope
 
 
@@ -521,18 +531,29 @@ class _CoalNarrow:
     def __call__(
         self, mods: np.ndarray, pairs: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        d, _, points = self.near(mods, pairs, np.inf)
+        return d, points[: len(d)], points[len(d) :]
+
+    def near(self, mods: np.ndarray, pairs: np.ndarray, within: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`_near_points` (closest points fetched only for the pairs closer than ``within``:
+        each fetch is a Python-level copy, ~0.4 µs)."""
         va, vb, fn, req, res, tf = self._va, self._vb, self._fn, self._req, self._res, self._tf
         d: list[float] = []
-        points: list[np.ndarray] = []  # p_i, p_j of each pair in turn
-        for a, b in zip(mods.take(pairs[:, 0], axis=0), mods.take(pairs[:, 1], axis=0), strict=True):
+        near: list[int] = []
+        points_i: list[np.ndarray] = []
+        points_j: list[np.ndarray] = []
+        for n, (a, b) in enumerate(zip(mods.take(pairs[:, 0], axis=0), mods.take(pairs[:, 1], axis=0), strict=True)):
             va[...] = a
             vb[...] = b
             res.clear()  # a reused DistanceResult otherwise keeps the smaller earlier minimum
-            d.append(fn(tf, tf, req, res))
-            points.append(res.getNearestPoint1())
-            points.append(res.getNearestPoint2())
-        p = np.array(points, dtype=float).reshape(-1, 2, 3)
-        return np.array(d, dtype=float), p[:, 0], p[:, 1]
+            dist = fn(tf, tf, req, res)
+            d.append(dist)
+            if dist < within:
+                near.append(n)
+                points_i.append(res.getNearestPoint1())
+                points_j.append(res.getNearestPoint2())
+        points = np.array(points_i + points_j, dtype=float) if near else np.zeros((0, 3))
+        return np.array(d, dtype=float), np.array(near, dtype=np.int64), points
 
 
 class _FclNarrow:
@@ -572,6 +593,21 @@ class _FclNarrow:
 NarrowPhase = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 """(modules (N, 4, 3), pairs (K, 2)) -> (signed distances (K,), p_i (K, 3), p_j (K, 3))."""
 
+
+def _near_points(
+    narrow: NarrowPhase, mods: np.ndarray, pairs: np.ndarray, within: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Signed distances (K,) of module ``pairs`` (K, 2) of ``mods`` (N, 4, 3), m, the positions
+    (A,) ascending of the pairs with d < ``within`` (m), and their closest points (2A, 3): p_i of
+    each, then p_j. The backend's own ``near`` if it has one (coal), else all points and a
+    selection (the same values)."""
+    own = getattr(narrow, "near", None)
+    if own is not None:
+        return cast(tuple[np.ndarray, np.ndarray, np.ndarray], own(mods, pairs, within))
+    d, pi, pj = narrow(mods, pairs)
+    near = (d < within).nonzero()[0]
+    return d, near, np.concatenate([pi.take(near, axis=0), pj.take(near, axis=0)])
+
 _BACKENDS: dict[str, Callable[[], NarrowPhase]] = {
     "coal": _CoalNarrow,
     "fcl": _FclNarrow,
@@ -581,6 +617,10 @@ _BACKENDS: dict[str, Callable[[], NarrowPhase]] = {
 
 # ---------------------------------------------------------------------------------------------
 # result and driver
+
+
+_DEFERRED_FIELDS = frozenset({"points_i", "points_j", "vertices_i", "vertices_j", "n_capped"})
+"""Fields of a :class:`SelfCollision` result computed on first access (the step reads none)."""
 
 
 @dataclass(frozen=True)
@@ -596,6 +636,11 @@ class CollisionResult:
       penetrating pairs and for pairs beyond d_max (their features are not resolved).
     - n_penetrating: pairs with d ≤ d_min; n_capped: pairs within d_max whose barrier hit β_max
       (penetrating ones included); d_max: the force cutoff used, m.
+
+    A result of :class:`SelfCollision` computes the fields in :data:`_DEFERRED_FIELDS` when one
+    of them is first read (a simulator step reads only pairs and distances); they hold the
+    values an eager computation gives: the closest points of the exact pairs beyond d_max come
+    from the same narrow phase run then on a copy of the corners.
     """
 
     pairs: np.ndarray
@@ -608,6 +653,27 @@ class CollisionResult:
     n_capped: int
     d_max: float
     exact: np.ndarray
+
+    @classmethod
+    def _deferred(cls, resolve: Callable[[], dict[str, Any]], **eager: Any) -> CollisionResult:
+        """A result with the ``eager`` fields set whose others (:data:`_DEFERRED_FIELDS`) are
+        ``resolve()``'s, called when one is first read."""
+        result = object.__new__(cls)
+        result.__dict__.update(eager, _resolve=resolve)
+        return result
+
+    def __getattr__(self, name: str) -> Any:
+        # reached only for attributes that are not set: the deferred fields of a _deferred result
+        state = self.__dict__
+        if name not in _DEFERRED_FIELDS or "_resolve" not in state:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        state.update(state["_resolve"]())
+        del state["_resolve"]
+        return state[name]
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Every field, deferred ones resolved (pickle and copy)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
     @property
     def active(self) -> np.ndarray:
@@ -642,16 +708,58 @@ class CollisionForces:
 
 
 class _Active(NamedTuple):
-    """The pairs of a :class:`CollisionResult` that receive a force (d < d_max), as the force
-    pass needs them: ``rows`` (A,) into the result's pairs; ``offsets`` (A, 3) centroid offsets
-    c_i − c_j, m; ``beta``, ``slope`` (A,) barrier and dβ/dd (1/m); ``masks`` (2A, 4) bool
-    closest-feature corners, rows of module i then of module j."""
+    """The A pairs of a :class:`CollisionResult` that receive a force (d < d_max), as the force
+    pass needs them: ``rows`` (A,) into the result's pairs; ``pairs`` (A, 2) their modules and
+    ``sides`` (2A,) the same, modules i then modules j; ``distances`` (A,) m; ``offsets`` (A, 3)
+    centroid offsets c_i − c_j, m; ``beta``, ``slope`` (A,) barrier and dβ/dd (1/m);
+    ``masks`` (2A, 4) bool closest-feature corners and ``points`` (2A, 3) closest points, m,
+    rows of module i then of module j; ``n_penetrating`` of them with d ≤ d_min."""
 
     rows: np.ndarray
+    pairs: np.ndarray
+    sides: np.ndarray
+    distances: np.ndarray
     offsets: np.ndarray
     beta: np.ndarray
     slope: np.ndarray
     masks: np.ndarray
+    points: np.ndarray
+    n_penetrating: int
+
+
+def _no_active() -> _Active:
+    """An :class:`_Active` of no pair."""
+    return _Active(
+        np.zeros(0, np.int64), np.zeros((0, 2), np.int64), np.zeros(0, np.int64), np.zeros(0),
+        np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros((0, 4), bool), np.zeros((0, 3)), 0,
+    )  # fmt: skip
+
+
+def _deferred_fields(
+    narrow: NarrowPhase, mods: np.ndarray, pairs: np.ndarray, exact: np.ndarray, active: _Active, beta_max: float
+) -> dict[str, Any]:
+    """The :data:`_DEFERRED_FIELDS` of a :class:`SelfCollision` result for modules ``mods``
+    (N, 4, 3), m, candidate ``pairs`` (K, 2), ``exact`` (K,) bool and its pairs in range
+    ``active``: the closest points of the exact pairs beyond d_max (the force pass does not
+    need them) from ``narrow`` again."""
+    k, rows = len(pairs), active.rows
+    a = len(rows)
+    points_i, points_j = np.full((2, k, 3), np.nan)
+    points_i[rows], points_j[rows] = active.points[:a], active.points[a:]
+    rest = exact.copy()
+    rest[rows] = False
+    rest = rest.nonzero()[0]
+    if len(rest):
+        _, points_i[rest], points_j[rest] = narrow(mods, pairs.take(rest, axis=0))
+    verts = np.ones((2, k, 4), dtype=bool)
+    verts[:, rows] = active.masks.reshape(2, a, 4)
+    return {
+        "points_i": points_i,
+        "points_j": points_j,
+        "vertices_i": verts[0],
+        "vertices_j": verts[1],
+        "n_capped": int(np.count_nonzero(active.beta >= beta_max)),
+    }
 
 
 class SelfCollision:
@@ -727,6 +835,8 @@ class SelfCollision:
         #: edge length of the regular modules, m (None: general tetrahedra)
         self.regular_side = None if regular_side is None else float(regular_side)
         self._narrow: NarrowPhase = _BACKENDS[backend]()
+        #: (N, 12) flat indices into the (4N, 3) forces of each module's 12 corner coordinates
+        self._corner_coords = 12 * np.arange(self.n_modules)[:, None] + _CORNER_COORDS
         self.result: CollisionResult | None = None
 
     # -- phases --------------------------------------------------------------------------------
@@ -799,50 +909,70 @@ class SelfCollision:
     def _distances(
         self, mods: np.ndarray, pairs: np.ndarray, offsets: np.ndarray, lengths2: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Signed distances (K,), closest points (K, 3) ×2 and exactness (K,) of ``pairs`` of
-        modules ``mods`` (N, 4, 3) with centroid offsets (K, 3) and their squared lengths (K,):
-        the narrow phase for every pair whose separating-axis bound is below ``exact_within``."""
+        """Signed distances (K,) and exactness (K,) of ``pairs`` of modules ``mods`` (N, 4, 3)
+        with centroid offsets (K, 3) and their squared lengths (K,) – the narrow phase for every
+        pair whose separating-axis bound is below ``exact_within`` – then the rows (A,) with
+        d < d_max and their closest points (2A, 3), m: p_i of each, then p_j."""
         k = len(pairs)
-        if not np.isfinite(self.exact_within) or k == 0:
-            d, pi, pj = self._narrow(mods, pairs) if k else (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
-            return d, pi, pj, np.ones(k, dtype=bool)
+        if k == 0:
+            return np.zeros(0), np.ones(0, dtype=bool), np.zeros(0, np.int64), np.zeros((0, 3))
+        if not math.isfinite(self.exact_within):
+            d, act, points = _near_points(self._narrow, mods, pairs, self.d_max)
+            return d, np.ones(k, dtype=bool), act, points
         d = _axis_gaps(mods, pairs, offsets, lengths2)
         exact = d < self.exact_within
-        pi, pj = np.full((2, k, 3), np.nan)
         idx = exact.nonzero()[0]
-        if len(idx):
-            d[idx], pi[idx], pj[idx] = self._narrow(mods, pairs.take(idx, axis=0))
-        return d, pi, pj, exact
+        if not len(idx):
+            return d, exact, idx, np.zeros((0, 3))
+        d[idx], near, points = _near_points(self._narrow, mods, pairs.take(idx, axis=0), self.d_max)
+        return d, exact, idx.take(near), points
 
-    def _detect(self, mods: np.ndarray) -> tuple[CollisionResult, _Active]:
+    def _detect(self, mods: np.ndarray, cent: np.ndarray | None = None) -> tuple[CollisionResult, _Active]:
         """:class:`CollisionResult` of modules ``mods`` (N, 4, 3), m (stored in :attr:`result`),
-        and what the forces of its pairs within d_max need (:class:`_Active`)."""
-        cent = mods.sum(axis=1) * 0.25
+        and what the forces of its pairs within d_max need (:class:`_Active`); ``cent`` (N, 3)
+        their centroids, m (default: computed)."""
+        if cent is None:
+            cent = mods.sum(axis=1) * 0.25
         rel = mods - cent[:, None]
         pairs, offsets, lengths2 = self._broad(rel, cent)
-        d, pi, pj, exact = self._distances(mods, pairs, offsets, lengths2)
-        act = (d < self.d_max).nonzero()[0]
-        d_act = d[act]
-        beta, slope = _barrier_in_range(d_act, self.d_min, self.d_max, self.beta_max)
-        verts = np.ones((2, len(pairs), 4), dtype=bool)  # corners of the closest features of i, j
-        feature = act[d_act > self.d_min]  # the pairs pushed at their closest features
-        if len(feature):
-            sides = pairs.take(feature, axis=0).T.ravel()
-            points = np.concatenate([pi.take(feature, axis=0), pj.take(feature, axis=0)])
-            verts[:, feature] = self._feature_sets(mods, rel, cent, sides, points).reshape(2, -1, 4)
-        self.result = CollisionResult(
+        d, exact, act, points = self._distances(mods, pairs, offsets, lengths2)
+        active = self._active(mods, rel, cent, pairs, offsets, d, act, points) if len(act) else _no_active()
+        self.result = CollisionResult._deferred(
+            partial(_deferred_fields, self._narrow, mods.copy(), pairs, exact, active, self.beta_max),
             pairs=pairs,
             distances=d,
-            points_i=pi,
-            points_j=pj,
-            vertices_i=verts[0],
-            vertices_j=verts[1],
-            n_penetrating=len(act) - len(feature),  # d ≤ d_min < d_max: in range, no feature
-            n_capped=int(np.count_nonzero(beta >= self.beta_max)),
+            n_penetrating=active.n_penetrating,
             d_max=self.d_max,
             exact=exact,
         )
-        return self.result, _Active(act, offsets.take(act, axis=0), beta, slope, verts.take(act, axis=1).reshape(-1, 4))
+        return self.result, active
+
+    def _active(
+        self, mods: np.ndarray, rel: np.ndarray, cent: np.ndarray, pairs: np.ndarray, offsets: np.ndarray,
+        d: np.ndarray, act: np.ndarray, points: np.ndarray,
+    ) -> _Active:  # fmt: skip
+        """:class:`_Active` of the candidate ``pairs`` (K, 2) at rows ``act`` (A ≥ 1,), d < d_max,
+        with closest points ``points`` (2A, 3), m (of modules ``mods``, corners ``rel`` relative
+        to centroids ``cent``; centroid ``offsets`` (K, 3) and distances ``d`` (K,) of all K)."""
+        pairs_act = pairs.take(act, axis=0)
+        sides = pairs_act.T.ravel()
+        d_act = d.take(act)
+        a = len(act)
+        if d_act.min() > self.d_min:  # none penetrates: every pair is pushed at its closest features
+            beta, slope = _barrier_open(d_act, self.d_min, self.d_max, self.beta_max)
+            masks = self._feature_sets(mods, rel, cent, sides, points)
+            n_penetrating = 0
+        else:
+            beta, slope = barrier_with_derivative(d_act, self.d_min, self.d_max, self.beta_max)
+            masks = np.ones((2, a, 4), dtype=bool)  # all four corners for the penetrating ones
+            feature = (d_act > self.d_min).nonzero()[0]
+            if len(feature):
+                both = np.concatenate([feature, feature + a])
+                found = self._feature_sets(mods, rel, cent, sides.take(both), points.take(both, axis=0))
+                masks[:, feature] = found.reshape(2, -1, 4)
+            masks = masks.reshape(2 * a, 4)
+            n_penetrating = a - len(feature)
+        return _Active(act, pairs_act, sides, d_act, offsets.take(act, axis=0), beta, slope, masks, points, n_penetrating)
 
     def _feature_sets(
         self, mods: np.ndarray, rel: np.ndarray, cent: np.ndarray, sides: np.ndarray, points: np.ndarray
@@ -862,19 +992,22 @@ class SelfCollision:
     def _forces_from(self, mods: np.ndarray, result: CollisionResult) -> CollisionForces:
         act = np.flatnonzero(result.distances < result.d_max)
         pairs = result.pairs[act]
+        d_act = result.distances[act]
         cent = mods.sum(axis=1) * 0.25
         # the general barrier: a result of another detector may hold distances ≥ this d_max
-        beta, slope = barrier_with_derivative(result.distances[act], self.d_min, self.d_max, self.beta_max)
+        beta, slope = barrier_with_derivative(d_act, self.d_min, self.d_max, self.beta_max)
         masks = np.concatenate([result.vertices_i[act], result.vertices_j[act]])
-        return self._forces(result, _Active(act, cent[pairs[:, 0]] - cent[pairs[:, 1]], beta, slope, masks))
+        points = np.concatenate([result.points_i[act], result.points_j[act]])
+        offsets = cent[pairs[:, 0]] - cent[pairs[:, 1]]
+        n_penetrating = int(np.count_nonzero(~(d_act > self.d_min)))
+        return self._forces(_Active(act, pairs, pairs.T.ravel(), d_act, offsets, beta, slope, masks, points, n_penetrating))
 
-    def _forces(self, result: CollisionResult, active: _Active) -> CollisionForces:
-        """Barrier forces of the pairs ``active`` of ``result`` (:class:`CollisionForces`)."""
-        act = active.rows
-        if not len(act):
+    def _forces(self, active: _Active) -> CollisionForces:
+        """Barrier forces of the pairs ``active`` (:class:`CollisionForces`)."""
+        a = len(active.rows)
+        if not a:
             none = np.zeros((0, 4))
             return CollisionForces(np.zeros((self.n_modules * 4, 3)), np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, 3)), none, none)
-        pairs = result.pairs.take(act, axis=0)
         axis = active.offsets
         un = np.sqrt((axis * axis).sum(axis=1))  # np.linalg.norm's bits without its overhead
         if un.min() < 1e-15:
@@ -884,19 +1017,18 @@ class SelfCollision:
         u = axis / un[:, None]
         if self.direction == "witness":
             # only for separated pairs: for overlaps, p_i − p_j points *into* the other body
-            w = result.points_i[act] - result.points_j[act]
+            w = active.points[:a] - active.points[a:]
             wn = np.linalg.norm(w, axis=1)
-            use = (result.distances[act] > max(self.d_min, 0.0)) & (wn > 1e-12)
+            use = (active.distances > max(self.d_min, 0.0)) & (wn > 1e-12)
             u[use] = w[use] / wn[use, None]
         f = (self.gamma_beta * active.beta)[:, None] * u
         # f_ij on the feature of module i, −f_ij on that of j, both sides at once: rows i then j
         mask = active.masks
-        share = mask / mask.sum(axis=1, keepdims=True)  # (2K, 4): 1/|V_p| on the feature
-        coords = (12 * pairs.T.ravel()[:, None] + _CORNER_COORDS).ravel()  # (2K·12,) flat x, y, z of the 4 corners
-        values = share[..., None] * np.concatenate([f, -f])[:, None, :]  # (2K, 4, 3)
+        share = mask / mask.sum(axis=1, keepdims=True)  # (2A, 4): 1/|V_p| on the feature
+        coords = self._corner_coords.take(active.sides, axis=0).ravel()  # (2A·12,) flat x, y, z of the 4 corners
+        values = share[..., None] * np.concatenate([f, -f])[:, None, :]  # (2A, 4, 3)
         out = np.bincount(coords, weights=values.ravel(), minlength=12 * self.n_modules)
-        k = len(act)
-        return CollisionForces(out.reshape(-1, 3), pairs, active.slope, u, share[:k], share[k:])
+        return CollisionForces(out.reshape(-1, 3), active.pairs, active.slope, u, share[:a], share[a:])
 
     def forces(self, q: np.ndarray) -> np.ndarray:
         """Self-collision forces (4N, 3), N, on vertices ``q`` (4N, 3), m; see :attr:`result`."""
@@ -905,7 +1037,7 @@ class SelfCollision:
     def contact_forces(self, q: np.ndarray) -> CollisionForces:
         """Detection (stored in :attr:`result`) and barrier forces for vertices ``q`` (4N, 3), m,
         with the per-pair terms a stiffness needs (:class:`CollisionForces`)."""
-        return self._forces(*self._detect(self._modules(q)))
+        return self._forces(self._detect(self._modules(q))[1])
 
     @property
     def min_distance(self) -> float:
