@@ -26,6 +26,7 @@ from trussbot_core.collision import (
     separation_lower_bounds,
     tetra_distance_reference,
 )
+from trussbot_core.reduced import RigidFrame
 
 S = 0.0575  # module side, m
 D_MIN, D_MAX = 0.0, 2.0e-3
@@ -609,6 +610,22 @@ def test_deferred_result_fields_equal_eager_ones(backend: str) -> None:
     q += 1.0
     np.testing.assert_array_equal(fresh.points_i[exact], pi)
     np.testing.assert_array_equal(fresh.points_j[exact], pj)
+
+
+@pytest.mark.parametrize("regular_side", [None, S])
+def test_given_centroids_and_arms_give_the_same_result(regular_side: float | None) -> None:
+    n = 20
+    q = random_cloud(n, 1, box=0.2)
+    sc = SelfCollision(n, chain_excl(n), D_MIN, 6e-3, 1.0, exact_within=8e-3, regular_side=regular_side)
+    frame = RigidFrame(q)
+    plain, given = sc.contact_forces(q), sc.contact_forces(q, frame.centre, frame.r)
+    assert len(plain.pairs) > 2
+    for f in dataclasses.fields(plain):
+        np.testing.assert_array_equal(getattr(given, f.name), getattr(plain, f.name))
+    with pytest.raises(ValueError, match="centroids"):
+        sc.contact_forces(q, frame.centre[1:])
+    with pytest.raises(ValueError, match="arms"):
+        sc.contact_forces(q, frame.centre, frame.r[1:])
 
 
 def test_regular_side_rejects_other_shapes() -> None:

@@ -927,13 +927,16 @@ class SelfCollision:
         d[idx], near, points = _near_points(self._narrow, mods, pairs.take(idx, axis=0), self.d_max)
         return d, exact, idx.take(near), points
 
-    def _detect(self, mods: np.ndarray, cent: np.ndarray | None = None) -> tuple[CollisionResult, _Active]:
+    def _detect(
+        self, mods: np.ndarray, cent: np.ndarray | None = None, rel: np.ndarray | None = None
+    ) -> tuple[CollisionResult, _Active]:
         """:class:`CollisionResult` of modules ``mods`` (N, 4, 3), m (stored in :attr:`result`),
         and what the forces of its pairs within d_max need (:class:`_Active`); ``cent`` (N, 3)
-        their centroids, m (default: computed)."""
+        their centroids and ``rel`` (N, 4, 3) the corners relative to them, m (default: computed)."""
         if cent is None:
             cent = mods.sum(axis=1) * 0.25
-        rel = mods - cent[:, None]
+        if rel is None:
+            rel = mods - cent[:, None]
         pairs, offsets, lengths2 = self._broad(rel, cent)
         d, exact, act, points = self._distances(mods, pairs, offsets, lengths2)
         active = self._active(mods, rel, cent, pairs, offsets, d, act, points) if len(act) else _no_active()
@@ -1034,10 +1037,22 @@ class SelfCollision:
         """Self-collision forces (4N, 3), N, on vertices ``q`` (4N, 3), m; see :attr:`result`."""
         return self.contact_forces(q).forces
 
-    def contact_forces(self, q: np.ndarray) -> CollisionForces:
+    def contact_forces(
+        self, q: np.ndarray, centroids: np.ndarray | None = None, arms: np.ndarray | None = None
+    ) -> CollisionForces:
         """Detection (stored in :attr:`result`) and barrier forces for vertices ``q`` (4N, 3), m,
-        with the per-pair terms a stiffness needs (:class:`CollisionForces`)."""
-        return self._forces(self._detect(self._modules(q))[1])
+        with the per-pair terms a stiffness needs (:class:`CollisionForces`).
+
+        A caller that has them may pass the module ``centroids`` (N, 3), m, as computed here
+        (``q.reshape(N, 4, 3).sum(axis=1) * 0.25``), and the ``arms`` (4N, 3), m, each vertex
+        minus its module's centroid (e.g. ``reduced.RigidFrame(q)``'s ``centre`` and ``r``);
+        the result is that of ``contact_forces(q)`` when they hold those bits."""
+        mods = self._modules(q)
+        if centroids is not None and centroids.shape != (self.n_modules, 3):
+            raise ValueError(f"centroids must have shape ({self.n_modules}, 3), got {centroids.shape}")
+        if arms is not None and arms.shape != (4 * self.n_modules, 3):
+            raise ValueError(f"arms must have shape ({4 * self.n_modules}, 3), got {arms.shape}")
+        return self._forces(self._detect(mods, centroids, None if arms is None else arms.reshape(self.n_modules, 4, 3))[1])
 
     @property
     def min_distance(self) -> float:
