@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trussbot_core import forces
-from trussbot_core.collision import barrier_with_derivative
+from trussbot_core.collision import barrier_with_derivative, clamped_barrier_with_derivative
 from trussbot_core.forces import coulomb_friction, gravity_forces, ground_contact, tendon_forces
 
 
@@ -99,7 +98,7 @@ def test_no_tendons() -> None:
 
 
 @pytest.mark.parametrize(("d_min", "d_max", "beta_max"), [(0.0, 2e-3, 1e4), (-1e-3, 5e-3, 1e4), (1e-4, 3e-4, 25.0), (0.0, 1.0, 1e8)])
-def test_ground_barrier_equals_the_collision_barrier(d_min: float, d_max: float, beta_max: float) -> None:
+def test_clamped_barrier_equals_the_collision_barrier(d_min: float, d_max: float, beta_max: float) -> None:
     """Every height, in range, capped, beyond, at the bounds, infinite or NaN: the same bits."""
     rng = np.random.default_rng(5)
     span = d_max - d_min
@@ -111,15 +110,24 @@ def test_ground_barrier_equals_the_collision_barrier(d_min: float, d_max: float,
         d_min + cap * rng.uniform(0.0, 2.0, 2000),
         np.array(special),
     ])
-    beta, slope = forces._ground_barrier(d, d_min, d_max, beta_max)
+    beta, slope = clamped_barrier_with_derivative(d, d_min, d_max, beta_max)
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
         ref_beta, ref_slope = barrier_with_derivative(d, d_min, d_max, beta_max)
     assert _same(beta, ref_beta) and _same(slope, ref_slope)
 
 
-def test_ground_barrier_rejects_an_empty_range() -> None:
+def test_clamped_barrier_rejects_an_empty_range() -> None:
     with pytest.raises(ValueError):
-        forces._ground_barrier(np.zeros(3), 2e-3, 2e-3)
+        clamped_barrier_with_derivative(np.zeros(3), 2e-3, 2e-3)
+
+
+def test_ground_contact_is_the_clamped_barrier_at_the_heights() -> None:
+    rng = np.random.default_rng(6)
+    q = rng.uniform(-1e-3, 4e-3, (300, 3))
+    g = ground_contact(q, 30.0, 0.0, 2e-3, height=5e-4)
+    beta, slope = barrier_with_derivative(q[:, 2] - 5e-4, 0.0, 2e-3)
+    assert _same(g.normal, 30.0 * beta) and _same(g.stiffness, -30.0 * slope)
+    assert np.array_equal(g.in_contact, beta > 0.0) and np.array_equal(g.heights, q[:, 2] - 5e-4)
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -1,19 +1,18 @@
 """External and actuation forces (paper eq. 7, 12–15), each a small function on (V, 3) arrays.
 
 All positions in metres, forces in newtons. Self-collision (eq. 8–11) lives in ``collision``;
-its barrier β serves the ground too (eq. 13), evaluated here by an equivalent formulation with
-fewer numpy calls (these functions run at every step on small arrays, where the per-call
+its barrier β serves the ground too (eq. 13), evaluated by ``collision``'s clamped formulation
+(fewer numpy calls: these functions run at every step on small arrays, where the per-call
 overhead of numpy is the cost).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .collision import DEFAULT_BETA_MAX
+from .collision import clamped_barrier_with_derivative
 
 
 @dataclass(frozen=True)
@@ -80,35 +79,10 @@ def ground_contact(q: np.ndarray, gamma_n: float, d_min: float, d_max: float, he
     bound (capped) as d → d_min and is zero with zero slope at d_max.
     """
     d = q[:, 2] - height
-    beta, slope = _ground_barrier(d, d_min, d_max)
+    beta, slope = clamped_barrier_with_derivative(d, d_min, d_max)
     normal = gamma_n * beta
     stiffness = -gamma_n * slope
     return GroundContact(normal=normal, stiffness=stiffness, in_contact=normal > 0.0, heights=d)
-
-
-def _ground_barrier(
-    d: np.ndarray, d_min: float, d_max: float, beta_max: float = DEFAULT_BETA_MAX
-) -> tuple[np.ndarray, np.ndarray]:
-    """``collision.barrier_with_derivative`` (β, dβ/dd in 1/m) of float heights ``d`` (V,) m,
-    the same values bit for bit (up to the sign of zero slopes), in half the numpy calls
-    (9 against 16 µs for the 124 vertices of the ring).
-
-    Every entry goes through the formula at a clamped height instead of selecting the ones in
-    range: heights ≥ d_max (and NaN) are clamped to d_max, where β = 0 with zero slope; heights
-    below d_min + g_cap/4, g_cap = (d_max − d_min)/(1 + √β_max) the gap where the cap starts,
-    to that height, deep inside the capped range, where β = β_max with zero slope as at and
-    below d_min. Heights in between are the barrier's own arguments.
-    """
-    if not d_max > d_min:
-        raise ValueError(f"need d_max > d_min, got d_min={d_min}, d_max={d_max}")
-    span = d_max - d_min
-    x = np.maximum(np.fmin(d, d_max), d_min + 0.25 * span / (1.0 + math.sqrt(beta_max)))
-    gap = x - d_min
-    ratio = (d_max - x) / gap
-    square = ratio * ratio
-    # −2·ratio·span/gap², written as ratio·(−2·span)/gap²: the same rounding (−2· is exact)
-    slope = np.where(square < beta_max, ratio * (-2.0 * span) / (gap * gap), 0.0)
-    return np.minimum(square, beta_max), slope
 
 
 def tangential(v: np.ndarray) -> np.ndarray:
