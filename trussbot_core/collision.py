@@ -561,7 +561,8 @@ class _CoalNarrow:
         near: list[int] = []
         points_i: list[np.ndarray] = []
         points_j: list[np.ndarray] = []
-        for n, (a, b) in enumerate(zip(mods.take(pairs[:, 0], axis=0), mods.take(pairs[:, 1], axis=0), strict=True)):
+        corners = iter(mods.take(pairs.ravel(), axis=0))  # modules i and j of each pair in turn
+        for n, (a, b) in enumerate(zip(corners, corners)):
             va[...] = a
             vb[...] = b
             res.clear()  # a reused DistanceResult otherwise keeps the smaller earlier minimum
