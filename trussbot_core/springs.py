@@ -59,10 +59,15 @@ class SpringModel:
         self._partner: np.ndarray | None = None
         #: (V, M) sparse, otherwise: column c holds +k_joint at joint c's first vertex, −k_joint at its second
         self._joint_scatter: sp.csr_matrix | None = None
+        #: (M,) the first vertex of every joint
+        self._first = np.ascontiguousarray(self._conns[:, 0])
+        #: rows of q gathered at once: the edge ends a, b (then the partners, if any)
+        self._gather = np.concatenate([self._edge_a, self._edge_b])
         if np.bincount(rows, minlength=truss.n_vertices).max(initial=0) <= 1:
             self._partner = np.arange(truss.n_vertices)
             self._partner[self._conns[:, 0]] = self._conns[:, 1]
             self._partner[self._conns[:, 1]] = self._conns[:, 0]
+            self._gather = np.concatenate([self._gather, self._partner])
         else:
             cols = np.concatenate([np.arange(m), np.arange(m)])
             signs = np.concatenate([np.full(m, k_joint), np.full(m, -k_joint)])
@@ -74,28 +79,31 @@ class SpringModel:
         ``edge_forces=False`` leaves the edge springs out of the gradient (not of E): their
         forces are internal to each module, pairs ±f along the edge, so they exert no net force
         and no torque on it and add nothing to a rigid-module step (Jᵀ∇E_edge = 0)."""
-        d = q.take(self._edge_a, axis=0) - q.take(self._edge_b, axis=0)  # (6N, 3): p_a − p_b
+        e = len(self._edge_a)
+        rows = q.take(self._gather, axis=0)  # one gather: edge ends a, then b, then joint partners
+        d = rows[:e] - rows[e : 2 * e]  # (6N, 3): p_a − p_b
         length = np.sqrt(np.einsum("ek,ek->e", d, d))
         stretch = length - self.side
         energy = 0.5 * self.k_edge * float(np.einsum("e,e->", stretch, stretch))
-        if edge_forces:
-            f_edge = (self.k_edge * stretch / length)[:, None] * d
-            grad = (self._edge_incidence @ f_edge.reshape(-1, 6, 3)).reshape(-1, 3)
-            energy_j, grad_j = self._joints(q)
-            return energy + energy_j, grad + grad_j
-        energy_j, grad_j = self._joints(q)
-        return energy + energy_j, grad_j
+        energy_j, grad_j = self._joints(q, rows[2 * e :])
+        if not edge_forces:
+            return energy + energy_j, grad_j
+        f_edge = (self.k_edge * stretch / length)[:, None] * d
+        grad = (self._edge_incidence @ f_edge.reshape(-1, 6, 3)).reshape(-1, 3)
+        return energy + energy_j, grad + grad_j
 
-    def _joints(self, q: np.ndarray) -> tuple[float, np.ndarray]:
-        """Energy (J) and gradient (V, 3) N of the joint springs alone.
+    def _joints(self, q: np.ndarray, partners: np.ndarray) -> tuple[float, np.ndarray]:
+        """Energy (J) and gradient (V, 3) N of the joint springs alone; ``partners`` (V, 3) the
+        position of the vertex joined to each vertex (itself if none) when no vertex is in two
+        joints, else unused.
 
         With every vertex in at most one joint, vertex v's gradient is k_joint·(p_v − p_partner)
         (zero for a free vertex), the same bits as the scatter product; otherwise the scatter."""
         if not len(self._conns):
             return 0.0, np.zeros_like(q)
         if self._partner is not None:
-            diff = q - q.take(self._partner, axis=0)  # row c0 of a joint (c0, c1) is its gap
-            gap = diff.take(self._conns[:, 0], axis=0)
+            diff = q - partners  # row c0 of a joint (c0, c1) is its gap
+            gap = diff.take(self._first, axis=0)
             grad = self.k_joint * diff
         else:
             assert self._joint_scatter is not None
