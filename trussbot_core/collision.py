@@ -7,8 +7,9 @@ Pipeline of :meth:`SelfCollision.forces` for vertices ``q`` (4N, 3), metres:
 1. **Broad phase** – every module is bounded by the sphere around its centroid with the largest
    centroid-to-corner distance R of the current ``q`` (≈ circumradius s·√6/4). A
    :class:`scipy.spatial.cKDTree` over the N centroids returns all pairs with centroid distance
-   ≤ 2R + d_max (``query_pairs``); pairs that share a joint (``excluded_pairs``) are dropped.
-   Cost ~ N log N; no pair that can come within d_max is missed.
+   ≤ 2R + d_max + margin (``query_pairs``); pairs that share a joint (``excluded_pairs``) are
+   dropped. Cost ~ N log N; no pair that can come within d_max is missed. Up to
+   :data:`BRUTE_FORCE_MAX_MODULES` modules every non-excluded pair is tested instead (cheaper).
 2. **Narrow phase** – the exact distance between the two solid tetrahedra (convex hulls of their
    4 corners) and the closest points p_i, p_j, one GJK call per remaining pair: ``coal``
    (default; two reusable ``coal.Convex`` objects whose vertex buffers are overwritten in place
@@ -32,9 +33,11 @@ Pipeline of :meth:`SelfCollision.forces` for vertices ``q`` (4N, 3), metres:
    d_max by the narrow phase run again.
 
 Cost (31-ring gait, 1200 recorded steps, :meth:`SelfCollision.contact_forces` alone): ~100 µs
-a step with ``regular_side``, ~112 µs without, of which ~25 µs are the ~17 coal calls; the rest
-is numpy call overhead (~1 µs a call on these small arrays; row gathers use ``take``, several
-times cheaper than fancy indexing here).
+a step with ``regular_side``, ~110 µs without, ~95 µs when the caller passes the centroids and
+arms it already has; of this ~25 µs are the ~17 coal calls, ~11 µs the broad phase, ~10 µs the
+separating-axis bound, ~10 µs the barrier and closest features and ~11 µs the force scatter;
+the rest is numpy call overhead (~1 µs a call on these small arrays; row gathers use ``take``,
+several times cheaper than fancy indexing here).
 
 Corrections to the printed equations:
 
@@ -562,7 +565,7 @@ class _CoalNarrow:
         points_i: list[np.ndarray] = []
         points_j: list[np.ndarray] = []
         corners = iter(mods.take(pairs.ravel(), axis=0))  # modules i and j of each pair in turn
-        for n, (a, b) in enumerate(zip(corners, corners)):
+        for n, (a, b) in enumerate(zip(corners, corners, strict=True)):  # 2M rows: never uneven
             va[...] = a
             vb[...] = b
             res.clear()  # a reused DistanceResult otherwise keeps the smaller earlier minimum
