@@ -419,7 +419,7 @@ class Simulator:
         coordinates, g = ∂(gap along û)/∂ξ of the two modules (12,)."""
         if self._collision is None:
             return np.zeros_like(q), None, 0, np.inf
-        contact = self._collision.contact_forces(q)
+        contact = self._collision.contact_forces(q, frame.centre, frame.r)
         res = self._collision.result
         if res is None or len(res.pairs) == 0:
             return contact.forces, None, 0, np.inf
