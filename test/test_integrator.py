@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
+from trussbot_core.collision import tetra_distance_reference
 from trussbot_core.config import Scenario, load_scenario, scenario_from_dict
 from trussbot_core.geometry import edge_lengths
 from trussbot_core.integrator import (
@@ -352,8 +353,14 @@ def test_largest_norm_and_collision_step_limit_against_explicit_norms() -> None:
     dq = rng.normal(scale=1e-2, size=sim.q.shape)
     motion = np.linalg.norm(dq, axis=1).reshape(-1, 4).max(axis=1)
     closing = motion[res.pairs[:, 0]] + motion[res.pairs[:, 1]]
-    allowed = 0.5 * np.maximum(res.distances - sim.params.collision_d_min, 0.0)
+    # the limit of the exact distances of every candidate (independent numpy geometry), although
+    # the detector only bounded the pairs beyond d_max
+    mods = sim.q.reshape(-1, 4, 3)
+    exact, _, _ = tetra_distance_reference(mods[res.pairs[:, 0]], mods[res.pairs[:, 1]])
+    allowed = 0.5 * np.maximum(exact - sim.params.collision_d_min, 0.0)
+    assert (~res.exact).any() and np.all(res.distances <= exact + 1e-12)
+    assert np.any((closing > 0.5 * res.distances) & ~res.exact)  # a bounded pair had to be resolved
     expected = min(1.0, float(np.min(allowed / closing)))
     assert expected < 1.0  # the limit is active for this motion
-    assert sim._collision_step_limit(dq) == expected
-    assert sim._collision_step_limit(np.zeros_like(dq)) == 1.0
+    assert sim._collision_step_limit(sim.q, dq) == pytest.approx(expected, rel=1e-9)
+    assert sim._collision_step_limit(sim.q, np.zeros_like(dq)) == 1.0

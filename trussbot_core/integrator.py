@@ -297,21 +297,13 @@ class Simulator:
                 gamma_beta=self.params.gamma_beta,
                 backend=collision_backend,
                 margin=2.0 * self.params.max_step,
-                exact_within=self.exact_collision_range(),
+                exact_within=self.params.collision_d_max,  # farther pairs: a bound, resolved when they limit a step
                 regular_side=self.truss.side,
             )
             if self.params.self_collision
             else None
         )
         self.reset()
-
-    def exact_collision_range(self) -> float:
-        """Distance (m) below which candidate pairs are resolved exactly: max(d_max, d_min +
-        4·max_step). Farther pairs get no force (d ≥ d_max) and cannot limit the step (a step
-        closes a gap by at most 2·max_step and is limited to half of it), so a lower bound of
-        their distance is all a step needs from them."""
-        p = self.params
-        return max(p.collision_d_max, p.collision_d_min + 4.0 * p.max_step)
 
     def collision_exclusions(self) -> np.ndarray:
         """(P, 2) module pairs never tested for collision: those sharing a joint, and those that
@@ -437,18 +429,28 @@ class Simulator:
         stiff = -self.params.gamma_beta * contact.slopes
         return contact.forces, _CollisionTerms(pairs, grads, stiff), len(pairs), dmin
 
-    def _collision_step_limit(self, dq: np.ndarray) -> float:
-        """Largest fraction (≤ 1) of ``dq`` that closes no candidate pair's gap by more than half
-        (conservative advancement: a pair cannot jump through the barrier range in one step)."""
-        res = self._collision.result if self._collision is not None else None
-        if res is None or len(res.pairs) == 0:
+    def _collision_step_limit(self, q: np.ndarray, dq: np.ndarray) -> float:
+        """Largest fraction (≤ 1) of ``dq`` (V, 3) from ``q`` that closes no candidate pair's gap
+        by more than half (conservative advancement: a pair cannot jump through the barrier
+        range in one step). Pairs the detector only bounded (proven beyond d_max, no force) are
+        resolved exactly here if their bound would limit the step, so the limit is the one the
+        exact distances of all candidates give."""
+        detector = self._collision
+        res = detector.result if detector is not None else None
+        if detector is None or res is None or len(res.pairs) == 0:
             return 1.0
         # (N,) largest corner travel; the row sums by a product with ones (in order: np.linalg.norm's bits)
         motion = np.sqrt(((dq * dq) @ _ONES3).reshape(-1, 4).max(axis=1))
         ends = motion.take(res.pairs)  # (K, 2)
         closing = ends[:, 0] + ends[:, 1]
-        allowed = 0.5 * np.maximum(res.distances - self.params.collision_d_min, 0.0)
+        d_min = self.params.collision_d_min
+        allowed = 0.5 * np.maximum(res.distances - d_min, 0.0)
         limited = (closing > allowed).nonzero()[0]
+        bounded = limited[~res.exact.take(limited)]
+        if len(bounded):
+            exact = detector.narrow_phase(q, res.pairs.take(bounded, axis=0))[0]
+            allowed[bounded] = 0.5 * np.maximum(exact - d_min, 0.0)
+            limited = limited[closing.take(limited) > allowed.take(limited)]
         if not len(limited):
             return 1.0
         return float(min(1.0, (allowed[limited] / closing[limited]).min()))
@@ -509,7 +511,7 @@ class Simulator:
         if not np.isfinite(largest):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite displacement")
         scale = min(1.0, p.max_step / largest) if largest > 0 else 1.0
-        scale *= self._collision_step_limit(dq if scale == 1.0 else scale * dq)
+        scale *= self._collision_step_limit(q, dq if scale == 1.0 else scale * dq)
         if scale != 1.0:
             xi *= scale
         q_new = move_and_project(frame, xi, self._templates, self._template_scales, self._templates_t)
