@@ -19,7 +19,8 @@ One step of length dt (paper: 0.05 s) from vertices q (V, 3):
    coordinate) a viscous drag that makes K's zero modes (rigid motions, mechanisms) move at a
    finite rate. This is one backward-Euler step of the overdamped dynamics b·q̇ = F(q),
    linearised at q: first order in dt, with the static equilibria F = 0 as fixed points. The
-   largest vertex displacement is capped at ``max_step`` (trust region).
+   largest vertex displacement is capped at ``max_step`` (trust region), and the step is
+   shortened so that no pair of modules closes more than half its gap (``_collision_step_limit``).
 3. Friction (eq. 15, sign corrected to oppose sliding): a vertex that touches the ground gets a
    contact anchor (its tangential position when contact began) and a tangential stick spring
    k_f to it, solved implicitly with everything else. If the spring force after the step, the
@@ -27,7 +28,7 @@ One step of length dt (paper: 0.05 s) from vertices q (V, 3):
    replaced by the force μ|N| against the sliding (a re-solve without those springs, see
    below) and its anchor moves with it. Sticking vertices therefore do not creep.
 4. Update and projection: each module is moved by its exact rigid motion (rotation by the
-   Rodrigues formula), then replaced by the regular tetrahedron of side s closest to it in the
+   exponential map of δθ, the Rodrigues formula, via scipy's ``Rotation``), then replaced by the regular tetrahedron of side s closest to it in the
    least-squares sense (batched Kabsch, the exact minimiser of Σ|p − p̂|² over rigid placements;
    for modules already rigid to round-off its rotation is one Newton–Schulz polar step, see
    ``move_and_project``), which removes round-off: edge lengths hold to machine precision.
