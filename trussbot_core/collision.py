@@ -16,11 +16,13 @@ Pipeline of :meth:`SelfCollision.forces` for vertices ``q`` (4N, 3), metres:
    and one ``coal.ComputeDistance`` functor, so nothing is rebuilt per call), ``fcl``
    (python-fcl, which cannot update vertices, so one ``fcl.Convex`` is built per involved module
    and step) or ``numpy`` (:func:`tetra_distance_reference`, exact, vectorised: the test oracle).
-   Penetration gives a negative (signed) distance. With ``exact_within`` finite (the simulator:
-   max(d_max, d_min + 4·max_step)), a vectorised separating-axis bound comes first
+   Penetration gives a negative (signed) distance. With ``exact_within`` finite (the simulator
+   passes d_max: its step limit resolves, through :meth:`SelfCollision.narrow_phase`, the few
+   bounded pairs that could limit a step), a vectorised separating-axis bound comes first
    (:func:`separation_lower_bounds`, along the centroid axis); pairs whose bound is already
-   ≥ ``exact_within`` keep that bound as their distance and skip GJK (31-ring gait: 18 of ~35
-   candidates a step). The bound reuses the broad phase's centroid offsets.
+   ≥ ``exact_within`` keep that bound as their distance and skip GJK (31-ring gait: 23 of ~35
+   candidates a step; ~12 go to GJK, ~5 are within d_max, and the step limit resolves ~0.7 a
+   step). The bound reuses the broad phase's centroid offsets.
 3. **Forces** – for pairs with d < d_max, f_ij = γ_β β(d) û on the vertices of module i that span
    the feature (vertex, edge or face) containing p_i, split equally, and f_ji = −f_ij on the
    feature of module j containing p_j (read from the barycentric coordinates of p_i, p_j:
@@ -32,7 +34,8 @@ Pipeline of :meth:`SelfCollision.forces` for vertices ``q`` (4N, 3), metres:
    ``n_capped``) are filled on first access, the closest points of the exact pairs beyond
    d_max by the narrow phase run again.
 
-Cost (31-ring gait, 1200 recorded steps, :meth:`SelfCollision.contact_forces` alone): ~100 µs
+Cost (31-ring gait, 1200 recorded steps, :meth:`SelfCollision.contact_forces` alone, with
+``exact_within`` = 8 mm as measured then; d_max saves ~5 more GJK calls a step): ~100 µs
 a step with ``regular_side``, ~110 µs without, ~95 µs when the caller passes the centroids and
 arms it already has; of this ~25 µs are the ~17 coal calls, ~11 µs the broad phase, ~10 µs the
 separating-axis bound, ~10 µs the barrier and closest features and ~11 µs the force scatter;
