@@ -28,10 +28,11 @@ One step of length dt (paper: 0.05 s) from vertices q (V, 3):
    replaced by the force μ|N| against the sliding (a re-solve without those springs, see
    below) and its anchor moves with it. Sticking vertices therefore do not creep.
 4. Update and projection: each module is moved by its exact rigid motion (rotation by the
-   exponential map of δθ, the Rodrigues formula, via scipy's ``Rotation``), then replaced by the regular tetrahedron of side s closest to it in the
-   least-squares sense (batched Kabsch, the exact minimiser of Σ|p − p̂|² over rigid placements;
-   for modules already rigid to round-off its rotation is one Newton–Schulz polar step, see
-   ``move_and_project``), which removes round-off: edge lengths hold to machine precision.
+   exponential map of δθ, the Rodrigues formula, via scipy's ``Rotation``), then replaced by
+   the regular tetrahedron of side s closest to it in the least-squares sense (batched Kabsch,
+   the exact minimiser of Σ|p − p̂|² over rigid placements; for modules already rigid to
+   round-off its rotation is one Newton–Schulz polar step, see ``move_and_project``), which
+   removes round-off: edge lengths hold to machine precision.
    Joints stay springs (they are compliant by design: closing them exactly would lock the ring).
 
 The reduced matrix (6N × 6N) is factorized banded when the joints allow a narrow band
