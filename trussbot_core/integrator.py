@@ -90,7 +90,10 @@ class _CollisionTerms:
 
 @dataclass(frozen=True)
 class StepInfo:
-    """Diagnostics of one step. Lengths m, forces N, energy J."""
+    """Diagnostics of one step. Lengths m, forces N, energy J. ``collision_pairs``: module pairs
+    within the barrier range d_max; ``min_collision_distance``: the smallest distance over the
+    broad-phase candidates (exact below d_max; beyond it possibly a separating-axis lower bound;
+    inf without candidates)."""
 
     step: int
     time: float
