@@ -49,8 +49,7 @@ Divergence (non-finite state, a joint torn open by more than a side, runaway mot
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -123,17 +122,6 @@ def _limit_blas_threads(n: int) -> list[tuple[Any, int]]:
             lib.set_num_threads(n)
             changed.append((lib, count))
     return changed
-
-
-@contextmanager
-def _blas_threads(n: int) -> Iterator[None]:
-    """BLAS limited to ``n`` threads inside the block, restored after (see ``_limit_blas_threads``)."""
-    changed = _limit_blas_threads(n)
-    try:
-        yield
-    finally:
-        for lib, count in changed:
-            lib.set_num_threads(count)
 
 
 def regular_template(side: float) -> np.ndarray:
@@ -467,7 +455,7 @@ class Simulator:
         and on a loaded 2-core machine a multi-threaded BLAS made the ring step 2.5× slower."""
         if self.blas_threads is None:
             return self._step()
-        changed = _limit_blas_threads(self.blas_threads)  # inline ``_blas_threads``: ~1.5 µs less
+        changed = _limit_blas_threads(self.blas_threads)  # try/finally: ~1.5 µs less than a context manager
         try:
             return self._step()
         finally:
