@@ -38,7 +38,9 @@ class DenseReference:
     """The model stepped the straightforward way: dense vertex-space (K + H_t + H_n + b/dt) Δq = F.
 
     Same forces as ``Simulator`` except self-collision and friction (left out: it is a cost
-    baseline for the linear algebra the paper's formulation implies, not a second simulator).
+    baseline for the linear algebra the paper's formulation implies, not a second simulator);
+    one linear solve per step, so its cost per step is compared with ours per Newton iteration
+    times the iterations we take.
     """
 
     def __init__(self, scenario: Scenario) -> None:
@@ -80,22 +82,33 @@ def timed(fn, repeats: int = 3) -> float:  # type: ignore[no-untyped-def]
     return float(best)
 
 
+#: Newton iterations of the last ``run_gait`` / ``run_gripper`` call.
+ITERATIONS: list[int] = []
+
+
 def run_gait(sim: Simulator, steps: int) -> None:
-    gait = sim.scenario.gait
+    """The ring gait as the experiment runs it (``scenarios.ring_schedule``)."""
+    from trussbot_core.scenarios import ring_schedule
+
+    first = sim.scenario.gait.targets(0) if sim.scenario.gait else {}
+    start = {n: max(float(v), first[n]) for n, v in zip(sim.tendon_names, sim.tendon_lengths(), strict=True) if n in first}
+    schedule = ring_schedule(sim.scenario, start) if sim.scenario.gait else None
+    ITERATIONS.clear()
     for k in range(steps):
-        if gait is not None and k % gait.steps_per_phase == 0:
-            sim.set_tendon_lengths(gait.targets(k // gait.steps_per_phase))
-        sim.step()
+        if schedule is not None:
+            sim.set_tendon_lengths(schedule(k)[0])
+        ITERATIONS.append(sim.step().iterations)
 
 
 def run_gripper(sim: Simulator, steps: int) -> None:
-    close = sim.truss.tendons[0]
+    """The gripper experiment's schedule (``scenarios.gripper_schedule``)."""
+    from trussbot_core.scenarios import gripper_schedule
+
+    schedule = gripper_schedule(sim, steps)
+    ITERATIONS.clear()
     for k in range(steps):
-        if k == 0:
-            sim.set_tendon_lengths({close.name: 0.7 * close.length})
-        if k == steps // 2:
-            sim.set_tendon_lengths({close.name: close.length})
-        sim.step()
+        sim.set_tendon_lengths(schedule(k)[0])
+        ITERATIONS.append(sim.step().iterations)
 
 
 def paper_runs(quick: bool) -> list[dict[str, float | str]]:
@@ -108,6 +121,7 @@ def paper_runs(quick: bool) -> list[dict[str, float | str]]:
             runner(Simulator(scenario), steps)
 
         wall = timed(ours, repeats=1 if quick else 3)
+        iterations = float(np.mean(ITERATIONS))
         ref = DenseReference(scenario)
         ref_steps = 20 if quick else 60
         ref_wall = timed(lambda ref=ref, n=ref_steps: [ref.step() for _ in range(n)], repeats=1) / ref_steps * steps
@@ -117,6 +131,8 @@ def paper_runs(quick: bool) -> list[dict[str, float | str]]:
                 "steps": steps,
                 "wall_s": wall,
                 "steps_per_s": steps / wall,
+                "iterations_per_step": iterations,
+                "ms_per_iteration": 1e3 * wall / (iterations * steps),
                 "matlab_s": matlab,
                 "speedup_vs_matlab": matlab / wall,
                 "dense_reference_s": ref_wall,
@@ -176,11 +192,12 @@ def main() -> None:
     args = ap.parse_args()
     with threadpool_limits(1, user_api="blas"):
         rows = paper_runs(args.quick)
-        print("| run | steps | wall s | steps/s | MATLAB s (i7-6700) | × MATLAB | dense reference s | × dense |")
-        print("|---|---|---|---|---|---|---|---|")
+        print("| run | steps | wall s | steps/s | Newton iterations / step | ms / iteration | MATLAB s (i7-6700) | × MATLAB | dense reference s | × dense |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         for r in rows:
             print(
-                f"| {r['run']} | {r['steps']} | {r['wall_s']:.2f} | {r['steps_per_s']:.0f} | {r['matlab_s']} | "
+                f"| {r['run']} | {r['steps']} | {r['wall_s']:.2f} | {r['steps_per_s']:.0f} | {r['iterations_per_step']:.1f} | "
+                f"{r['ms_per_iteration']:.3f} | {r['matlab_s']} | "
                 f"{r['speedup_vs_matlab']:.0f} | {r['dense_reference_s']:.1f} | {r['speedup_vs_dense']:.1f} |"
             )
         scale, exponent = scaling(args.max_modules, args.quick)

@@ -10,6 +10,7 @@ import scipy.sparse.linalg as spla
 
 from trussbot_core.collision import tetra_distance_reference
 from trussbot_core.config import Scenario, load_scenario, scenario_from_dict
+from trussbot_core.forces import ground_contact
 from trussbot_core.geometry import edge_lengths
 from trussbot_core.integrator import (
     SimulationDiverged,
@@ -121,7 +122,22 @@ def test_commands_are_validated_and_clipped() -> None:
     with pytest.raises(ValueError, match="finite"):
         sim.set_tendon_lengths({"close": float("nan")})
     sim.set_tendon_lengths({"close": -1.0})
-    assert sim.tendon_max_lengths()[0] == sim.truss.tendons[0].min_length
+    assert sim.tendon_targets()[0] == sim.truss.tendons[0].min_length
+    sim.set_tendon_lengths({"close": 1.0}, immediately=True)
+    assert sim.tendon_max_lengths()[0] == sim.truss.tendons[0].max_length
+
+
+def test_commanded_lengths_ramp_at_the_tendon_speed() -> None:
+    sim = Simulator(load_scenario("gripper"))
+    start = sim.tendon_max_lengths()[0]
+    reach = sim.params.tendon_speed * sim.params.dt
+    sim.set_tendon_lengths({"close": start - 10 * reach})
+    for k in range(1, 4):
+        sim.step()
+        assert sim.tendon_max_lengths()[0] == pytest.approx(start - k * reach, abs=1e-15)
+    assert sim.tendon_targets()[0] == pytest.approx(start - 10 * reach)
+    # the default speed is the hardware's: TGY-1370A, 60 deg in 0.08 s, on a 6.3 mm spool
+    assert sim.params.tendon_speed == pytest.approx(np.radians(60) / 0.08 * 3.15e-3)
 
 
 def test_a_dropped_truss_comes_to_rest_on_the_ground_without_sinking() -> None:
@@ -362,5 +378,69 @@ def test_largest_norm_and_collision_step_limit_against_explicit_norms() -> None:
     assert np.any((closing > 0.5 * res.distances) & ~res.exact)  # a bounded pair had to be resolved
     expected = min(1.0, float(np.min(allowed / closing)))
     assert expected < 1.0  # the limit is active for this motion
-    assert sim._collision_step_limit(sim.q, dq) == pytest.approx(expected, rel=1e-9)
-    assert sim._collision_step_limit(sim.q, np.zeros_like(dq)) == 1.0
+    assert sim._collision_step_limit(sim.q, dq, res) == pytest.approx(expected, rel=1e-9)
+    assert sim._collision_step_limit(sim.q, np.zeros_like(dq), res) == 1.0
+
+
+def _resting_chain(drag: float) -> Simulator:
+    """A 4-module chain settled on the ground (gravity, friction on) at the given drag."""
+    sc = scenario_from_dict({"truss": {"builder": "chain", "modules": 4}, "params": {"drag": drag}}, "<test>")
+    sim = Simulator(sc)
+    for _ in range(150):
+        sim.step()
+    return sim
+
+
+def _weight(sim: Simulator) -> float:
+    return float(sim.truss.module_mass.sum() * sim.params.gravity)
+
+
+def _ground_level_load(sim: Simulator, total: float) -> np.ndarray:
+    """(V,) x-forces summing to ``total`` N on the vertices touching the ground, each in
+    proportion to its normal force (a push in the ground plane: no tipping moment)."""
+    p = sim.params
+    normal = ground_contact(sim.q, p.gamma_n, p.ground_d_min, p.ground_d_max).normal
+    return np.asarray(total * normal / normal.sum())
+
+
+def test_a_truss_at_rest_on_the_ground_does_not_creep() -> None:
+    sim = _resting_chain(1e-3)
+    before = sim.q.copy()
+    for _ in range(1000):
+        info = sim.step()
+    assert np.abs(sim.q - before).max() < 1e-4
+    assert info.converged
+
+
+@pytest.mark.parametrize("drag", [1e-4, 1e-2, 2.0])
+def test_friction_holds_below_and_slides_above_the_coulomb_limit(drag: float) -> None:
+    held, sliding = _resting_chain(drag), _resting_chain(drag)
+    limit = held.params.mu * _weight(held)
+    for sim, fraction in ((held, 0.8), (sliding, 1.3)):
+        start = sim.q[:, 0].mean()
+        sim.external_forces[:, 0] = _ground_level_load(sim, fraction * limit)
+        for _ in range(100):
+            sim.step()
+        moved = sim.q[:, 0].mean() - start
+        if fraction < 1:
+            assert abs(moved) < 1e-4  # held: only the stick springs' elastic give
+        else:
+            assert moved > 5e-3  # slides along the load
+
+
+@pytest.mark.parametrize("drag", [1e-4, 1e-2, 2.0])
+def test_sliding_friction_is_mu_times_the_weight_at_any_drag(drag: float) -> None:
+    """Pulled along in the ground plane by a soft spring whose end moves at 0.1 mm/s, the truss
+    slides at that speed; the spring then carries the sliding friction μW plus the drag b·v on
+    every vertex coordinate, independently of the drag's value otherwise."""
+    sim = _resting_chain(drag)
+    k_spring, speed = 100.0, 1e-4  # N/m, m/s: the spring reaches μW after ~300 steps
+    x0 = sim.q[:, 0].mean()
+    pulls = []
+    for k in range(1, 901):
+        stretch = x0 + speed * k * sim.params.dt - sim.q[:, 0].mean()
+        sim.external_forces[:, 0] = _ground_level_load(sim, k_spring * stretch)
+        sim.step()
+        pulls.append(k_spring * stretch)
+    expected = sim.params.mu * _weight(sim) + drag * len(sim.q) * speed
+    assert np.mean(pulls[-200:]) == pytest.approx(expected, rel=0.01)

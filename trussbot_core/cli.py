@@ -32,7 +32,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from . import analysis, geometry
-from .config import ConfigError, Scenario, load_scenario
+from .config import CONFIG_DIR, NAMED, ConfigError, Scenario, load_scenario
 from .simulate_cli import add_simulate_parser, positive_int
 
 PROG = "trussbot"
@@ -290,9 +290,69 @@ def _add_modes(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
+# derive-gait
+
+
+def cmd_derive_gait(args: argparse.Namespace) -> int:
+    from . import gait_design
+    from .config import load_yaml, scenario_from_dict
+
+    source = args.config if args.config.endswith((".yaml", ".yml")) else str(CONFIG_DIR / NAMED.get(args.config, args.config))
+    try:
+        base = load_yaml(source)
+        if args.gravity is not None:
+            base = {**base, "params": {**(base.get("params") or {}), "gravity": args.gravity}}
+        scenario = scenario_from_dict(base, source)
+    except ConfigError as exc:
+        raise CliError(str(exc)) from exc
+    started = time.perf_counter()
+    path = gait_design.eversion_path(scenario, torque=args.torque, pace_drag=args.pace_drag)
+    print(f"eversion path: {len(path.infos)} steps, mean twist {path.twist_deg[-1]:+.1f} deg, "
+          f"largest joint gap {max(i.max_joint_gap for i in path.infos) * 1e3:.1f} mm ({time.perf_counter() - started:.0f} s)")
+    try:
+        layout = gait_design.choose_layout(path, scenario, monotone_tol=args.monotone_tol)
+    except ValueError as exc:
+        raise CliError(f"{source}: {exc}") from exc
+    derived = gait_design.layout_scenario(scenario, layout, release_margin=args.release_margin)
+    for c in layout:
+        print(f"  phase {c.phase + 1}: spool {c.spool} -> {c.far}, side {c.side}: {c.start_length * 1e3:.1f} -> {c.contracted * 1e3:.1f} mm, longest {c.longest * 1e3:.1f} mm")
+    report: dict[str, Any] = {"path_steps": len(path.infos), "path_twist_deg": float(path.twist_deg[-1])}
+    if args.verify_cycles:
+        report["verify"] = gait_design.verify_gait(derived, cycles=args.verify_cycles)
+        v = report["verify"]
+        print(f"verified ({args.verify_cycles} cycles): mean twist {[round(x, 1) for x in v['mean_twist_per_cycle_deg']]} deg/cycle, "
+              f"tracked edge {[round(x, 1) for x in v['twist_per_cycle_deg']]}, drift {v['centroid_drift_m'] * 1e3:.1f} mm")
+    header = (f"Ring gait derived from the eversion path by `trussbot derive-gait` (trussbot_core/gait_design.py):\n"
+              f"couple {args.torque} N m per module, pace drag {args.pace_drag} N s/m, {len(path.infos)} steps for "
+              f"{path.twist_deg[-1]:+.1f} deg; released = longest along the path + {args.release_margin * 1e3:.0f} mm.")
+    try:
+        Path(args.output).write_text(gait_design.layout_yaml(base, derived, header))
+    except OSError as exc:
+        raise CliError(f"{args.output}: cannot write: {exc.strerror or exc}") from exc
+    print(f"wrote {args.output}")
+    if args.json:
+        print(json.dumps(report, default=float))
+    return EXIT_OK
+
+
+def _add_derive_gait(sub: argparse._SubParsersAction[_Parser]) -> None:
+    p = sub.add_parser("derive-gait", help="derive a ring tendon layout from the eversion path (docs/ring-gait.md)")
+    p.add_argument("config", help="ring configuration: a name (ring) or a YAML file")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="YAML configuration to write")
+    p.add_argument("--torque", type=float, default=0.03, help="couple per module driving the eversion, N m (default 0.03)")
+    p.add_argument("--pace-drag", type=float, default=30.0, help="drag along the couple's pattern, N s/m (default 30)")
+    p.add_argument("--gravity", type=float, default=None, help="override the configuration's gravity, m/s^2")
+    p.add_argument("--monotone-tol", type=float, default=5e-4, help="largest lengthening per step of a 'steady' tendon, m (default 5e-4)")
+    p.add_argument("--release-margin", type=float, default=0.01, help="released = longest along the path + this, m (default 0.01)")
+    p.add_argument("--verify-cycles", type=int, default=1, help="gait cycles run in the full simulator to verify (0: none)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON too")
+    p.set_defaults(func=cmd_derive_gait)
+
+
+# ---------------------------------------------------------------------------------------------
 # entry point
 
-SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction[_Parser]], Any], ...] = (_add_analyze, _add_export, _add_modes, add_simulate_parser)
+SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction[_Parser]], Any], ...] = (_add_analyze, _add_export, _add_modes, add_simulate_parser, _add_derive_gait)
 
 
 def build_parser() -> _Parser:

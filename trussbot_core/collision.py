@@ -124,7 +124,7 @@ BRUTE_FORCE_MAX_MODULES = 40
 of building a k-d tree: faster below ~45 modules (chains on the ground: 14 against 29 µs at 16
 modules, 24 against 33 µs at 31; 61 against 41 µs at 60)."""
 
-Direction = Literal["centroid", "witness"]
+Direction = Literal["centroid", "witness", "contact"]
 
 # face k of a tetrahedron is the one opposite corner k
 _TET_FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
@@ -260,6 +260,21 @@ def _barrier_open(
     # −2·ratio·(d_max − d_min)/gap², as ratio·(−2·(d_max − d_min))/gap²: the same rounding (−2· is exact)
     slope = np.where(square < beta_max, ratio * (-2.0 * (d_max - d_min)) / (gap * gap), 0.0)
     return np.minimum(square, beta_max), slope
+
+
+def barrier_potential(d: np.ndarray, d_min: float, d_max: float, beta_max: float = DEFAULT_BETA_MAX) -> np.ndarray:
+    """Φ(d) = ∫_d^{d_max} β(s) ds (m), elementwise, of :func:`barrier`: the energy whose negative
+    derivative is the barrier (−dΦ/dd = β). With g = d − d_min and D = d_max − d_min,
+    Φ = D²/g − 2D·ln(D/g) − g on the uncapped range, 0 at and beyond d_max, continued linearly
+    (slope −β_max) below the gap g_cap = D/(1 + √β_max) where β is capped. Used by the step's
+    line search (energy = γ·Φ)."""
+    _check_range(d_min, d_max)
+    span = d_max - d_min
+    g_cap = span / (1.0 + math.sqrt(beta_max))
+    gap = np.minimum(np.asarray(d, dtype=float) - d_min, span)
+    g = np.maximum(gap, g_cap)
+    phi = span * span / g - 2.0 * span * np.log(span / g) - g
+    return np.asarray(phi + beta_max * np.maximum(g_cap - gap, 0.0))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -793,7 +808,9 @@ class SelfCollision:
 
     Parameters: ``n_modules`` N; ``excluded_pairs`` (P, 2) module pairs that share a joint (any
     order); ``d_min`` < ``d_max`` distances, m; ``gamma_beta`` γ_β, N; ``backend`` "coal" |
-    "fcl" | "numpy"; ``direction`` "centroid" (paper) | "witness"; ``beta_max`` barrier cap;
+    "fcl" | "numpy"; ``direction`` "centroid" (paper) | "witness" | "contact" (the witness
+    normal applied at the closest points through their barycentric weights: the exact gradient
+    of the gap, so the barrier is the force of the potential γ_β·Φ(d)); ``beta_max`` barrier cap;
     ``feature_tol`` barycentric threshold of the closest-feature corners; ``margin`` (m) extra
     broad-phase reach; ``exact_within`` (m, ≥ d_max): candidate pairs whose separating-axis
     lower bound is already ≥ this skip the narrow phase (inf: every candidate is resolved);
@@ -825,8 +842,8 @@ class SelfCollision:
             raise ValueError(f"need gamma_beta >= 0 and beta_max > 0, got {gamma_beta}, {beta_max}")
         if backend not in _BACKENDS:
             raise ValueError(f"backend must be one of {sorted(_BACKENDS)}, got {backend!r}")
-        if direction not in ("centroid", "witness"):
-            raise ValueError(f"direction must be 'centroid' or 'witness', got {direction!r}")
+        if direction not in ("centroid", "witness", "contact"):
+            raise ValueError(f"direction must be 'centroid', 'witness' or 'contact', got {direction!r}")
         ex = np.asarray(excluded_pairs, dtype=np.int64).reshape(-1, 2)
         if ex.size and (ex.min() < 0 or ex.max() >= n_modules):
             raise ValueError(f"excluded_pairs must index modules 0..{n_modules - 1}")
@@ -993,7 +1010,7 @@ class SelfCollision:
             n_penetrating = 0
         else:
             beta, slope = barrier_with_derivative(d_act, self.d_min, self.d_max, self.beta_max)
-            masks = np.ones((2, a, 4), dtype=bool)  # all four corners for the penetrating ones
+            masks = np.ones((2, a, 4), dtype=float if self.direction == "contact" else bool)  # all four corners for the penetrating ones
             feature = (d_act > self.d_min).nonzero()[0]
             if len(feature):
                 both = np.concatenate([feature, feature + a])
@@ -1012,6 +1029,9 @@ class SelfCollision:
         else:
             offsets = points - cent.take(sides, axis=0)
             weights = regular_barycentric_weights(rel.take(sides, axis=0), offsets, self.regular_side)
+        if self.direction == "contact":  # the closest point's own weights (≥ 0, summing to 1)
+            clipped = np.maximum(weights, 0.0)
+            return np.asarray(clipped / clipped.sum(axis=1, keepdims=True))
         return _feature_mask(weights, self.feature_tol)
 
     def forces_from(self, q: np.ndarray, result: CollisionResult) -> np.ndarray:
@@ -1044,7 +1064,7 @@ class SelfCollision:
             axis[un < 1e-15] = (1.0, 0.0, 0.0)  # coincident centroids (deep overlap): any fixed axis
             un = np.sqrt((axis * axis).sum(axis=1))
         u = axis / un[:, None]
-        if self.direction == "witness":
+        if self.direction in ("witness", "contact"):
             # only for separated pairs: for overlaps, p_i − p_j points *into* the other body
             w = active.points[:a] - active.points[a:]
             wn = np.linalg.norm(w, axis=1)
@@ -1053,7 +1073,7 @@ class SelfCollision:
         f = (self.gamma_beta * active.beta)[:, None] * u
         # f_ij on the feature of module i, −f_ij on that of j, both sides at once: rows i then j
         mask = active.masks
-        share = mask / mask.sum(axis=1, keepdims=True)  # (2A, 4): 1/|V_p| on the feature
+        share = mask / mask.sum(axis=1, keepdims=True)  # (2A, 4): 1/|V_p| on the feature (weights: as they are)
         coords = self._corner_coords.take(active.sides, axis=0).ravel()  # (2A·12,) flat x, y, z of the 4 corners
         values = share[..., None] * np.concatenate([f, -f])[:, None, :]  # (2A, 4, 3)
         out = np.bincount(coords, weights=values.ravel(), minlength=12 * self.n_modules)

@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from . import geometry, springs
-from .params import BOOL_PARAMS, PARAM_NAMES, PARAM_RANGES, ModelParams
+from .params import BOOL_PARAMS, CHOICE_PARAMS, INT_PARAMS, PARAM_NAMES, PARAM_RANGES, ModelParams
 from .topology import HARDWARE_SIDE, Tendon, Truss, chain, ring, two_chain
 
 #: Mass of a passive module, kg: six 1/8" x 1-3/8" spring-steel bars (π·1.5875²·34.925 mm³ ·
@@ -64,7 +64,13 @@ def config_dir() -> Path:
 
 
 CONFIG_DIR = config_dir()
-NAMED = {"gripper": "gripper.yaml", "two-chain": "two_chain.yaml", "ring": "ring31.yaml", "ring31": "ring31.yaml"}
+NAMED = {
+    "gripper": "gripper.yaml",
+    "two-chain": "two_chain.yaml",
+    "ring": "ring31.yaml",
+    "ring31": "ring31.yaml",
+    "ring-mm-gravity": "ring31_mm_gravity.yaml",
+}
 BUILDERS = ("chain", "ring", "two-chain")
 TOP_LEVEL_KEYS = {"name", "truss", "mass", "tendons", "params", "placement", "gait", "experiment", "description"}
 
@@ -90,12 +96,25 @@ class GaitPattern:
     contracted: dict[str, float]
     released: dict[str, float]
     steps_per_phase: int
+    ramp_steps: int = 40
 
     def targets(self, phase: int) -> dict[str, float]:
-        """Maximum length (m) of every gait tendon during ``phase`` (wraps around)."""
+        """Maximum length (m) of every gait tendon at the end of ``phase`` (wraps around)."""
         active = set(self.phases[phase % len(self.phases)])
         names = sorted({n for p in self.phases for n in p})
         return {n: (self.contracted[n] if n in active else self.released[n]) for n in names}
+
+    def ramped(self, step: int, start: dict[str, float] | None = None) -> dict[str, float]:
+        """Commanded lengths (m) during ``step`` (0-based): each phase moves every tendon
+        linearly from the previous phase's target to its own over its first ``ramp_steps``
+        steps, then holds it (a servo winds and pays out at a finite rate; a step change would
+        let one quasi-static step jump to an unrelated equilibrium). Phase 0 starts from
+        ``start`` (name → m; default: its own targets, i.e. no ramp)."""
+        phase, into = divmod(step, self.steps_per_phase)
+        new = self.targets(phase)
+        old = self.targets(phase - 1) if phase > 0 else {n: (start or new).get(n, v) for n, v in new.items()}
+        f = min((into + 1) / self.ramp_steps, 1.0)
+        return {n: old[n] + f * (new[n] - old[n]) for n in new}
 
 
 @dataclass
@@ -385,6 +404,12 @@ def _params(spec: Any, source: str) -> ModelParams:
         if key in BOOL_PARAMS:
             _require(isinstance(value, bool), source, f"params.{key}", f"must be true or false, got {value!r}")
             values[key] = value
+        elif key in CHOICE_PARAMS:
+            _require(value in CHOICE_PARAMS[key], source, f"params.{key}", f"must be one of {list(CHOICE_PARAMS[key])}, got {value!r}")
+            values[key] = value
+        elif key in INT_PARAMS:
+            lo, hi, _ = PARAM_RANGES[key]
+            values[key] = _integer(value, source, f"params.{key}", int(lo or 0), int(hi or 10**9))
         else:
             lo, hi, inclusive = PARAM_RANGES[key]
             values[key] = _number(value, source, f"params.{key}", lo, hi, inclusive)
@@ -397,7 +422,7 @@ def _params(spec: Any, source: str) -> ModelParams:
 def _gait(spec: Any, tendons: tuple[Tendon, ...], source: str) -> GaitPattern | None:
     if spec is None:
         return None
-    spec = _mapping(spec, source, "gait", {"phases", "contracted", "released", "steps_per_phase"})
+    spec = _mapping(spec, source, "gait", {"phases", "contracted", "released", "steps_per_phase", "ramp_steps"})
     by_name = {t.name: t for t in tendons}
     phases = spec.get("phases")
     _require(isinstance(phases, list) and len(phases) > 0, source, "gait.phases", "must be a non-empty list of lists of tendon names")
@@ -421,7 +446,8 @@ def _gait(spec: Any, tendons: tuple[Tendon, ...], source: str) -> GaitPattern | 
         return out
 
     steps = _integer(spec.get("steps_per_phase", 48), source, "gait.steps_per_phase", 1, 10**7)
-    return GaitPattern(phases=tuple(parsed), contracted=lengths("contracted"), released=lengths("released"), steps_per_phase=steps)
+    ramp = _integer(spec.get("ramp_steps", min(40, steps)), source, "gait.ramp_steps", 1, steps)
+    return GaitPattern(phases=tuple(parsed), contracted=lengths("contracted"), released=lengths("released"), steps_per_phase=steps, ramp_steps=ramp)
 
 
 def scenario_from_dict(data: Any, source: str = "<dict>", modules: int | None = None, allow_overlap: bool = False) -> Scenario:

@@ -114,3 +114,47 @@ def coulomb_friction(holding_force: np.ndarray, normal: np.ndarray, mu: float) -
     friction = holding_force * scale[:, None]
     friction[:, 2] = 0.0
     return friction, stick
+
+
+@dataclass(frozen=True)
+class AnchoredFriction:
+    """Result of :func:`anchored_friction` at C contact vertices: ``forces`` (C, 2) N (x, y),
+    ``stiffness`` (C,) N/m (the secant k = min(k_f, μ|N|/|u|) on both tangential axes),
+    ``energy`` J, ``slipping`` (C,) bool (|u| beyond the stick range μ|N|/k_f)."""
+
+    forces: np.ndarray
+    stiffness: np.ndarray
+    energy: float
+    slipping: np.ndarray
+
+
+def anchored_friction(planar: np.ndarray, anchors: np.ndarray, caps: np.ndarray, k_f: float) -> AnchoredFriction:
+    """Coulomb friction as an elastic-plastic spring between each contact vertex and its anchor.
+
+    ``planar`` (C, 2) m the vertices' ground-plane positions, ``anchors`` (C, 2) m where each
+    sticks, ``caps`` (C,) N the Coulomb limits μ|N| (the normal force lagged from the step's
+    start, as in Incremental Potential Contact), ``k_f`` N/m the stick stiffness. With slip
+    u = x − a: f = −min(k_f, μ|N|/|u|)·u, i.e. a spring k_f while |f| < μ|N| and a force μ|N|
+    against the slip beyond. This is the gradient of the convex, C¹ potential
+    D(u) = ½k_f|u|² (|u| ≤ u₀ = μ|N|/k_f), μ|N|(|u| − u₀/2) beyond; its secant stiffness
+    min(k_f, μ|N|/|u|)·I is positive definite, so a Newton loop on it descends. The caller
+    moves a slipping vertex's anchor to within u₀ of it after the step (the plastic slide), so
+    a vertex held below the limit does not creep however many steps it is held.
+    """
+    u = planar - anchors
+    size = np.sqrt(np.einsum("ck,ck->c", u, u))
+    reach = caps / k_f  # u₀: the stick range
+    slipping = size > reach
+    stiffness = np.where(slipping, caps / np.maximum(size, 1e-300), k_f)
+    energy = np.where(slipping, caps * (size - 0.5 * reach), 0.5 * k_f * size * size)
+    return AnchoredFriction(-stiffness[:, None] * u, stiffness, float(energy.sum()), slipping)
+
+
+def slid_anchors(planar: np.ndarray, anchors: np.ndarray, caps: np.ndarray, k_f: float) -> np.ndarray:
+    """(C, 2) anchors after a step: a vertex farther than u₀ = μ|N|/k_f from its anchor drags it
+    along to distance u₀ (it slid); the others keep theirs (they stuck)."""
+    u = planar - anchors
+    size = np.sqrt(np.einsum("ck,ck->c", u, u))
+    reach = caps / k_f
+    pull = np.where(size > reach, 1.0 - reach / np.maximum(size, 1e-300), 0.0)
+    return np.asarray(anchors + pull[:, None] * u)

@@ -49,7 +49,7 @@ Divergence (non-finite state, a joint torn open by more than a side, runaway mot
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -58,22 +58,23 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from threadpoolctl import ThreadpoolController
 
-from .collision import SelfCollision
+from .collision import CollisionResult, SelfCollision, barrier_potential
 from .config import Scenario
-from .forces import TendonForces, coulomb_friction, gravity_forces, ground_contact, tendon_forces
-from .reduced import BandedCholesky, Factorization, ReducedAssembler, RigidFrame, cross
+from .forces import AnchoredFriction, TendonForces, anchored_friction, gravity_forces, ground_contact, slid_anchors, tendon_forces
+from .reduced import Factorization, ReducedAssembler, RigidFrame, cross
 from .springs import SpringModel
 from .topology import MODULE_EDGES
 
-#: Above this many released stick springs the friction re-solve of a sparse system refactorizes
-#: instead of a Woodbury update (whose cost grows with the rank); dense systems (≤ 40 modules)
-#: always use Woodbury (measured on the 31-ring, where ~24 of ~28 contacts slip: rank 48 costs
-#: less than a second dense Cholesky), banded ones always refactorize (a banded Cholesky of the
-#: released matrix costs about one solve with 12 right-hand sides).
-WOODBURY_MAX_RANK = 24
-
-#: Tangential stiffness of a sticking ground contact, N/m (creep = force / k_f per step).
+#: Tangential stiffness of a sticking ground contact, N/m (its elastic give: force / k_f).
 STICK_STIFFNESS = 1e4
+#: Armijo's sufficient-decrease constant of the line search.
+ARMIJO = 1e-4
+#: Halvings of a Newton move the line search tries before taking the shortest.
+LINE_SEARCH_HALVINGS = 5
+#: Levenberg–Marquardt shifts tried on an indefinite Hessian, in units of k_joint per vertex
+#: coordinate (the last with the geometric stiffness PSD-projected too).
+SHIFTS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
+NEWTON_MODE = "project"
 
 
 class SimulationDiverged(RuntimeError):
@@ -88,11 +89,55 @@ class _CollisionTerms:
 
 
 @dataclass(frozen=True)
+class _StepStart:
+    """What a step lags at its start: ``q`` (V, 3) m; the ground-contact vertices ``at`` (C,),
+    their friction ``anchors`` (C, 2) m and Coulomb limits ``caps`` (C,) = μ|N|, N."""
+
+    q: np.ndarray
+    at: np.ndarray
+    anchors: np.ndarray
+    caps: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Iterate:
+    """One Newton iterate: vertices ``q`` (V, 3) m and what the loop needs there: total force
+    (V, 3) N (drag and friction included), energy J, the terms of its Hessian, the collision
+    detection at ``q``."""
+
+    q: np.ndarray
+    frame: RigidFrame
+    energy: float
+    force: np.ndarray
+    tendons: TendonForces
+    ground_k: np.ndarray
+    collision: _CollisionTerms | None
+    collision_result: CollisionResult | None
+    n_pairs: int
+    min_distance: float
+    friction: AnchoredFriction | None
+    spring_energy: float
+    collision_forces: np.ndarray | None  # (V, 3) N, None if no pair is in range
+
+
+def _energy_change(old: _Iterate, new: _Iterate) -> float:
+    """E(new) − E(old), J: the potentials' difference, minus the work of the self-collision
+    forces along the move by the trapezoid rule. Those act along the centroid axis (eq. 8), not
+    along the gradient of a potential, so they enter the line search as the work they do."""
+    change = new.energy - old.energy
+    if old.collision_forces is None and new.collision_forces is None:
+        return change
+    mean = sum(f for f in (old.collision_forces, new.collision_forces) if f is not None)
+    return change - 0.5 * float(np.einsum("vk,vk->", mean, new.q - old.q))
+
+
+@dataclass(frozen=True)
 class StepInfo:
     """Diagnostics of one step. Lengths m, forces N, energy J. ``collision_pairs``: module pairs
     within the barrier range d_max; ``min_collision_distance``: the smallest distance over the
     broad-phase candidates (exact below d_max; beyond it possibly a separating-axis lower bound;
-    inf without candidates)."""
+    inf without candidates). ``iterations``: Newton iterations taken; ``residual``: the largest
+    vertex move of the last Newton update, m (≤ ``newton_tol`` when ``converged``)."""
 
     step: int
     time: float
@@ -103,6 +148,9 @@ class StepInfo:
     slipping: int
     collision_pairs: int
     min_collision_distance: float
+    iterations: int = 0
+    residual: float = 0.0
+    converged: bool = True
 
 
 @lru_cache(maxsize=1)
@@ -244,6 +292,25 @@ def _tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: floa
     return taut, gamma_t * outer + geo[:, None, None] * (_EYE3 - outer)
 
 
+def geometric_stiffness(frame: RigidFrame, force: np.ndarray, project: bool) -> np.ndarray:
+    """(N, 6, 6) rotational geometric stiffness of every module under vertex forces ``force``
+    (V, 3) N, in the rotation block: G_i = Σ_v (f_v·r_v) I − ½(f_v r_vᵀ + r_v f_vᵀ), N·m (r_v
+    the arm from the centroid). It is the energy's curvature from the rotations themselves
+    (p_v = c + exp(θ) r_v: −f·∂²p/∂θ²), which a Hessian of the vertex-space terms alone misses;
+    without it Newton's method cycles on a prestressed truss. ``project``: its PSD part
+    (negative eigenvalues set to 0)."""
+    f = force.reshape(-1, 4, 3)
+    r = frame.r.reshape(-1, 4, 3)
+    outer = np.swapaxes(f, 1, 2) @ r  # (N, 3, 3) Σ f rᵀ
+    g = np.einsum("nvk,nvk->n", f, r)[:, None, None] * _EYE3 - 0.5 * (outer + np.swapaxes(outer, 1, 2))
+    if project:
+        w, v = np.linalg.eigh(g)
+        g = (v * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(v, 1, 2)
+    blocks = np.zeros((len(g), 6, 6))
+    blocks[:, 3:, 3:] = g
+    return blocks
+
+
 def _largest_norm(v: np.ndarray) -> float:
     """Largest row norm of ``v`` (K, 3) (0 for K = 0; NaN if ``v`` holds one)."""
     return math.sqrt(np.einsum("kc,kc->k", v, v).max(initial=0.0))
@@ -292,6 +359,7 @@ class Simulator:
                 margin=2.0 * self.params.max_step,
                 exact_within=self.params.collision_d_max,  # farther pairs: a bound, resolved when they limit a step
                 regular_side=self.truss.side,
+                direction=self.params.collision_direction,
             )
             if self.params.self_collision
             else None
@@ -343,14 +411,21 @@ class Simulator:
         self.time = 0.0
         self.steps = 0
         self._max_lengths = np.array([t.length for t in self.truss.tendons], dtype=float)
+        self._targets = self._max_lengths.copy()
         self._start_centroid = self.q.mean(axis=0)
         self.last_info: StepInfo | None = None
         #: (V, 3) N, user loads added to every step's forces (e.g. a push or a payload).
         self.external_forces = np.zeros_like(self.q)
+        #: (ŵ (V, 3) unit-norm pattern, c N·s/m) or None: a drag c·(ŵ·q̇) along one pattern of
+        #: motion only (force −(c/dt)(ŵ·Δq)ŵ), which paces a driven mechanism — e.g. the ring's
+        #: eversion under a couple — while every other mode stays quasi-static.
+        self.mode_drag: tuple[np.ndarray, float] | None = None
         self._anchors = np.full((len(self.q), 2), np.nan)
 
-    def set_tendon_lengths(self, lengths: Mapping[str, float]) -> None:
-        """Set maximum lengths l_k (m) by tendon name; values are clipped to the tendon's limits.
+    def set_tendon_lengths(self, lengths: Mapping[str, float], immediately: bool = False) -> None:
+        """Command maximum lengths l_k (m) by tendon name; values are clipped to the tendon's
+        limits. The tendons move towards them at ``params.tendon_speed`` over the following
+        steps, or at once with ``immediately`` (placing a tendon, not winding it).
 
         Unknown names or non-finite values raise ValueError (nothing is changed)."""
         updates = {}
@@ -364,11 +439,17 @@ class Simulator:
             lo, hi = self._limit_pairs[k]
             updates[k] = min(max(v, lo), hi)  # plain floats: called every step by the drivers
         for k, v in updates.items():
-            self._max_lengths[k] = v
+            self._targets[k] = v
+            if immediately:
+                self._max_lengths[k] = v
 
     def tendon_max_lengths(self) -> np.ndarray:
-        """(T,) current maximum lengths l_k, m."""
+        """(T,) current maximum lengths l_k, m (where the ramp towards the targets has got to)."""
         return self._max_lengths.copy()
+
+    def tendon_targets(self) -> np.ndarray:
+        """(T,) commanded maximum lengths, m."""
+        return self._targets.copy()
 
     def tendon_lengths(self) -> np.ndarray:
         """(T,) actual vertex-to-vertex tendon lengths, m."""
@@ -381,27 +462,54 @@ class Simulator:
 
     # -- the step -------------------------------------------------------------------------------
 
-    def _factorize(
-        self,
-        frame: RigidFrame,
-        tendons: TendonForces,
-        ground_k: np.ndarray,
-        stick: np.ndarray,
-        collision: _CollisionTerms | None,
-        reuse: bool = True,
-    ) -> Factorization:
-        """Factorization of the reduced step matrix Jᵀ(K_joint + H_t + H_n + H_c + S + b/dt)J."""
+    def _factorize(self, it: _Iterate, start: _StepStart, shift: float = 0.0, project: bool = False) -> Factorization:
+        """Factorization of the reduced Hessian at ``it``:
+        Jᵀ(K_joint + H_t + H_n + S + (b/dt + ``shift``)·I)J + H_c + G, with the rotational
+        geometric stiffness G of every module (its PSD part if ``project``)."""
         p = self.params
-        taut, t_blocks = _tendon_blocks(tendons, self._max_lengths, p.gamma_t)
-        diag = np.full((self.truss.n_vertices, 3), p.drag / p.dt)
-        diag[:, 2] += ground_k
-        diag[stick, :2] += STICK_STIFFNESS
-        rank_one = None if collision is None else (collision.pairs, collision.gradients, collision.stiffness)
-        return self._assembler.assemble(frame, t_blocks, diag, rank_one, reuse=reuse, which=taut)
+        taut, t_blocks = _tendon_blocks(it.tendons, self._max_lengths, p.gamma_t)
+        diag = np.full((self.truss.n_vertices, 3), p.drag / p.dt + shift)
+        diag[:, 2] += it.ground_k
+        if it.friction is not None:
+            diag[start.at, :2] += it.friction.stiffness[:, None]
+        coll = it.collision
+        rank_one = None if coll is None else (coll.pairs, coll.gradients, coll.stiffness)
+        blocks = geometric_stiffness(it.frame, it.force, project)
+        return self._assembler.assemble(it.frame, t_blocks, diag, rank_one, which=taut, module_blocks=blocks)
+
+    def _newton_direction(self, it: _Iterate, start: _StepStart) -> np.ndarray:
+        """ξ (6N,) solving H ξ = JᵀF at ``it`` with the exact Hessian H when it is positive
+        definite; where it is not (negative curvature from the prestress: G), with G
+        PSD-projected module by module, plus a Levenberg–Marquardt shift σ if that is not
+        enough (σ = ``SHIFTS`` × k_joint per vertex coordinate, the first that factorizes):
+        a descent direction either way."""
+        rhs = it.frame.reduce_forces(it.force)
+        factorization = self._definite_factorization(it, start)
+        x = np.asarray(factorization.solve(rhs))
+        if self.mode_drag is None:
+            return x
+        # the mode drag's Hessian c·g gᵀ (g = Jᵀŵ) by Sherman–Morrison on the same factors
+        g = it.frame.reduce_forces(self.mode_drag[0])
+        c = self.mode_drag[1] / self.params.dt
+        a_inv_g = np.asarray(factorization.solve(g))
+        return x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
+
+    def _definite_factorization(self, it: _Iterate, start: _StepStart) -> Factorization:
+        """The factorization of :meth:`_newton_direction`'s matrix: exact, else shifted or
+        with the geometric stiffness projected (the first of those that is positive definite)."""
+        attempts = [(0.0, False)] + [(s * self.params.k_joint, False) for s in SHIFTS[:3]] + [(0.0, True)]
+        attempts += [(s * self.params.k_joint, True) for s in SHIFTS]
+        for shift, project in attempts:
+            try:
+                return self._factorize(it, start, shift, project)
+            except np.linalg.LinAlgError:
+                continue
+        raise SimulationDiverged(f"step {self.steps + 1}: the reduced Hessian stays indefinite under every shift")
 
     def _collision_terms(self, q: np.ndarray, frame: RigidFrame) -> tuple[np.ndarray, _CollisionTerms | None, int, float]:
-        """Barrier forces (V, 3) and their stiffness as rank-one terms k·g gᵀ in reduced
-        coordinates, g = ∂(gap along û)/∂ξ of the two modules (12,)."""
+        """Barrier forces (V, 3), their stiffness as rank-one terms k·g gᵀ in reduced
+        coordinates (g = ∂(gap along û)/∂ξ of the two modules (12,)), the number of pairs in
+        range and the smallest candidate distance (m)."""
         if self._collision is None:
             return np.zeros_like(q), None, 0, np.inf
         contact = self._collision.contact_forces(q, frame.centre, frame.r)
@@ -412,6 +520,7 @@ class Simulator:
         pairs, u = contact.pairs, contact.directions
         if not len(pairs):
             return contact.forces, None, 0, dmin
+        p = self.params
         r = frame.r.reshape(-1, 4, 3)
         # gap rate = Σ_a wi_a û·δp_a − Σ_b wj_b û·δp_b; per module: û·δt + (Σ w r × û)·δθ;
         # both sides at once: rows 0..K−1 module i, K..2K−1 module j
@@ -419,17 +528,16 @@ class Simulator:
         lever = cross(arms, np.concatenate([u, u]))
         k = len(pairs)
         grads = np.concatenate([u, lever[:k], -u, -lever[k:]], axis=1)
-        stiff = -self.params.gamma_beta * contact.slopes
+        stiff = -p.gamma_beta * contact.slopes
         return contact.forces, _CollisionTerms(pairs, grads, stiff), len(pairs), dmin
 
-    def _collision_step_limit(self, q: np.ndarray, dq: np.ndarray) -> float:
+    def _collision_step_limit(self, q: np.ndarray, dq: np.ndarray, res: CollisionResult | None) -> float:
         """Largest fraction (≤ 1) of ``dq`` (V, 3) from ``q`` that closes no candidate pair's gap
         by more than half (conservative advancement: a pair cannot jump through the barrier
-        range in one step). Pairs the detector only bounded (proven beyond d_max, no force) are
-        resolved exactly here if their bound would limit the step, so the limit is the one the
-        exact distances of all candidates give."""
+        range in one move); ``res`` the detection at ``q``. Pairs the detector only bounded
+        (proven beyond d_max, no force) are resolved exactly here if their bound would limit
+        the move, so the limit is the one the exact distances of all candidates give."""
         detector = self._collision
-        res = detector.result if detector is not None else None
         if detector is None or res is None or len(res.pairs) == 0:
             return 1.0
         # (N,) largest corner travel; the row sums by a product with ones (in order: np.linalg.norm's bits)
@@ -462,126 +570,140 @@ class Simulator:
             for lib, count in changed:
                 lib.set_num_threads(count)
 
-    def _step(self) -> StepInfo:
+    def _advance_tendons(self) -> None:
+        """Move every tendon's maximum length towards its commanded target by at most
+        ``tendon_speed``·dt (the servo winds at a finite speed)."""
+        reach = self.params.tendon_speed * self.params.dt
+        self._max_lengths = self._max_lengths + np.clip(self._targets - self._max_lengths, -reach, reach)
+
+    def _step_start(self, q: np.ndarray) -> _StepStart:
+        """The lagged friction terms of a step from ``q``: its ground contacts, their anchors
+        (a vertex that touches down anchors where it is) and Coulomb limits μ|N(q)|."""
         p = self.params
-        q = self._q
-        if not np.isfinite(q).all():
-            raise SimulationDiverged(f"step {self.steps + 1}: the state holds non-finite vertex positions")
-        energy, grad = self._springs.energy_gradient(q, edge_forces=False)  # Jᵀ∇E_edge = 0: rigid modules
+        if not (p.ground and p.friction and p.mu > 0):
+            return _StepStart(q, np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
+        normal = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height).normal
+        at = (normal > 0.0).nonzero()[0]
+        held = self._anchors.take(at, axis=0)
+        fresh = np.isnan(held[:, 0])
+        held[fresh] = q[at[fresh], :2]
+        return _StepStart(q, at, held, p.mu * normal.take(at))
+
+    def _evaluate(self, q: np.ndarray, start: _StepStart) -> _Iterate:
+        """Forces (V, 3) N, energy (J) and stiffness terms at the iterate ``q`` of a step from
+        ``start``: springs, tendons, gravity, ground, self-collision, external loads, the drag
+        (b/dt)(q − q₀) and the anchored friction."""
+        p = self.params
+        spring_energy, grad = self._springs.energy_gradient(q, edge_forces=False)  # Jᵀ∇E_edge = 0: rigid modules
         tendons = tendon_forces(q, self._tendons, self._max_lengths, p.gamma_t)
-        force = self._gravity + self.external_forces - grad
+        loads = self._gravity + self.external_forces
+        force = loads - grad
         force += tendons.forces
+        stretch = np.maximum(tendons.lengths - self._max_lengths, 0.0)
+        energy = spring_energy + 0.5 * p.gamma_t * float(stretch @ stretch) - float(np.einsum("vk,vk->", loads, q))
         if p.ground:
             ground = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height)
             force[:, 2] += ground.normal
             ground_k = ground.stiffness
+            energy += p.gamma_n * float(barrier_potential(ground.heights, p.ground_d_min, p.ground_d_max).sum())
         else:
-            ground = None
             ground_k = np.zeros(len(q))
         frame = RigidFrame(q)
         f_coll, coll_terms, n_pairs, dmin = self._collision_terms(q, frame)
         if coll_terms is not None:  # otherwise no pair is within the barrier range: f_coll = 0
             force += f_coll
-        contacts = ground.in_contact if (ground is not None and p.friction and p.mu > 0) else np.zeros(len(q), bool)
-        # Across steps the matrix changes little unless ground contacts switch stick springs:
-        # reuse the last LU (as CG preconditioner) only in steps without contacts. Measured on
-        # 300/1000-module chains: 0–25 % less per step in free space (noisy, loaded machine),
-        # 10–20 % more with friction, where every step toggles stick springs.
-        any_contact = bool(contacts.any())
-        lu = self._factorize(frame, tendons, ground_k, contacts, coll_terms, reuse=not any_contact)
-        slipping = 0
-        if any_contact:
-            def refactor(stick: np.ndarray) -> Factorization:
-                return self._factorize(frame, tendons, ground_k, stick, coll_terms, reuse=False)
-
-            assert ground is not None  # contacts exist only with the ground on
-            xi, dq, slipping = self._solve_with_friction(lu, refactor, frame, q, force, contacts, ground.normal)
         else:
-            self._anchors[:] = np.nan
-            xi = lu.solve(frame.reduce_forces(force))
-            dq = frame.expand(xi)
-        largest = _largest_norm(dq)
-        if not np.isfinite(largest):
-            raise SimulationDiverged(f"step {self.steps + 1}: non-finite displacement")
-        scale = min(1.0, p.max_step / largest) if largest > 0 else 1.0
-        scale *= self._collision_step_limit(q, dq if scale == 1.0 else scale * dq)
-        if scale != 1.0:
-            xi *= scale
-        q_new = move_and_project(frame, xi, self._templates, self._template_scales, self._templates_t)
+            f_coll = None
+        moved = q - start.q
+        damping = p.drag / p.dt
+        force -= damping * moved
+        energy += 0.5 * damping * float(np.einsum("vk,vk->", moved, moved))
+        if self.mode_drag is not None:
+            pattern, coefficient = self.mode_drag
+            along = float(np.einsum("vk,vk->", pattern, moved))
+            force -= (coefficient / p.dt * along) * pattern
+            energy += 0.5 * coefficient / p.dt * along * along
+        friction = None
+        if len(start.at):
+            friction = anchored_friction(q.take(start.at, axis=0)[:, :2], start.anchors, start.caps, STICK_STIFFNESS)
+            force[start.at, :2] += friction.forces
+            energy += friction.energy
+        result = self._collision.result if self._collision is not None else None
+        return _Iterate(q, frame, energy, force, tendons, ground_k, coll_terms, result, n_pairs, dmin, friction, spring_energy, f_coll)
+
+    def _step(self) -> StepInfo:
+        p = self.params
+        q0 = self._q
+        if not np.isfinite(q0).all():
+            raise SimulationDiverged(f"step {self.steps + 1}: the state holds non-finite vertex positions")
+        self._advance_tendons()
+        start = self._step_start(q0)
+        it = self._evaluate(q0, start)
+        iterations, update, converged = 0, math.inf, False
+        while iterations < p.newton_max_iter:
+            iterations += 1
+            xi = self._newton_direction(it, start)
+            dq = it.frame.expand(xi)
+            update = _largest_norm(dq)
+            if not np.isfinite(update):
+                raise SimulationDiverged(f"step {self.steps + 1}: non-finite Newton update")
+            scale = min(1.0, p.max_step / update) if update > 0 else 1.0
+            scale *= self._collision_step_limit(it.q, dq if scale == 1.0 else scale * dq, it.collision_result)
+            it = self._line_search(it, start, xi, scale)
+            if update <= p.newton_tol and scale == 1.0:
+                converged = True
+                break
+        q_new = it.q
         max_gap = self._check(q_new)
+        self._settle_anchors(start, q_new)
         self._q = q_new
         self.steps += 1
         self.time = self.steps * p.dt
         self.last_info = StepInfo(
             step=self.steps,
             time=self.time,
-            max_displacement=_largest_norm(q_new - q),
-            spring_energy=energy,
+            max_displacement=_largest_norm(q_new - q0),
+            spring_energy=it.spring_energy,
             max_joint_gap=max_gap,
-            contacts=int(np.count_nonzero(contacts)),
-            slipping=slipping,
-            collision_pairs=n_pairs,
-            min_collision_distance=dmin,
+            contacts=len(start.at),
+            slipping=0 if it.friction is None else int(np.count_nonzero(it.friction.slipping)),
+            collision_pairs=it.n_pairs,
+            min_collision_distance=it.min_distance,
+            iterations=iterations,
+            residual=update,
+            converged=converged,
         )
         return self.last_info
 
-    def _solve_with_friction(
-        self,
-        lu: Factorization,
-        refactor: Callable[[np.ndarray], Factorization],
-        frame: RigidFrame,
-        q: np.ndarray,
-        force: np.ndarray,
-        contacts: np.ndarray,
-        normal: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, int]:
-        """Stick/slip active set (module docstring, item 3) given the factorized reduced matrix
-        with stick springs at every contact. Updates the anchors. Returns (ξ (6N,), its vertex
-        displacements J ξ (V, 3), number of slipping vertices)."""
-        anchors = self._anchors
-        at = np.flatnonzero(contacts)  # (C,) the touching vertices
-        held = anchors.take(at, axis=0)
-        fresh = np.isnan(held[:, 0])
-        held[fresh] = q[at[fresh], :2]  # contact begins: anchor where the vertex touched down
-        anchors[:] = np.nan
-        anchors[at] = held
-        planar = q.take(at, axis=0)[:, :2]
-        pull = STICK_STIFFNESS * (held - planar)  # (C, 2) stick-spring forces at the step start
-        sticking_force = force.copy()
-        sticking_force[at, :2] += pull
-        xi = lu.solve(frame.reduce_forces(sticking_force))
-        moved = frame.expand_at(xi, at)  # (C, 3)
-        holding = np.zeros((len(at), 3))
-        holding[:, :2] = STICK_STIFFNESS * (held - (planar + moved[:, :2]))
-        friction, stick = coulomb_friction(holding, normal[at], self.params.mu)
-        n_slip = len(at) - int(np.count_nonzero(stick))
-        if n_slip == 0:
-            return xi, frame.expand(xi), 0
-        # Slipping vertices: spring released, force μ|N| against the sliding instead. Releasing
-        # the springs is a low-rank change, A − k_f·UᵣUᵣᵀ with Uᵣ = JᵀU: Woodbury, same factors;
-        # for many slipping vertices (or a banded matrix) a fresh factorization is cheaper.
-        slip_at = at[~stick]
-        released_force = force.copy()
-        released_force[at[stick], :2] += pull[stick]
-        released_force[slip_at] += friction[~stick]
-        rhs = frame.reduce_forces(released_force)
-        vertices = np.repeat(slip_at, 2)
-        axes = np.arange(2 * n_slip) % 2
-        if isinstance(lu, BandedCholesky):
-            xi = self._assembler.released(lu, frame, vertices, axes, STICK_STIFFNESS).solve(rhs)
-        elif len(vertices) > WOODBURY_MAX_RANK and not self._assembler.dense:
-            stick_mask = np.zeros(len(q), bool)
-            stick_mask[at[stick]] = True
-            xi = refactor(stick_mask).solve(rhs)
-        else:
-            u_red = frame.rows(vertices, axes)  # (6N, s)
-            a_inv_u = lu.solve(u_red)
-            x0 = lu.solve(rhs)
-            capacitance = np.eye(len(vertices)) / STICK_STIFFNESS - u_red.T @ a_inv_u
-            xi = x0 + a_inv_u @ np.linalg.solve(capacitance, u_red.T @ x0)
-        dq = frame.expand(xi)
-        anchors[slip_at] = q[slip_at, :2] + dq[slip_at, :2]
-        return xi, dq, n_slip
+    def _line_search(self, it: _Iterate, start: _StepStart, xi: np.ndarray, scale: float) -> _Iterate:
+        """The iterate along the Newton direction ``xi`` from ``it``: the first of the lengths
+        ``scale``, ``scale``/2, … (at most ``LINE_SEARCH_HALVINGS`` halvings) that lowers the
+        energy by Armijo's condition, else the shortest (the barrier forces act along the
+        centroid axis, not exactly along the gradient of their potential, so near contacts the
+        energy is a slightly inconsistent merit and must not stall the loop)."""
+        slope = float(it.frame.reduce_forces(it.force) @ xi)  # −dE/dα at α = 0 (> 0: descent)
+        alpha = scale
+        trial = it
+        for _ in range(LINE_SEARCH_HALVINGS + 1):
+            q_try = move_and_project(it.frame, alpha * xi, self._templates, self._template_scales, self._templates_t)
+            trial = self._evaluate(q_try, start)
+            if _energy_change(it, trial) <= -ARMIJO * alpha * slope:
+                return trial
+            alpha *= 0.5
+        return trial
+
+    def _settle_anchors(self, start: _StepStart, q: np.ndarray) -> None:
+        """Anchors after the step to ``q``: contacts that slid drag theirs along (to the stick
+        range), vertices off the ground lose theirs, vertices that touched down get theirs at
+        the next step's start."""
+        p = self.params
+        anchors = np.full_like(self._anchors, np.nan)
+        if len(start.at):
+            anchors[start.at] = slid_anchors(q.take(start.at, axis=0)[:, :2], start.anchors, start.caps, STICK_STIFFNESS)
+            if p.ground:
+                off = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height).normal <= 0.0
+                anchors[off] = np.nan
+        self._anchors = anchors
 
     def _check(self, q: np.ndarray) -> float:
         """Raise SimulationDiverged on a meaningless state; return the largest joint gap (m)."""

@@ -9,11 +9,19 @@ one-sided spring, i.e. the gain of the servo's length control), γ_β = 1 N, γ_
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 #: Factor from the paper's stiffness unit (N/mm) to SI (N/m).
 N_PER_MM = 1000.0
+
+#: Radius of the hardware's tendon spools (Section IV: 6.3 mm diameter), m.
+SPOOL_RADIUS = 0.5 * 6.3e-3
+#: The Turnigy TGY-1370A's no-load speed as its vendor lists it: 60° in 0.08 s (4.8 V), rad/s.
+TGY_1370A_SPEED = math.radians(60.0) / 0.08
+#: Fastest tendon winding of the hardware: servo speed × spool radius ≈ 0.041 m/s (m/s).
+TGY_1370A_TENDON_SPEED = TGY_1370A_SPEED * SPOOL_RADIUS
 
 
 @dataclass(frozen=True)
@@ -21,9 +29,14 @@ class ModelParams:
     """Every physical and numerical constant of the model, SI.
 
     Attributes (unit): k_edge, k_joint, gamma_t (N/m); gamma_beta, gamma_n (N); mu (1);
-    gravity (m/s²); dt (s); drag (N·s/m per vertex, the viscous regularisation of the step,
-    see integrator); max_step (m, largest vertex displacement per step);
-    collision_d_min/d_max and ground_d_min/d_max (m, barrier ranges); ground_height (m).
+    gravity (m/s²); dt (s); drag (N·s/m per vertex, a small viscous regulariser of the step,
+    see integrator); max_step (m, largest vertex displacement per Newton iteration: the trust
+    region); newton_tol (m, the step is converged when a Newton update moves no vertex farther);
+    newton_max_iter (iterations per step at most); tendon_speed (m/s, the fastest a servo winds
+    or pays out a tendon: commanded lengths ramp at this speed);
+    collision_d_min/d_max and ground_d_min/d_max (m, barrier ranges); ground_height (m);
+    collision_direction ("contact": the contact normal at the closest points, the gradient of
+    the gap; "centroid": the paper's eq. 8 along the centroid axis; see collision).
     """
 
     k_edge: float = 100.0 * N_PER_MM
@@ -34,13 +47,17 @@ class ModelParams:
     mu: float = 0.15
     gravity: float = 9.81
     dt: float = 0.05
-    drag: float = 2.0
+    drag: float = 1e-3
     max_step: float = 2e-3
+    newton_tol: float = 1e-7
+    newton_max_iter: int = 30
+    tendon_speed: float = TGY_1370A_TENDON_SPEED
     collision_d_min: float = 0.0
     collision_d_max: float = 2e-3
     ground_d_min: float = 0.0
     ground_d_max: float = 2e-3
     ground_height: float = 0.0
+    collision_direction: str = "contact"
     ground: bool = True
     self_collision: bool = True
     friction: bool = True
@@ -64,6 +81,9 @@ PARAM_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "dt": (0.0, 10.0, False),
     "drag": (0.0, None, False),
     "max_step": (0.0, 1.0, False),
+    "newton_tol": (0.0, 1.0, False),
+    "newton_max_iter": (1, 10000, True),
+    "tendon_speed": (0.0, 1e3, False),
     "collision_d_min": (0.0, 1.0, True),
     "collision_d_max": (0.0, 1.0, False),
     "ground_d_min": (0.0, 1.0, True),
@@ -73,3 +93,6 @@ PARAM_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
 
 PARAM_NAMES = tuple(f.name for f in fields(ModelParams))
 BOOL_PARAMS = tuple(f.name for f in fields(ModelParams) if f.type in ("bool", bool))
+INT_PARAMS = tuple(f.name for f in fields(ModelParams) if f.type in ("int", int))
+#: name → allowed values of the string parameters.
+CHOICE_PARAMS: dict[str, tuple[str, ...]] = {"collision_direction": ("contact", "centroid", "witness")}

@@ -322,6 +322,7 @@ class ReducedAssembler:
         rank_one: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         reuse: bool = True,
         which: np.ndarray | None = None,
+        module_blocks: np.ndarray | None = None,
     ) -> Factorization:
         """Factorization of JᵀHJ (``reuse``: may be a stale LU + CG, see ``StaleFactorization``;
         pass False for one-off matrices so they do not displace the step's cached LU).
@@ -329,13 +330,15 @@ class ReducedAssembler:
         ``pair_blocks`` (K, 3, 3) N/m for the non-joint pairs ``which`` (K,) (indices among
         them; default all); the others add nothing. ``diag_blocks`` (V, 3) N/m: per-vertex
         stiffness on x, y, z, or (V, 3, 3) full blocks. ``rank_one`` = (module pairs (K, 2),
-        g (K, 12) reduced gradients, k (K,) N/m) adds k·g gᵀ on the two modules' 12 unknowns."""
+        g (K, 12) reduced gradients, k (K,) N/m) adds k·g gᵀ on the two modules' 12 unknowns.
+        ``module_blocks`` (N, 6, 6), if given, is added to each module's diagonal block as it is
+        (terms that live in rigid-motion coordinates, e.g. the rotational geometric stiffness)."""
         which = np.arange(len(self.pairs) - self.joints) if which is None else which
         if self.banded:
-            banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which)
+            banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which, module_blocks)
             if banded is not None:
                 return banded
-        vals, slots = self._values(frame, pair_blocks, which, diag_blocks, self._slots)
+        vals, slots = self._values(frame, pair_blocks, which, diag_blocks, self._slots, module_blocks)
         if self.dense:
             mat = np.bincount(slots, weights=vals, minlength=self.n * self.n).reshape(self.n, self.n)
             if rank_one is not None:
@@ -361,6 +364,7 @@ class ReducedAssembler:
         diag_blocks: np.ndarray,
         rank_one: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
         which: np.ndarray,
+        module_blocks: np.ndarray | None = None,
     ) -> BandedCholesky | None:
         """Banded part + low-rank far terms; None if there are too many of those to pay off."""
         is_far = self._far[which]
@@ -370,21 +374,41 @@ class ReducedAssembler:
         if n_low > min(self.n // 4, 2 * self.kd) or self._band is None:
             return None
         near_at = np.flatnonzero(~is_far)
-        vals, slots = self._values(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._band)
+        # A far coupling k·g gᵀ (g = (g_i, g_j) on two modules' unknowns) is split as
+        # 2k·(g_i g_iᵀ + g_j g_jᵀ) in the band minus the low-rank k·h hᵀ, h = (g_i, −g_j): the band
+        # is then A plus a PSD term, so it is positive definite whenever A is (with the whole
+        # coupling outside, the band can lose definiteness: the geometric stiffness of a
+        # tendon's pull is balanced only by that tendon's own stiffness).
+        if len(far):
+            bp = self.pairs[self.joints :][far]
+            full = np.zeros((len(diag_blocks), 3, 3))
+            if diag_blocks.ndim == 2:
+                full[:, [0, 1, 2], [0, 1, 2]] = diag_blocks
+            else:
+                full += diag_blocks
+            np.add.at(full, bp[:, 0], 2.0 * pair_blocks[far_at])
+            np.add.at(full, bp[:, 1], 2.0 * pair_blocks[far_at])
+            diag_blocks = full
+        if rank_one is not None and len(rank_one[2]):
+            pairs, grads, k = rank_one
+            own = np.zeros((self.n // 6, 6, 6)) if module_blocks is None else module_blocks.copy()
+            for side, part in ((pairs[:, 0], grads[:, :6]), (pairs[:, 1], grads[:, 6:])):
+                np.add.at(own, side, 2.0 * k[:, None, None] * part[:, :, None] * part[:, None, :])
+            module_blocks = own
+        vals, slots = self._values(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._band, module_blocks)
         band = np.bincount(slots, weights=vals, minlength=(self.kd + 1) * self.n + 1)
         ut = np.zeros((n_low, self.n))  # Uᵀ, so that U = ut.T is in the Fortran order LAPACK takes
         c = np.zeros((n_low, n_low))
         if len(far):
-            bp = self.pairs[self.joints :][far]
-            g = np.concatenate([frame.jac.take(bp[:, 0], axis=0), -frame.jac.take(bp[:, 1], axis=0)], axis=2)  # (F, 3, 12)
+            g = np.concatenate([frame.jac.take(bp[:, 0], axis=0), frame.jac.take(bp[:, 1], axis=0)], axis=2)  # (F, 3, 12): h
             cols = np.arange(3 * len(far)).reshape(-1, 3)
             ut[cols[:, :, None], self._pair_positions[far][:, None, :]] = g
-            c[cols[:, :, None], cols[:, None, :]] = pair_blocks[far_at]
+            c[cols[:, :, None], cols[:, None, :]] = -pair_blocks[far_at]
         if rank_one is not None:
             pairs, grads, k = rank_one
             single = 3 * len(far) + np.arange(len(k))
-            ut[single[:, None], self._pair_dofs(pairs)] = grads
-            c[single, single] = k
+            ut[single[:, None], self._pair_dofs(pairs)] = np.concatenate([grads[:, :6], -grads[:, 6:]], axis=1)
+            c[single, single] = -k
         return BandedCholesky(band, self.kd, self._dofs, ut.T, c, self._dof_position)
 
     def _pair_dofs(self, module_pairs: np.ndarray) -> np.ndarray:
@@ -393,7 +417,13 @@ class ReducedAssembler:
         return np.concatenate([dofs[module_pairs[:, 0]], dofs[module_pairs[:, 1]]], axis=1)
 
     def _values(
-        self, frame: RigidFrame, pair_blocks: np.ndarray, which: np.ndarray, diag_blocks: np.ndarray, slots: _Slots
+        self,
+        frame: RigidFrame,
+        pair_blocks: np.ndarray,
+        which: np.ndarray,
+        diag_blocks: np.ndarray,
+        slots: _Slots,
+        module_blocks: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Block values (flat) and where they go (``slots``: one of the assembler's tables) of the
         module diagonals, the joints and the block pairs ``which`` with ``pair_blocks``."""
@@ -406,6 +436,8 @@ class ReducedAssembler:
             full = diag_blocks + joint_diag[:, :, None] * np.eye(3)
             scaled = (full @ jac).reshape(-1, 12, 6)
         module_diag = np.swapaxes(module_jac, 1, 2) @ scaled  # (N, 6, 6)
+        if module_blocks is not None:
+            module_diag += module_blocks
         ends = self._lower_joint_ends if slots.lower_joints else self.pairs[: self.joints].T
         off = (-self.k_joint) * (np.swapaxes(jac.take(ends[0], axis=0), 1, 2) @ jac.take(ends[1], axis=0))  # (M, 6, 6): −J_aᵀ k J_b
         parts = [module_diag.ravel(), off.ravel()]

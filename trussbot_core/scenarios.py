@@ -714,16 +714,18 @@ class RingResult:
     reason: str = ""
 
 
-def ring_schedule(scenario: Scenario) -> Callable[[int], tuple[dict[str, float], str]]:
+def ring_schedule(scenario: Scenario, start: dict[str, float] | None = None) -> Callable[[int], tuple[dict[str, float], str]]:
     """The gait: phase k = (step // steps_per_phase) mod phases; its pair contracted, every
-    other gait tendon released (each pair releases as the next contracts)."""
+    other gait tendon released (each pair releases as the next contracts), every change ramped
+    over the phase's first ``ramp_steps`` (``GaitPattern.ramped``; the first phase from the
+    ``start`` lengths, name → m)."""
     gait = scenario.gait
     if gait is None:
         raise ValueError(f"{scenario.source}: the ring experiment needs a gait section")
 
     def targets(step: int) -> tuple[dict[str, float], str]:
         phase = step // gait.steps_per_phase
-        return gait.targets(phase), f"pair{phase % len(gait.phases) + 1}"
+        return gait.ramped(step, start), f"pair{phase % len(gait.phases) + 1}"
 
     return targets
 
@@ -745,7 +747,9 @@ def run_ring_gait(
     total = int(steps) if steps is not None else cycles * per_cycle_steps
     sim = Simulator(scenario)
     traj = trajectory if trajectory is not None else Trajectory()
-    completed, reason = _drive(sim, total, ring_schedule(scenario), traj, on_step)
+    first = gait.targets(0)  # phase 1 winds from the assembled lengths; released tendons start slack
+    start = {n: max(float(length), first[n]) for n, length in zip(sim.tendon_names, sim.tendon_lengths(), strict=True) if n in first}
+    completed, reason = _drive(sim, total, ring_schedule(scenario, start), traj, on_step)
     return RingResult(steps=traj.steps, metrics=ring_metrics(np.asarray(traj.q), per_cycle_steps, tracked), trajectory=traj, completed=completed, reason=reason)
 
 

@@ -1,0 +1,72 @@
+"""Ring gait against the weight: twist per cycle, drift and joint gaps against the gravity scale
+and the joint stiffness (docs/ring-weight.md).
+
+    .venv/bin/python tools/ring_gravity_sweep.py [--config ring] [--cycles 2] [--max-iter 100]
+        [--scales 0 0.001 0.01 0.02 0.05 0.1 1] [--joint-factors 1 10 100] [--json OUT.json]
+
+Each run is the configuration's gait with gravity = scale × 9.81 m/s² (and, for the joint
+sweep, k_joint × factor at 1 g), everything else as configured; the Newton loop may take up to
+``--max-iter`` iterations per step, and the table says how many steps still hit that cap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from trussbot_core.config import load_scenario
+from trussbot_core.scenarios import run_ring_gait
+
+G = 9.81
+
+
+def run(config: str, cycles: int, max_iter: int, **overrides: float) -> dict[str, Any]:
+    """One gait run with ``overrides`` of the model parameters; its summary row."""
+    scenario = load_scenario(config)
+    scenario = replace(scenario, params=scenario.params.with_overrides(newton_max_iter=max_iter, **overrides))
+    infos: list[Any] = []
+    started = time.perf_counter()
+    result = run_ring_gait(scenario, cycles=cycles, on_step=lambda sim, *_: infos.append(sim.last_info))
+    m = result.metrics
+    return {
+        **overrides,
+        "mean_twist_per_cycle_deg": [round(x, 1) for x in m["mean_twist_per_cycle_deg"]],
+        "tracked_twist_per_cycle_deg": [round(x, 1) for x in m["twist_per_cycle_deg"]],
+        "centroid_drift_mm": round(1e3 * m["centroid_drift_m"], 1),
+        "largest_joint_gap_mm": round(1e3 * max(i.max_joint_gap for i in infos), 2) if infos else None,
+        "steps_at_iteration_cap": sum(i.iterations >= max_iter and not i.converged for i in infos),
+        "iterations_mean": round(float(np.mean([i.iterations for i in infos])), 1) if infos else None,
+        "completed": result.completed,
+        "wall_s": round(time.perf_counter() - started, 1),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--config", default="ring")
+    ap.add_argument("--cycles", type=int, default=2)
+    ap.add_argument("--max-iter", type=int, default=100)
+    ap.add_argument("--scales", type=float, nargs="*", default=[0, 0.001, 0.01, 0.02, 0.05, 0.1, 1])
+    ap.add_argument("--joint-factors", type=float, nargs="*", default=[1, 10, 100])
+    ap.add_argument("--json", default=None, help="write the rows to this file")
+    a = ap.parse_args()
+    k_joint = load_scenario(a.config).params.k_joint
+    rows = []
+    for scale in a.scales:
+        rows.append({"sweep": "gravity", "scale_g": scale, **run(a.config, a.cycles, a.max_iter, gravity=scale * G)})
+        print(json.dumps(rows[-1]), flush=True)
+    for factor in a.joint_factors:
+        rows.append({"sweep": "k_joint at 1 g", "k_joint_factor": factor, **run(a.config, a.cycles, a.max_iter, gravity=G, k_joint=factor * k_joint)})
+        print(json.dumps(rows[-1]), flush=True)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
