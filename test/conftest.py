@@ -3,7 +3,9 @@ ROS_DOMAIN_ID no other concurrently running test process uses.
 
 Runs at import time (before any test module can call rclpy.init), so everything a test
 starts -- in-process nodes and node subprocesses alike -- inherits:
-  * ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (OFF is kept if the caller chose it),
+  * the DDS variables of TRUSSBOT_DDS (trussbot_ros/dds_env.py; default ``loopback``: the Fast
+    DDS profile config/dds_localhost.xml and ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT, so
+    every DDS socket is bound to 127.0.0.1; OFF is kept if the caller chose it),
   * ROS_STATIC_PEERS removed,
   * ROS_DOMAIN_ID = a free id in 1..101, held through a lock file for the process lifetime
     (override with TRUSSBOT_ROS_DOMAIN_ID=<id>).
@@ -19,6 +21,8 @@ from pathlib import Path
 from typing import IO, Any
 
 import pytest
+
+from trussbot_ros import dds_env
 
 # 0..101 are valid with the default DDS port mapping on Linux; 0 (the default) is left to
 # whatever else runs on the machine.
@@ -46,9 +50,7 @@ def _claim_domain_id() -> int:
 
 
 def _configure_ros_env() -> int:
-    if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "OFF":
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.pop("ROS_STATIC_PEERS", None)
+    dds_env.apply(os.environ)
     explicit = os.environ.get("TRUSSBOT_ROS_DOMAIN_ID")
     domain = int(explicit) if explicit else _claim_domain_id()
     os.environ["ROS_DOMAIN_ID"] = str(domain)
@@ -65,7 +67,8 @@ def pytest_configure(config: pytest.Config) -> None:
 
 def pytest_report_header(config: pytest.Config) -> str:
     return (f"ROS_DOMAIN_ID={ROS_DOMAIN_ID} "
-            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']} "
+            f"{dds_env.PROFILE_VAR}={os.environ.get(dds_env.PROFILE_VAR, '(none)')}")
 
 
 @pytest.fixture(scope="session")
@@ -76,7 +79,7 @@ def ros_domain_id() -> int:
 
 @pytest.fixture
 def ros_env() -> dict[str, str]:
-    """A copy of os.environ for ROS subprocesses: same domain, localhost-only discovery."""
+    """A copy of os.environ for ROS subprocesses: same domain, same DDS profile (loopback)."""
     return dict(os.environ)
 
 

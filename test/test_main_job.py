@@ -79,7 +79,7 @@ def test_run_main_script_exists_and_is_executable() -> None:
     text = script.read_text()
     env = (script.parent / "env.sh").read_text()  # sourced: runs setup.sh, keeps DDS local
     assert "source scripts/env.sh" in text and "trussbot_ros.main_job" in text
-    assert "scripts/setup.sh" in env and "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" in env
+    assert "scripts/setup.sh" in env and "trussbot_ros.dds_env" in env
 
 
 def test_end_to_end_ring_gait_cycle(tmp_path: Path, ros_domain_id: int) -> None:

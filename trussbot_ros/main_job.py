@@ -2,8 +2,9 @@
 
 Starts ``sim_node`` (``command_source: tendon_setpoint``, publishing ``/clock``),
 ``actuation_node``, ``gait_node`` and ``bag_recorder`` as separate processes (all but the
-simulator on ``use_sim_time``) on one ROS_DOMAIN_ID with ``ROS_AUTOMATIC_DISCOVERY_RANGE=
-LOCALHOST``; waits until the recorder has subscribed to every topic; lets the ring settle;
+simulator on ``use_sim_time``) on one ROS_DOMAIN_ID with DDS kept on this machine
+(``trussbot_ros.dds_env``: by default every socket on 127.0.0.1); waits until the recorder has
+subscribed to every topic; lets the ring settle;
 runs the gait for ``--cycles`` cycles; stops every process with SIGINT; reads the bag back with
 rosbags; prints the twist per cycle and writes a plot.
 
@@ -34,6 +35,9 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
+
+from .dds_env import DdsConfigError, dds_environment
+from .dds_env import apply as dds_apply
 
 NODES = ("sim_node", "actuation_node", "gait_node", "bag_recorder")
 RECORDED_TOPICS = ["/truss/vertices", "/tendon_state", "/tendon_cmd", "/tendon_setpoint",
@@ -241,11 +245,8 @@ def node_commands(opts: JobOptions, bag: Path) -> dict[str, list[str]]:
 
 
 def ros_env(base: dict[str, str] | None = None) -> dict[str, str]:
-    """Environment of the node processes: this domain, localhost-only discovery."""
-    env = dict(os.environ if base is None else base)
-    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "OFF":
-        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("ROS_STATIC_PEERS", None)
+    """Environment of the node processes: this domain, DDS on this machine (dds_env)."""
+    env = dds_environment(os.environ if base is None else base)
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
@@ -480,8 +481,11 @@ def parse_args(argv: Sequence[str] | None) -> JobOptions:
 def main(argv: Sequence[str] | None = None) -> int:
     opts = parse_args(argv)
     os.environ["ROS_DOMAIN_ID"] = str(claim_domain_id())
-    os.environ.update({k: v for k, v in ros_env().items() if k.startswith("ROS_")})
-    os.environ.pop("ROS_STATIC_PEERS", None)
+    try:
+        dds_apply(os.environ)
+    except DdsConfigError as exc:
+        print(f"[main_job] {exc}", file=sys.stderr)
+        return 2
     try:
         result = run_job(opts)
     except (TimeoutError, RuntimeError) as exc:
