@@ -30,6 +30,8 @@ setup(
         "rosbags>=0.10",
         "pyserial>=3.5",
         "threadpoolctl>=3.1",
+        # trussbot view: 3D viewer in the browser; the web client ships inside the wheel
+        "viser>=1.0,<2",
     ],
     extras_require={
         "test": ["pytest>=7", "mcap>=1.1", "mcap-ros2-support>=0.5", "python-fcl>=0.7", "ruff", "mypy"],

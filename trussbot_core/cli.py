@@ -5,6 +5,8 @@
     trussbot analyze {chain,ring,gripper,two-chain,PATH.yaml} [--modules N] [--json]
     trussbot export CONFIG [--modules N] -o FILE.{json,stl,ply,glb}
     trussbot modes CONFIG [--modules N] [--count K] -o FILE.png
+    trussbot simulate CONFIG --out DIR [--bag DIR] ...          (simulate_cli.py)
+    trussbot view PATH | --live [--host H] [--port P] ...      (viewer.py)
 
 ``CONFIG`` is a named configuration (``chain`` = 8 modules unless ``--modules``; ``ring`` = the
 31-module config/ring31.yaml unless ``--modules``; ``gripper``; ``two-chain``) or a YAML file.
@@ -34,6 +36,7 @@ import numpy as np
 from . import analysis, geometry
 from .config import ConfigError, Scenario, load_scenario
 from .simulate_cli import add_simulate_parser, positive_int
+from .viewer import add_view_parser
 
 PROG = "trussbot"
 EXIT_OK = 0
@@ -292,7 +295,8 @@ def _add_modes(sub: argparse._SubParsersAction[_Parser]) -> None:
 # ---------------------------------------------------------------------------------------------
 # entry point
 
-SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction[_Parser]], Any], ...] = (_add_analyze, _add_export, _add_modes, add_simulate_parser)
+SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction[_Parser]], Any], ...] = (_add_analyze, _add_export, _add_modes, add_simulate_parser,
+                                                                                   add_view_parser)
 
 
 def build_parser() -> _Parser:
