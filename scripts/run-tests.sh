@@ -7,6 +7,9 @@
 #   TRUSSBOT_LINT=strict|warn|off   ruff check + mypy trussbot_core: fail the run on findings (default),
 #                                   report only, or skip
 #   TRUSSBOT_SKIP_COLCON=1          skip the colcon workspace build test (~25 s)
+#   TRUSSBOT_BROWSER=auto|off       auto (default): install headless Chromium for the viewer's
+#                                   browser test (scripts/install-browser.sh) when CI is set, or
+#                                   when it is missing and apt-get is usable as root; off: never
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -14,6 +17,12 @@ cd "$ROOT"
 # setup.sh, PY, and DDS kept on this machine (test/conftest.py also gives each pytest process
 # its own ROS_DOMAIN_ID)
 source scripts/env.sh
+
+if [[ "${TRUSSBOT_BROWSER:-auto}" != "off" ]] && ! command -v chromium >/dev/null && ! command -v chromium-browser >/dev/null; then
+  if [[ -n "${CI:-}" ]] || { command -v apt-get >/dev/null && [[ "$(id -u)" == 0 ]]; }; then
+    bash scripts/install-browser.sh || echo "run-tests: no Chromium; the viewer's browser test will be skipped" >&2
+  fi
+fi
 
 LINT="${TRUSSBOT_LINT:-strict}"
 lint_failed=0
