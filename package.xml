@@ -28,6 +28,8 @@
        and threadpoolctl have no rosdep keys: `pip install trimesh rosbags threadpoolctl`
        (they are declared in setup.py; scripts/setup.sh installs everything from PyPI). -->
   <exec_depend>coal</exec_depend>
+  <!-- viser (`trussbot view`, the browser 3D viewer; its web client ships in the wheel) is
+       pip-only: `pip install viser` (declared in setup.py). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_copyright</test_depend>
