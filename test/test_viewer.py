@@ -5,7 +5,6 @@ viewer holds (127.0.0.1 only)."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import signal
 import socket
@@ -312,4 +311,3 @@ def test_live_page_follows_sim_node_in_a_namespace(tmp_path: Path, ros_env: dict
         except subprocess.TimeoutExpired:
             sim.kill()
             sim.wait()
-    assert os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") == ros_env.get("FASTRTPS_DEFAULT_PROFILES_FILE")

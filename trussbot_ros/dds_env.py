@@ -49,6 +49,9 @@ DEFAULT_MODE = "loopback"
 PROFILE_NAME = "dds_localhost.xml"
 PROFILE_VAR = "FASTRTPS_DEFAULT_PROFILES_FILE"
 RANGE_VAR = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+#: ROS_DOMAIN_ID of the profile check when the caller has none: the highest valid id, which the
+#: project's runs (1..101) and ROS 2's default (0) leave alone.
+CHECK_DOMAIN_ID = 232
 #: Variables this module sets or removes.
 MANAGED = (PROFILE_VAR, RANGE_VAR, "ROS_STATIC_PEERS")
 
@@ -110,7 +113,9 @@ def verify_profile(path: Path, env: Mapping[str, str] | None = None, timeout: fl
     if stamp.exists():
         return
     child_env = {k: v for k, v in (os.environ if env is None else env).items() if k not in MANAGED}
-    child_env.update({PROFILE_VAR: str(path), RANGE_VAR: "OFF", "ROS_DOMAIN_ID": child_env.get("ROS_DOMAIN_ID", "0")})
+    # the caller's domain, else CHECK_DOMAIN_ID (no other participant; OFF sends nothing anyway)
+    child_env.update({PROFILE_VAR: str(path), RANGE_VAR: "OFF",
+                      "ROS_DOMAIN_ID": child_env.get("ROS_DOMAIN_ID") or str(CHECK_DOMAIN_ID)})
     try:
         r = subprocess.run([sys.executable, "-c", _CHECK_CHILD], env=child_env, capture_output=True,
                            text=True, timeout=timeout)
