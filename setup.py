@@ -13,7 +13,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.rviz"))),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.rviz") + glob("config/*.xml"))),
     ],
     package_data={"trussbot_core": ["data/*.yaml", "data/*.npz"]},
     include_package_data=True,
@@ -30,6 +30,8 @@ setup(
         "rosbags>=0.10",
         "pyserial>=3.5",
         "threadpoolctl>=3.1",
+        # trussbot view: 3D viewer in the browser; the web client ships inside the wheel
+        "viser>=1.0,<2",
     ],
     extras_require={
         "test": ["pytest>=7", "mcap>=1.1", "mcap-ros2-support>=0.5", "python-fcl>=0.7", "ruff", "mypy"],
