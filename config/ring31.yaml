@@ -1,18 +1,19 @@
 # The paper's 31-module ring (Section V-C, Fig. 4, 8-9): five tendon pairs actuated in sequence,
 # each pair releasing as the next contracts. The ring is the prestressed 3-lobed ring
-# (docs/ring-gait.md); its tendons were taken from its eversion path by the procedure of
-# `trussbot derive-gait` (trussbot_core/gait_design.py): the ring driven inside out by a uniform
-# couple with gravity, ground and friction on; per fifth of the turn the two corner pairs that
-# shorten most and steadily, on two sides of the triangle, one spool per motor module (ten:
-# 15, 3, 8, 27, 7, 25, 23, 9, 19, 6); contracted = the length at the end of the fifth,
-# released = the longest along the path + 10 mm. Spool end = 'a'. Lengths in m.
-# Every change of a commanded length is ramped over 40 of a phase's 48 steps. The cap on the
-# winding speed is 0.1 m/s here, not the servo's 0.041 m/s: the simulated phase lasts 2.4 s,
-# the hardware's 34 s (170 s per cycle); at 0.041 m/s a servo pays out 99 mm in 2.4 s, less than
-# the longest release (160 mm), and a tendon still paying out holds the ring back.
+# (docs/ring-gait.md). Its tendons were taken from its eversion path by
+#   trussbot derive-gait ring --gravity 0.00981 -o FILE
+# (trussbot_core/gait_design.py): the ring driven inside out by a uniform couple of 0.03 N m per
+# module (ground, friction, self-collision on; 465 steps for 360.4 deg); per fifth of the turn
+# the two joint pairs that shorten most and steadily, on two sides of the ring's triangle, each
+# with its spool on its own motor module (ten: 8, 19, 3, 12, 7, 16, 0, 11, 4, 15); contracted = the length at
+# the end of its fifth, released = the longest along the path + 10 mm. Spool end = 'a'. Lengths m.
+# Every change of a commanded length is ramped over 40 of a phase's 48 steps. The winding speed
+# cap is 0.1 m/s, not the servo's 0.041 m/s: the simulated phase lasts 2.4 s, the hardware's
+# 34 s (170 s per cycle); at 0.041 m/s a servo pays out 99 mm in 2.4 s, less than the longest
+# change here (~150 mm), and a tendon still paying out holds the ring back.
 # Real gravity (the default): the ring sags and the gait stalls (docs/ring-weight.md).
 name: ring31
-description: 31-module prestressed ring with five tendon pairs taken from its eversion path
+description: 31-module prestressed ring with five tendon pairs taken from its eversion path (trussbot derive-gait)
 experiment: ring
 truss:
   builder: ring
@@ -24,16 +25,16 @@ params:
   gravity: 9.81            # m/s^2
   tendon_speed: 0.1       # m/s: see the header
 tendons:
-  - {name: pair1_a, a: [15, 0], b: [20, 2], min_length: 0.005, max_length: 0.3}
-  - {name: pair1_b, a: [3, 1], b: [29, 3], min_length: 0.005, max_length: 0.3}
-  - {name: pair2_a, a: [8, 2], b: [15, 2], min_length: 0.005, max_length: 0.3}
-  - {name: pair2_b, a: [27, 0], b: [30, 1], min_length: 0.005, max_length: 0.3}
-  - {name: pair3_a, a: [7, 1], b: [10, 3], min_length: 0.005, max_length: 0.3}
-  - {name: pair3_b, a: [25, 3], b: [28, 0], min_length: 0.005, max_length: 0.3}
-  - {name: pair4_a, a: [23, 0], b: [30, 1], min_length: 0.005, max_length: 0.3}
-  - {name: pair4_b, a: [9, 0], b: [10, 0], min_length: 0.005, max_length: 0.3}
-  - {name: pair5_a, a: [19, 0], b: [25, 0], min_length: 0.005, max_length: 0.3}
-  - {name: pair5_b, a: [6, 3], b: [9, 0], min_length: 0.005, max_length: 0.3}
+  - {name: pair1_a, a: [8, 3], b: [19, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair1_b, a: [19, 3], b: [30, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair2_a, a: [3, 3], b: [23, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair2_b, a: [12, 3], b: [23, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair3_a, a: [7, 3], b: [27, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair3_b, a: [16, 3], b: [27, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair4_a, a: [0, 3], b: [11, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair4_b, a: [11, 3], b: [22, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair5_a, a: [4, 3], b: [15, 3], min_length: 0.005, max_length: 0.3}
+  - {name: pair5_b, a: [15, 3], b: [26, 3], min_length: 0.005, max_length: 0.3}
 gait:
   steps_per_phase: 48
   ramp_steps: 40
@@ -43,5 +44,5 @@ gait:
     - [pair3_a, pair3_b]
     - [pair4_a, pair4_b]
     - [pair5_a, pair5_b]
-  contracted: {pair1_a: 0.0892, pair1_b: 0.0702, pair2_a: 0.0866, pair2_b: 0.0695, pair3_a: 0.0957, pair3_b: 0.0915, pair4_a: 0.0617, pair4_b: 0.0873, pair5_a: 0.0919, pair5_b: 0.0932}
-  released: {pair1_a: 0.1910, pair1_b: 0.1215, pair2_a: 0.2090, pair2_b: 0.1203, pair3_a: 0.1495, pair3_b: 0.1114, pair4_a: 0.2217, pair4_b: 0.1114, pair5_a: 0.1758, pair5_b: 0.1113}
+  contracted: {pair1_a: 0.0978, pair1_b: 0.1132, pair2_a: 0.1095, pair2_b: 0.0955, pair3_a: 0.1060, pair3_b: 0.0936, pair4_a: 0.1028, pair4_b: 0.1208, pair5_a: 0.1000, pair5_b: 0.1166}
+  released: {pair1_a: 0.2789, pair1_b: 0.2789, pair2_a: 0.2789, pair2_b: 0.2789, pair3_a: 0.2789, pair3_b: 0.2789, pair4_a: 0.2789, pair4_b: 0.2789, pair5_a: 0.2789, pair5_b: 0.2789}

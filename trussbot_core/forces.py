@@ -119,8 +119,9 @@ def coulomb_friction(holding_force: np.ndarray, normal: np.ndarray, mu: float) -
 @dataclass(frozen=True)
 class AnchoredFriction:
     """Result of :func:`anchored_friction` at C contact vertices: ``forces`` (C, 2) N (x, y),
-    ``stiffness`` (C,) N/m (the secant k = min(k_f, μ|N|/|u|) on both tangential axes),
-    ``energy`` J, ``slipping`` (C,) bool (|u| beyond the stick range μ|N|/k_f)."""
+    ``stiffness`` (C, 2, 2) N/m (the Hessian of the friction potential: k_f·I sticking,
+    (μ|N|/|u|)(I − ûûᵀ) sliding), ``energy`` J, ``slipping`` (C,) bool (|u| beyond the stick
+    range μ|N|/k_f)."""
 
     forces: np.ndarray
     stiffness: np.ndarray
@@ -136,8 +137,9 @@ def anchored_friction(planar: np.ndarray, anchors: np.ndarray, caps: np.ndarray,
     start, as in Incremental Potential Contact), ``k_f`` N/m the stick stiffness. With slip
     u = x − a: f = −min(k_f, μ|N|/|u|)·u, i.e. a spring k_f while |f| < μ|N| and a force μ|N|
     against the slip beyond. This is the gradient of the convex, C¹ potential
-    D(u) = ½k_f|u|² (|u| ≤ u₀ = μ|N|/k_f), μ|N|(|u| − u₀/2) beyond; its secant stiffness
-    min(k_f, μ|N|/|u|)·I is positive definite, so a Newton loop on it descends. The caller
+    D(u) = ½k_f|u|² (|u| ≤ u₀ = μ|N|/k_f), μ|N|(|u| − u₀/2) beyond, whose Hessian (positive
+    semi-definite) the Newton loop uses: with the secant min(k_f, μ|N|/|u|)·I instead it
+    converges only linearly while a contact slides. The caller
     moves a slipping vertex's anchor to within u₀ of it after the step (the plastic slide), so
     a vertex held below the limit does not creep however many steps it is held.
     """
@@ -145,9 +147,13 @@ def anchored_friction(planar: np.ndarray, anchors: np.ndarray, caps: np.ndarray,
     size = np.sqrt(np.einsum("ck,ck->c", u, u))
     reach = caps / k_f  # u₀: the stick range
     slipping = size > reach
-    stiffness = np.where(slipping, caps / np.maximum(size, 1e-300), k_f)
+    secant = np.where(slipping, caps / np.maximum(size, 1e-300), k_f)
     energy = np.where(slipping, caps * (size - 0.5 * reach), 0.5 * k_f * size * size)
-    return AnchoredFriction(-stiffness[:, None] * u, stiffness, float(energy.sum()), slipping)
+    # D's Hessian: k_f·I sticking; (μ|N|/|u|)(I − ûûᵀ) sliding (no stiffness along the slip)
+    hat = u / np.maximum(size, 1e-300)[:, None]
+    hessian = secant[:, None, None] * np.eye(2)
+    hessian -= np.where(slipping, secant, 0.0)[:, None, None] * (hat[:, :, None] * hat[:, None, :])
+    return AnchoredFriction(-secant[:, None] * u, hessian, float(energy.sum()), slipping)
 
 
 def slid_anchors(planar: np.ndarray, anchors: np.ndarray, caps: np.ndarray, k_f: float) -> np.ndarray:

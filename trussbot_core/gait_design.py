@@ -25,7 +25,7 @@ import numpy as np
 
 from .config import GaitPattern, Scenario
 from .integrator import Simulator, StepInfo
-from .scenarios import all_edge_angle_series, eversion_couple, module_centroids, ring_metrics, run_ring_gait
+from .scenarios import all_edge_angle_series, drive_with_couple, module_centroids, ring_metrics, run_ring_gait
 from .topology import Tendon
 
 PHASES = 5
@@ -43,21 +43,12 @@ class EversionPath:
 
 def eversion_path(scenario: Scenario, torque: float = 0.03, pace_drag: float = 30.0, turn_deg: float = 360.0, max_steps: int = 1500) -> EversionPath:
     """Drive ``scenario``'s ring by a couple of ``torque`` N·m per module about its mean circle
-    until the mean module twist reaches ``turn_deg`` (or ``max_steps``). The couple works on a
-    mechanism, which nothing but drag resists; ``pace_drag`` (N·s/m, along the couple's pattern
-    only: ``Simulator.mode_drag``) sets its pace while every other mode stays quasi-static."""
-    sim = Simulator(scenario)
-    qs, infos = [sim.q.copy()], []
-    twist = [0.0]
-    while len(infos) < max_steps and abs(twist[-1]) < turn_deg:
-        couple = eversion_couple(sim.q, torque)
-        sim.external_forces[:] = couple
-        sim.mode_drag = (couple / np.linalg.norm(couple), pace_drag)
-        infos.append(sim.step())
-        qs.append(sim.q.copy())
-        pair = np.degrees(all_edge_angle_series(np.asarray(qs[-2:])))
-        twist.append(twist[-1] + float((pair[1] - pair[0]).mean()))
-    return EversionPath(np.asarray(qs), np.asarray(twist), tuple(infos))
+    (paced by ``pace_drag`` N·s/m along the couple's pattern, ``scenarios.drive_with_couple``)
+    until the mean module turn reaches ``turn_deg`` (or ``max_steps``)."""
+    sim = Simulator(replace(scenario, truss=scenario.truss.with_tendons(()), gait=None))
+    qs, infos = drive_with_couple(sim, torque, max_steps, pace_drag, until_deg=turn_deg)
+    twist = np.degrees(all_edge_angle_series(qs)).mean(axis=1)
+    return EversionPath(qs, twist - twist[0], tuple(infos))
 
 
 def joint_candidates(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:

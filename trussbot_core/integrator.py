@@ -470,8 +470,11 @@ class Simulator:
         taut, t_blocks = _tendon_blocks(it.tendons, self._max_lengths, p.gamma_t)
         diag = np.full((self.truss.n_vertices, 3), p.drag / p.dt + shift)
         diag[:, 2] += it.ground_k
-        if it.friction is not None:
-            diag[start.at, :2] += it.friction.stiffness[:, None]
+        if it.friction is not None:  # full vertex blocks: the sliding contacts' tangent is anisotropic
+            blocks3 = np.zeros((len(diag), 3, 3))
+            blocks3[:, [0, 1, 2], [0, 1, 2]] = diag
+            blocks3[start.at, :2, :2] += it.friction.stiffness
+            diag = blocks3
         coll = it.collision
         rank_one = None if coll is None else (coll.pairs, coll.gradients, coll.stiffness)
         blocks = geometric_stiffness(it.frame, it.force, project)

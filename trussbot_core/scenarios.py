@@ -640,16 +640,33 @@ def eversion_couple(q: np.ndarray, torque: float) -> np.ndarray:
     return np.asarray((scale[:, None, None] * np.cross(tangent[:, None, :], arm)).reshape(-1, 3))
 
 
-def drive_with_couple(sim: Simulator, torque: float, steps: int) -> tuple[np.ndarray, list[StepInfo]]:
-    """Step ``sim`` ``steps`` times under :func:`eversion_couple` (re-aimed every step;
-    ``external_forces`` is overwritten). Returns the samples (steps + 1, V, 3), m, and each
-    step's diagnostics."""
+#: Drag (N·s/m) along the couple's pattern that paces the couple-driven eversion.
+COUPLE_PACE_DRAG = 30.0
+
+
+def drive_with_couple(
+    sim: Simulator, torque: float, steps: int, pace_drag: float = COUPLE_PACE_DRAG, until_deg: float | None = None
+) -> tuple[np.ndarray, list[StepInfo]]:
+    """Step ``sim`` ``steps`` times (or until the mean module turn reaches ``until_deg``) under
+    :func:`eversion_couple` (re-aimed every step; ``external_forces`` and ``mode_drag`` are
+    overwritten). The couple works on a mechanism that nothing but drag resists, so a drag of
+    ``pace_drag`` along the couple's own pattern (``Simulator.mode_drag``) sets its pace while
+    every other mode stays quasi-static. Returns the samples (S, V, 3), m, and each step's
+    diagnostics."""
     qs = [sim.q.copy()]
     infos = []
+    turned = 0.0
     for _ in range(steps):
-        sim.external_forces[:] = eversion_couple(sim.q, torque)
+        couple = eversion_couple(sim.q, torque)
+        sim.external_forces[:] = couple
+        sim.mode_drag = (couple / np.linalg.norm(couple), pace_drag)
         infos.append(sim.step())
         qs.append(sim.q.copy())
+        if until_deg is not None:
+            turned += float(np.degrees(np.diff(all_edge_angle_series(np.asarray(qs[-2:])), axis=0)).mean())
+            if abs(turned) >= until_deg:
+                break
+    sim.mode_drag = None
     return np.asarray(qs), infos
 
 
