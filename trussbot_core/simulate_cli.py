@@ -124,6 +124,28 @@ class RunRecord:
         self.completed = False
         self.reason = "running"
         self.last_checkpoint = time.perf_counter()
+        #: per step: Newton iterations, final update (m), converged
+        self.newton: list[tuple[int, float, bool]] = []
+
+    def add_step(self, info: Any) -> None:
+        """Record one step's Newton statistics (a ``StepInfo``)."""
+        self.newton.append((info.iterations, info.residual, info.converged))
+
+    def newton_summary(self) -> dict[str, Any]:
+        """Iterations per step (mean, max), the largest final update (m) and the unconverged steps."""
+        if not self.newton:
+            return {"steps": 0}
+        its = np.array([n[0] for n in self.newton])
+        res = np.array([n[1] for n in self.newton])
+        return {
+            "iterations_mean": float(its.mean()),
+            "iterations_max": int(its.max()),
+            "final_update_max_m": float(res.max()),
+            "final_update_median_m": float(np.median(res)),
+            "unconverged_steps": int(sum(not n[2] for n in self.newton)),
+            "tolerance_m": self.scenario.params.newton_tol,
+            "max_iterations": self.scenario.params.newton_max_iter,
+        }
 
     def summary(self, with_metrics: bool = True) -> dict[str, Any]:
         data: dict[str, Any] = {
@@ -136,6 +158,8 @@ class RunRecord:
             "reason": self.reason,
             "dt_s": self.scenario.params.dt,
             "simulated_time_s": self.traj.times[-1] if self.traj.times else 0.0,
+            "params": self.scenario.params.as_dict(),
+            "newton": self.newton_summary(),
         }
         if self.experiment == "ring" and self.scenario.gait is not None:
             data["steps_per_phase"] = self.scenario.gait.steps_per_phase
@@ -246,6 +270,8 @@ def run_simulate(args: argparse.Namespace) -> int:
                 last_cmd.clear()
                 last_cmd.update(cmd)
             bag.add_step(sim)
+        if sim.last_info is not None:
+            record.add_step(sim.last_info)
         if bar is not None:
             bar.update(1)
             if k % 24 == 0:
@@ -290,9 +316,13 @@ def run_simulate(args: argparse.Namespace) -> int:
 def _print_summary(s: dict[str, Any], out: Path, figures: list[str], bag: Path | None) -> None:
     status = "completed" if s.get("completed") else f"stopped early: {s.get('reason')}"
     print(f"{s['experiment']}: {s['steps']} steps in {s['wall_time_s']:.2f} s ({status})")
+    newton = s.get("newton", {})
+    if newton.get("iterations_mean") is not None:
+        print(f"  Newton: {newton['iterations_mean']:.1f} iterations per step (max {newton['iterations_max']}), {newton['unconverged_steps']} steps at the cap of {newton['max_iterations']}")
     if s["experiment"] == "ring" and "twist_per_cycle_deg" in s:
         per = ", ".join(f"{v:.1f}" for v in s["twist_per_cycle_deg"]) or "(no complete cycle)"
-        print(f"  twist per cycle (deg): {per}; centroid drift {1e3 * s.get('centroid_drift_m', float('nan')):.1f} mm; net rotation {s.get('net_rotation_deg', float('nan')):.1f} deg")
+        mean = ", ".join(f"{v:.1f}" for v in s.get("mean_twist_per_cycle_deg", [])) or "-"
+        print(f"  twist per cycle (deg): tracked edge {per}; mean over modules {mean}; centroid drift {1e3 * s.get('centroid_drift_m', float('nan')):.1f} mm; net rotation {s.get('net_rotation_deg', float('nan')):.1f} deg")
     elif s["experiment"] == "gripper" and "B_arc_radius_m" in s:
         print(f"  B arc r = {1e3 * s['B_arc_radius_m']:.1f} mm (spread {1e3 * s['B_arc_spread_m']:.2f} mm), E arc r = {1e3 * s['E_arc_radius_m']:.1f} mm (spread {1e3 * s['E_arc_spread_m']:.2f} mm)")
     elif s["experiment"] == "two-chain" and "right_contraction_pct" in s:
