@@ -38,6 +38,8 @@ from trussbot_core.config import (
 from trussbot_core.params import ModelParams
 from trussbot_core.topology import Tendon
 
+from .text import MAX_REASON, short_list, shorten
+
 #: Lengths within this distance (m) outside a limit count as within it (float round-off).
 LIMIT_TOLERANCE = 1e-9
 
@@ -81,12 +83,14 @@ class CommandResult:
     clamped: tuple[str, ...] = ()
 
 
-def _fmt(values: Mapping[str, float]) -> str:
-    return ", ".join(f"{n}={v:.6g}" for n, v in values.items())
+def _fmt(values: Mapping[str, float], limit: int = 5) -> str:
+    items = list(values.items())
+    text = ", ".join(f"{n}={v:.6g}" for n, v in items[:limit])
+    return text + (f", … +{len(items) - limit} more" if len(items) > limit else "")
 
 
 def _reject(names: Sequence[str], reason: str) -> CommandResult:
-    return CommandResult(False, reason, tuple(str(n) for n in names))
+    return CommandResult(False, shorten(reason, MAX_REASON), tuple(str(n) for n in names))
 
 
 def _structure_error(names: Sequence[str], lengths: Sequence[float], known: Mapping[str, int]) -> str:
@@ -97,13 +101,13 @@ def _structure_error(names: Sequence[str], lengths: Sequence[float], known: Mapp
         return f"size mismatch: {len(names)} names but {len(lengths)} lengths"
     blank = [k for k, n in enumerate(names) if not str(n).strip()]
     if blank:
-        return f"empty tendon name at index(es) {blank}"
+        return f"empty tendon name at index(es) {blank[:10]}{' …' if len(blank) > 10 else ''}"
     dupes = sorted(n for n, count in Counter(names).items() if count > 1)
     if dupes:
-        return f"duplicate tendon name(s) {dupes}"
+        return f"duplicate tendon name(s) {short_list(dupes)}"
     unknown = [n for n in names if n not in known]
     if unknown:
-        return f"unknown tendon(s) {unknown}; known: {sorted(known)}"
+        return f"unknown tendon(s) {short_list(unknown, 3)}; known: {', '.join(sorted(known))}"
     return ""
 
 
@@ -129,11 +133,13 @@ def validate_command(names: Sequence[str], lengths: Sequence[float], limits: Ten
     lo = {n: float(limits.min_lengths[known[n]]) for n in names}
     hi = {n: float(limits.max_lengths[known[n]]) for n in names}
     outside = [n for n, v in values.items() if v < lo[n] - LIMIT_TOLERANCE or v > hi[n] + LIMIT_TOLERANCE]
-    ranges = "; ".join(f"{n}={values[n]:.6g} m not in [{lo[n]:.6g}, {hi[n]:.6g}] m" for n in outside)
+    ranges = "; ".join(f"{n}={values[n]:.6g} m not in [{lo[n]:.6g}, {hi[n]:.6g}] m" for n in outside[:4])
+    if len(outside) > 4:
+        ranges += f"; … +{len(outside) - 4} more"
     if outside and not clamp:
         return _reject(names, f"length(s) out of range: {ranges}")
     targets = {n: min(max(v, lo[n]), hi[n]) for n, v in values.items()}
-    reason = f"clamped: {ranges}" if outside else ""
+    reason = shorten(f"clamped: {ranges}", MAX_REASON) if outside else ""
     return CommandResult(True, reason, tuple(names), targets, tuple(outside))
 
 
