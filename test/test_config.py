@@ -234,6 +234,13 @@ def test_missing_file(tmp_path: Path) -> None:
     assert info.value.source == str(path) and info.value.field == "<file>"
 
 
+def test_a_wrong_configuration_name_lists_the_valid_ones() -> None:
+    with pytest.raises(ConfigError) as info:
+        load_scenario("ringg")
+    assert str(info.value) == ("ringg: field '<file>': no such file; a configuration is one of chain, ring, "
+                               "gripper, ring31, two-chain or the path to a YAML file")
+
+
 def test_invalid_yaml_syntax(tmp_path: Path) -> None:
     path = write(tmp_path, "truss: {builder: chain\n  modules: [4\n")
     with pytest.raises(ConfigError, match="not valid YAML") as info:

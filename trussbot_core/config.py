@@ -474,4 +474,12 @@ def load_scenario(name_or_path: str, modules: int | None = None, allow_overlap: 
         data = {"name": f"{name_or_path}{modules or 8}", "truss": {"builder": name_or_path, "modules": modules or 8}, "placement": {"ground": False}}
         return scenario_from_dict(data, f"<{name_or_path}>", allow_overlap=allow_overlap)
     path = CONFIG_DIR / NAMED[name_or_path] if name_or_path in NAMED else Path(name_or_path)
+    if name_or_path not in NAMED and not path.is_file():
+        raise ConfigError(name_or_path, "<file>", f"no such file; a configuration is one of "
+                          f"{', '.join(config_names())} or the path to a YAML file")
     return scenario_from_dict(load_yaml(path), str(path), modules, allow_overlap)
+
+
+def config_names() -> list[str]:
+    """The named configurations (what ``load_scenario`` accepts besides a YAML path)."""
+    return ["chain", "ring", *sorted(n for n in NAMED if n != "ring")]
