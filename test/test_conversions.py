@@ -46,6 +46,24 @@ def test_pointcloud2_layout_and_roundtrip(factory, gripper) -> None:
     np.testing.assert_allclose(conv.pointcloud2_xyz(msg), sim.q, atol=1e-6)
 
 
+@pytest.mark.parametrize(("bigendian", "dtype", "datatype"), [(True, ">f4", 7), (True, ">f8", 8), (False, "<f8", 8)])
+def test_pointcloud2_xyz_reads_other_layouts(factory, bigendian: bool, dtype: str, datatype: int) -> None:
+    """A cloud from elsewhere: big-endian or float64, an extra field before x, padding."""
+    rng = np.random.default_rng(3)
+    q = rng.standard_normal((7, 3))
+    size = np.dtype(dtype).itemsize
+    point = np.zeros(7, dtype=[("i", dtype), ("x", dtype), ("y", dtype), ("z", dtype), ("pad", "u1", (4,))])
+    point["x"], point["y"], point["z"], point["i"] = q[:, 0], q[:, 1], q[:, 2], 99.0
+    fields = [factory.new("sensor_msgs/msg/PointField", name=n, offset=k * size, datatype=datatype, count=1)
+              for k, n in enumerate(["intensity", "x", "y", "z"])]
+    msg = factory.new("sensor_msgs/msg/PointCloud2", header=conv.header(factory, 0), height=1, width=7, fields=fields,
+                      is_bigendian=bigendian, point_step=point.itemsize, row_step=7 * point.itemsize,
+                      data=factory.uint8_array(point.tobytes()), is_dense=True)
+    np.testing.assert_allclose(conv.pointcloud2_xyz(msg), q, rtol=1e-6 if size == 4 else 0)
+    with pytest.raises(ValueError, match="no field"):
+        conv.pointcloud2_xyz(factory.new("sensor_msgs/msg/PointCloud2", fields=fields[:2]))
+
+
 def test_pointcloud2_not_dense_with_nan(factory) -> None:
     q = np.zeros((4, 3))
     q[2, 1] = np.nan

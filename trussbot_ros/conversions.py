@@ -146,11 +146,32 @@ def pointcloud2(f: MessageFactory, q: np.ndarray, stamp_ns: int, frame_id: str =
                  is_dense=bool(np.all(np.isfinite(xyz))))
 
 
+#: PointField datatype -> numpy type character (sensor_msgs/PointField constants)
+POINTFIELD_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+
+
 def pointcloud2_xyz(msg: Any) -> np.ndarray:
-    """(V, 3) float64 vertices of a PointCloud2 written by :func:`pointcloud2` (any library)."""
-    offsets = {fld.name: fld.offset for fld in msg.fields}
-    raw = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(-1, msg.point_step)
-    cols = [raw[:, offsets[n]:offsets[n] + 4].copy().view("<f4").ravel() for n in "xyz"]
+    """(V, 3) float64 x, y, z of a PointCloud2 (any library): fields of any numeric datatype at
+    any offset, little- or big-endian (``is_bigendian``), rows of ``row_step`` bytes."""
+    fields = {fld.name: fld for fld in msg.fields}
+    missing = [n for n in "xyz" if n not in fields]
+    if missing:
+        raise ValueError(f"PointCloud2 has no field(s) {missing}; fields: {sorted(fields)}")
+    order = ">" if msg.is_bigendian else "<"
+    step = int(msg.point_step)
+    width, height = int(msg.width), int(msg.height) or 1
+    row_step = int(msg.row_step) or step * width
+    data = np.frombuffer(bytes(msg.data), dtype=np.uint8)
+    rows = data[: row_step * height].reshape(height, row_step)[:, : step * width]
+    raw = np.ascontiguousarray(rows).reshape(-1, step)
+    cols = []
+    for n in "xyz":
+        fld = fields[n]
+        if int(fld.datatype) not in POINTFIELD_TYPES:
+            raise ValueError(f"PointCloud2 field {n}: unknown datatype {fld.datatype}")
+        dtype = np.dtype(order + POINTFIELD_TYPES[int(fld.datatype)])
+        off = int(fld.offset)
+        cols.append(raw[:, off:off + dtype.itemsize].copy().view(dtype).ravel())
     return np.stack(cols, axis=1).astype(float)
 
 
