@@ -195,3 +195,67 @@ def test_recorder_refuses_an_existing_output(tmp_path: Path, ros_env) -> None:
         [sys.executable, "-m", "trussbot_ros.bag_recorder", "--ros-args", "-p", f"output:={tmp_path / 'exists'}"],
         env=ros_env, capture_output=True, text=True, timeout=60, check=False, stdin=subprocess.DEVNULL)
     assert proc.returncode == 2 and "exists already" in proc.stderr
+
+
+# ----------------------------------------------------------------- flushing and reindex
+def _write_flushed(path: Path, n: int, flush_every: int) -> list[tuple[int, list[float]]]:
+    """A bag of n TendonCommands on /tendon_cmd (stamps 1..n ms) flushed every flush_every
+    messages and never closed (as a killed recorder leaves it); returns what was written."""
+    from trussbot_core.bagfile import flush
+    from trussbot_ros import conversions as conv
+
+    store = tbag.typestore()
+    writer = tbag.open_writer(path)
+    conn = writer.add_connection("/tendon_cmd", "trussbot_msgs/msg/TendonCommand", typestore=store)
+    factory = conv.RosbagsMessages(store)
+    written = []
+    for k in range(n):
+        lengths = [0.001 * k, 0.5]
+        msg = conv.tendon_command(factory, ["a", "b"], lengths, k * 1_000_000)
+        writer.write(conn, (k + 1) * 1_000_000, store.serialize_cdr(msg, "trussbot_msgs/msg/TendonCommand"))
+        written.append((k, lengths))
+        if (k + 1) % flush_every == 0:
+            assert flush(writer)
+    assert not (path / "metadata.yaml").exists()
+    writer.storage.bio.flush()  # what the OS has of the file when the process dies: up to the last flush
+    return written
+
+
+def test_reindex_rebuilds_a_bag_that_was_never_closed(tmp_path: Path) -> None:
+    from trussbot_core.bagfile import BagfileError, reindex
+
+    path = tmp_path / "killed"
+    written = _write_flushed(path, 95, flush_every=20)          # 80 flushed, 15 only in memory
+    (mcap_file,) = path.glob("*.mcap")
+    with open(mcap_file, "ab") as f:                           # a record cut short by the kill
+        f.write(b"\x06" + (1000).to_bytes(8, "little") + b"partial")
+    with pytest.raises(FileNotFoundError, match="metadata"):    # unreadable as it is
+        read_rosbags(path)
+    result = reindex(path)
+    assert result.messages == 80 and not result.was_complete and result.dropped_bytes == 16
+    assert "80 messages (/tendon_cmd 80)" in result.summary()
+    meta = metadata(path)
+    assert meta["version"] == 9 and meta["message_count"] == 80 and meta["storage_identifier"] == "mcap"
+    for reader in (read_rosbags, read_mcap):
+        msgs = reader(path)["/tendon_cmd"]
+        assert [list(m.lengths) for m in msgs] == [lengths for _k, lengths in written[:80]]
+    assert reindex(path).was_complete                           # idempotent on a complete bag
+    assert len(read_rosbags(path)["/tendon_cmd"]) == 80
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "empty.mcap").write_bytes(b"")
+    with pytest.raises(BagfileError, match="empty: nothing was flushed"):
+        reindex(empty)
+    with pytest.raises(BagfileError, match="no such bag directory"):
+        reindex(tmp_path / "nope")
+
+
+def test_reindex_cli_reports_one_line_per_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from trussbot_core.cli import main
+
+    _write_flushed(tmp_path / "run", 10, flush_every=5)
+    assert main(["bag", "reindex", str(tmp_path / "run")]) == 0
+    assert "run: rebuilt (mcap; was not closed): 10 messages (/tendon_cmd 10)" in capsys.readouterr().out
+    assert main(["bag", "reindex", str(tmp_path / "missing")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("trussbot: error: ") and "no such bag directory" in err and err.count("\n") == 1

@@ -5,6 +5,7 @@
     trussbot analyze {chain,ring,gripper,two-chain,PATH.yaml} [--modules N] [--json]
     trussbot export CONFIG [--modules N] -o FILE.{json,stl,ply,glb}
     trussbot modes CONFIG [--modules N] [--count K] -o FILE.png
+    trussbot bag reindex DIR...      rebuild a bag whose recorder was killed (trussbot_core.bagfile)
 
 ``CONFIG`` is a named configuration (``chain`` = 8 modules unless ``--modules``; ``ring`` = the
 31-module config/ring31.yaml unless ``--modules``; ``gripper``; ``two-chain``) or a YAML file.
@@ -290,9 +291,36 @@ def _add_modes(sub: argparse._SubParsersAction[_Parser]) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
+# bag
+
+
+def cmd_bag_reindex(args: argparse.Namespace) -> int:
+    from .bagfile import BagfileError, reindex
+
+    failed = 0
+    for path in args.bags:
+        try:
+            print(reindex(path).summary())
+        except BagfileError as exc:
+            sys.stderr.write(f"{PROG}: error: {_one_line(str(exc))}\n")
+            failed += 1
+    return EXIT_ERROR if failed else EXIT_OK
+
+
+def _add_bag(sub: argparse._SubParsersAction[_Parser]) -> None:
+    p = sub.add_parser("bag", help="rosbag2 tools (reindex a bag whose recorder was killed)")
+    bag = p.add_subparsers(dest="bag_command", required=True, metavar="BAGCOMMAND", parser_class=_Parser)
+    r = bag.add_parser("reindex", help="rebuild summary, footer and metadata.yaml of a bag that was not closed "
+                                        "(e.g. bag_recorder killed with SIGKILL), like ros2 bag reindex")
+    r.add_argument("bags", nargs="+", type=Path, metavar="DIR", help="bag directory (with one .mcap or .db3 file)")
+    r.set_defaults(func=cmd_bag_reindex)
+
+
+# ---------------------------------------------------------------------------------------------
 # entry point
 
-SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction[_Parser]], Any], ...] = (_add_analyze, _add_export, _add_modes, add_simulate_parser)
+SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction[_Parser]], Any], ...] = (
+    _add_analyze, _add_export, _add_modes, add_simulate_parser, _add_bag)
 
 
 def build_parser() -> _Parser:
