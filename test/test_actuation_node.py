@@ -42,8 +42,8 @@ def seed_ring(h: Harness, value: float = 0.2) -> None:
 
 def test_parameters_declared(h: Harness) -> None:
     node = make_node(h)
-    for name, (default, _d) in PARAMETERS.items():
-        assert node.get_parameter(name).value == default
+    for name, spec in PARAMETERS.items():
+        assert node.get_parameter(name).value == spec.default
 
 
 @pytest.mark.parametrize(("name", "value"), [("rate_hz", 0.0), ("out_of_range", "x"), ("max_speed", -1.0)])
@@ -128,7 +128,7 @@ def test_bad_commands_rejected_and_node_keeps_running(h: Harness) -> None:
 
 def test_first_command_without_start_values_starts_at_its_target(h: Harness) -> None:
     setpoints, _ = listen(h)
-    make_node(h, state_topic="")
+    make_node(h, seed_from_state=False)
     h.publish("/tendon_cmd", TendonCommand(names=["pair3_a"], lengths=[0.1]))
     h.spin_until(lambda: setpoints, what="setpoints")
     assert list(setpoints[-1].names) == ["pair3_a"] and setpoints[-1].lengths[0] == pytest.approx(0.1)

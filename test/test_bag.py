@@ -259,3 +259,89 @@ def test_reindex_cli_reports_one_line_per_bag(tmp_path: Path, capsys: pytest.Cap
     assert main(["bag", "reindex", str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("trussbot: error: ") and "no such bag directory" in err and err.count("\n") == 1
+
+
+def test_recorder_killed_hard_loses_at_most_its_last_second(tmp_path: Path, ros_env, rclpy_context) -> None:
+    """SIGKILL mid-run: no summary, no metadata.yaml; `trussbot bag reindex` makes it readable
+    with every message received more than flush_period before the kill."""
+    import rclpy
+    from rclpy.duration import Duration
+    from trussbot_msgs.msg import TendonCommand
+
+    from trussbot_core.cli import main as trussbot
+
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "trussbot_ros.bag_recorder", "--ros-args", "-p", f"output:={out}",
+         "-p", "topics:=[/tendon_cmd]", "-p", "discovery_period:=0.1", "-p", "flush_period:=0.5"],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    node = rclpy.create_node("bag_kill_publisher", context=rclpy_context)
+    try:
+        pub = node.create_publisher(TendonCommand, "/tendon_cmd", 100)
+        _wait_subscribed(node, ["/tendon_cmd"])
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, "never matched the recorder"
+            time.sleep(0.02)
+        sent = [[0.001 * k, 0.2] for k in range(80)]
+        for lengths in sent[:60]:
+            pub.publish(TendonCommand(names=["a", "b"], lengths=lengths))
+            time.sleep(0.005)
+        assert pub.wait_for_all_acked(Duration(seconds=5.0))
+        time.sleep(1.5)                                       # > flush_period: the 60 are on disk
+        for lengths in sent[60:]:                             # the last moment: may be lost
+            pub.publish(TendonCommand(names=["a", "b"], lengths=lengths))
+        proc.kill()
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        node.destroy_node()
+    assert proc.returncode == -signal.SIGKILL
+    assert not (out / "metadata.yaml").exists()
+    assert trussbot(["bag", "reindex", str(out)]) == 0
+    for reader in (read_rosbags, read_mcap):
+        got = [list(m.lengths) for m in reader(out)["/tendon_cmd"]]
+        assert got == sent[: len(got)] and len(got) >= 60, len(got)
+
+
+def test_recorder_starts_a_new_bag_when_time_goes_backwards(tmp_path: Path, rclpy_context) -> None:
+    """sim_node restarted mid-recording (use_sim_time): /clock from 0 again. The first run's
+    bag is closed and the second run goes into <output>_2, never interleaved."""
+    from rclpy.parameter import Parameter
+    from ros_harness import Harness
+    from rosgraph_msgs.msg import Clock
+    from trussbot_msgs.msg import TendonCommand
+
+    from trussbot_ros.bag_recorder import BagRecorder
+    from trussbot_ros.node_common import ns_to_time
+
+    h = Harness(rclpy_context)
+    out = tmp_path / "rec"
+    recorder = h.add(BagRecorder(context=rclpy_context, parameter_overrides=[
+        Parameter("output", value=str(out)), Parameter("topics", value=["tendon_cmd"]),
+        Parameter("use_sim_time", value=True), Parameter("discovery_period", value=0.05)]))
+    clock = h.probe.create_publisher(Clock, "/clock", 10)
+    try:
+        def run(start_s: float, tag: float) -> None:
+            for k in range(5):
+                clock.publish(Clock(clock=ns_to_time(round((start_s + 0.1 * k) * 1e9))))
+                h.spin_for(0.05)
+                h.publish("/tendon_cmd", TendonCommand(names=["a"], lengths=[tag + k]))
+                h.spin_for(0.05)
+
+        h.publish("/tendon_cmd", TendonCommand(names=["a"], lengths=[-1.0]))   # creates the topic
+        h.spin_until(lambda: "/tendon_cmd" in recorder.connections, what="subscribed")
+        h.spin_for(0.2)
+        run(10.0, 100.0)
+        run(0.5, 200.0)
+    finally:
+        recorder.close()
+        h.close()
+    second = tmp_path / "rec_2"
+    assert recorder.bags == [out, second]
+    first_msgs = [m.lengths[0] for m in read_rosbags(out)["/tendon_cmd"]]
+    second_msgs = [m.lengths[0] for m in read_mcap(second)["/tendon_cmd"]]
+    assert [v for v in first_msgs if v >= 0] == [100.0 + k for k in range(5)]
+    assert second_msgs == [200.0 + k for k in range(5)]
+    assert metadata(second)["message_count"] == 5

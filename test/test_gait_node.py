@@ -47,6 +47,8 @@ def test_plan_overrides(ring) -> None:
     ({"contracted": [0.001]}, "outside"),
     ({"released": [float("nan")]}, "outside"),
     ({"cycles": -1}, "cycles"),
+    ({"step_duration": -2.0}, "step_duration: must be >= 0"),
+    ({"step_duration": float("inf")}, "step_duration: must be finite"),
 ])
 def test_bad_plans(ring, kwargs, fragment) -> None:
     with pytest.raises(ValueError, match=fragment):
@@ -123,9 +125,9 @@ def make_node(h: Harness, **params) -> GaitNode:
 
 def test_parameters_declared(h: Harness) -> None:
     node = make_node(h, autostart=False)
-    for name, (default, _d) in PARAMETERS.items():
-        if not isinstance(default, Parameter.Type) and name != "autostart":
-            assert node.get_parameter(name).value == default
+    for name, spec in PARAMETERS.items():
+        if spec.default is not None and name != "autostart":
+            assert node.get_parameter(name).value == spec.default
 
 
 def test_runs_cycles_on_sim_time_and_reports_status(h: Harness) -> None:

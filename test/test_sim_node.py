@@ -77,10 +77,10 @@ def test_publishes_vertices_markers_state_and_clock(h: Harness, gripper) -> None
 
 def test_parameters_declared_with_defaults(h: Harness, gripper) -> None:
     node = make_node(h, gripper)
-    for name, (default, _desc) in PARAMETERS.items():
+    for name, spec in PARAMETERS.items():
         assert node.has_parameter(name)
         if name not in ("rate_factor", "stats_period"):
-            assert node.get_parameter(name).value == default
+            assert node.get_parameter(name).value == spec.default
     assert node.get_parameter("command_source").value == "tendon_cmd"
 
 
@@ -92,11 +92,49 @@ def test_config_parameter_accepts_a_name_and_a_yaml_path(h: Harness) -> None:
     assert node2.scenario.truss.n_modules == 10
 
 
-@pytest.mark.parametrize(("name", "value"), [("command_source", "bogus"), ("publish_every", 0),
-                                              ("out_of_range", "maybe"), ("max_speed", -1.0)])
-def test_bad_parameters_raise(h: Harness, gripper, name: str, value) -> None:
-    with pytest.raises(ValueError, match=name):
+@pytest.mark.parametrize(("name", "value", "reason"), [
+    ("command_source", "bogus", "not one of"), ("publish_every", 0, ">= 1"), ("out_of_range", "maybe", "not one of"),
+    ("max_speed", -1.0, ">= 0"), ("frame_id", "", "must not be empty"), ("rate_factor", True, "expected a number"),
+    ("publish_every", 2.5, "expected an integer"), ("start_paused", "yes", "expected true or false"),
+    ("rate_factor", "fast", "expected a number"), ("tension_scale", 0.0, "> 0"), ("marker_rate_hz", math.inf, "finite")])
+def test_bad_parameters_raise(h: Harness, gripper, name: str, value, reason: str) -> None:
+    with pytest.raises(ValueError, match=f"parameter {name}: .*{reason}"):
         make_node(h, gripper, **{name: value})
+
+
+def test_ints_are_accepted_for_doubles(h: Harness, gripper) -> None:
+    node = make_node(h, gripper, rate_factor=2, tension_scale=3)
+    assert node.rate_factor == 2.0 and isinstance(node.p["tension_scale"], float)
+
+
+def test_wrong_type_at_run_time_is_refused_and_the_node_keeps_stepping(h: Harness, gripper) -> None:
+    node = make_node(h, gripper, rate_factor=4.0)
+    results = node.set_parameters([Parameter("rate_factor", value="fast")])
+    assert not results[0].successful and "expected a number, got string 'fast'" in results[0].reason
+    assert not node.set_parameters([Parameter("rate_factor", value=-2.0)])[0].successful
+    assert node.rate_factor == 4.0 and node.get_parameter("rate_factor").value == 4.0
+    steps = node.clock_steps
+    h.spin_until(lambda: node.clock_steps > steps + 3, what="still stepping")
+    assert node.set_parameters([Parameter("rate_factor", value=2)])[0].successful
+    assert node.rate_factor == 2.0
+
+
+def test_an_exception_in_a_callback_does_not_end_the_node(h: Harness, gripper, monkeypatch) -> None:
+    box = listen_all(h)
+    node = make_node(h, gripper)
+
+    def broken(*_args) -> None:
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(node.stage, "command", broken)       # the /tendon_cmd callback raises
+    h.publish("/tendon_cmd", TendonCommand(names=["close"], lengths=[0.05]))
+    h.spin_for(0.3)                                           # the executor survives it
+    monkeypatch.undo()
+    steps = node.clock_steps
+    h.spin_until(lambda: node.clock_steps > steps + 2, what="still stepping")
+    h.publish("/tendon_cmd", TendonCommand(names=["close"], lengths=[0.05]))
+    h.spin_until(lambda: box["status"], what="a status after the failure")
+    assert box["status"][-1].accepted
 
 
 def test_publish_every_and_marker_rate(h: Harness, gripper) -> None:

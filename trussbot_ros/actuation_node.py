@@ -1,14 +1,14 @@
-"""``actuation_node``: owns ``/tendon_cmd``; validates every command and ramps the accepted ones
-into the steady stream of ``/tendon_setpoint`` that ``sim_node`` (``command_source:
-tendon_setpoint``) and ``hardware_bridge`` follow.
+"""``actuation_node``: validates every ``tendon_cmd`` and ramps the accepted ones into the steady
+stream of ``tendon_setpoint`` that ``sim_node`` (``command_source: tendon_setpoint``) and
+``hardware_bridge`` follow.
 
-* subscribes ``/tendon_cmd`` (trussbot_msgs/TendonCommand): a bad command (empty, size mismatch,
+* subscribes ``tendon_cmd`` (trussbot_msgs/TendonCommand): a bad command (empty, size mismatch,
   unknown/duplicate names, NaN/inf, negative, outside the configured limits) is rejected as a
   whole with a logged reason; nothing else changes and the node keeps running;
-* publishes ``/tendon_cmd_status`` (trussbot_msgs/CommandStatus) for every command, and
-  ``/tendon_setpoint`` (TendonCommand) at ``rate_hz`` — always, also when nothing changes, so a
+* publishes ``tendon_cmd_status`` (trussbot_msgs/CommandStatus) for every command, and
+  ``tendon_setpoint`` (TendonCommand) at ``rate_hz`` — always, also when nothing changes, so a
   follower's watchdog (hardware_bridge: 1 s) sees a live stream;
-* subscribes ``/tendon_state`` (optional, ``state_topic``) only to seed start values: a tendon
+* subscribes ``tendon_state`` (``seed_from_state``) only to seed start values: a tendon
   whose configuration gives no initial ``length`` starts at the simulator's current maximum
   length, else at its first commanded target. Unknown setpoints are not published.
 
@@ -18,67 +18,81 @@ Limits (min/max length) come from the configuration's tendons; the ramp runs on 
 
 from __future__ import annotations
 
-import math
 import sys
 from typing import Any
 
-from rclpy.node import Node
 from trussbot_msgs.msg import CommandStatus, TendonCommand, TendonState
 
 from .actuation import ActuationStage, load_tendon_config
-from .node_common import ParamTable, declare, run_node
+from .node_common import (
+    COMMAND_DEPTH,
+    GuardedNode,
+    Interface,
+    Param,
+    ParamTable,
+    Throttle,
+    declare,
+    reliable,
+    run_node,
+    usage,
+)
 
 PARAMETERS: ParamTable = {
-    "config": ("ring", "configuration (name or YAML path) whose tendons and limits apply"),
-    "rate_hz": (20.0, "rate of /tendon_setpoint, Hz (node clock)"),
-    "max_speed": (0.1, "maximum tendon length speed of the setpoints, m/s (0: jump)"),
-    "out_of_range": ("reject", "reject | clamp commands outside a tendon's [min, max] length"),
-    "command_topic": ("/tendon_cmd", "commands in (TendonCommand)"),
-    "setpoint_topic": ("/tendon_setpoint", "setpoints out (TendonCommand)"),
-    "status_topic": ("/tendon_cmd_status", "one CommandStatus per command"),
-    "state_topic": ("/tendon_state", "TendonState used to seed unknown start values ('' = off)"),
+    "config": Param("string", "ring", "configuration (name or YAML path) whose tendons and limits apply", nonempty=True),
+    "rate_hz": Param("double", 20.0, "rate of tendon_setpoint (node clock)", "Hz", positive=True),
+    "max_speed": Param("double", 0.1, "maximum tendon length speed of the setpoints (0: jump)", "m/s", minimum=0.0),
+    "out_of_range": Param("string", "reject", "reject or clamp commands outside a tendon's [min, max] length",
+                          choices=("reject", "clamp")),
+    "seed_from_state": Param("bool", True, "take unknown start values from tendon_state (the simulator)"),
 }
 
+INTERFACES = [
+    Interface("sub", "tendon_cmd", "trussbot_msgs/TendonCommand", f"reliable, depth {COMMAND_DEPTH}",
+              "commands: names + maximum lengths (m)"),
+    Interface("pub", "tendon_cmd_status", "trussbot_msgs/CommandStatus", f"reliable, depth {COMMAND_DEPTH}",
+              "one per command: accepted, reason (<= 200 characters), names"),
+    Interface("pub", "tendon_setpoint", "trussbot_msgs/TendonCommand", "reliable, depth 10",
+              "ramped setpoints (m) at rate_hz, also when nothing changes"),
+    Interface("sub", "tendon_state", "trussbot_msgs/TendonState", "reliable, depth 10",
+              "start values of tendons the configuration gives none (seed_from_state)"),
+]
 
-class ActuationNode(Node):
+
+class ActuationNode(GuardedNode):
     """See the module docstring."""
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("actuation_node", **node_kwargs)
         p = declare(self, PARAMETERS)
-        rate = float(p["rate_hz"])
-        if not (math.isfinite(rate) and rate > 0):
-            raise ValueError(f"parameter rate_hz: must be > 0, got {p['rate_hz']!r}")
-        if p["out_of_range"] not in ("reject", "clamp"):
-            raise ValueError(f"parameter out_of_range: {p['out_of_range']!r} not in ['reject', 'clamp']")
-        speed = float(p["max_speed"])
-        if not (math.isfinite(speed) and speed >= 0):
-            raise ValueError(f"parameter max_speed: must be >= 0, got {p['max_speed']!r}")
+        rate, speed = float(p["rate_hz"]), float(p["max_speed"])
         self.config = load_tendon_config(str(p["config"]))
         self.stage = ActuationStage(self.config.limits, speed, clamp=p["out_of_range"] == "clamp")
         self.period = 1.0 / rate
-        self.command_topic = str(p["command_topic"])
         self._last_tick_ns: int | None = None
-        self.setpoint_pub = self.create_publisher(TendonCommand, str(p["setpoint_topic"]), 10)
-        self.status_pub = self.create_publisher(CommandStatus, str(p["status_topic"]), 10)
-        self.create_subscription(TendonCommand, str(p["command_topic"]), self._on_command, 10)
-        if p["state_topic"]:
-            self.create_subscription(TendonState, str(p["state_topic"]), self._on_state, 10)
+        self._warn = Throttle(lambda m: self.get_logger().warning(m), period=1.0)
+        # relative names: a namespace (-r __ns:=/robot1) or a remapping moves the whole robot
+        self.setpoint_pub = self.create_publisher(TendonCommand, "tendon_setpoint", 10)
+        # every command gets its status: a burst is queued, not overwritten (docs/ros-nodes.md)
+        self.status_pub = self.create_publisher(CommandStatus, "tendon_cmd_status", reliable(COMMAND_DEPTH))
+        self.create_subscription(TendonCommand, "tendon_cmd", self._on_command, reliable(COMMAND_DEPTH))
+        if p["seed_from_state"]:
+            self.create_subscription(TendonState, "tendon_state", self._on_state, 10)
         self.timer = self.create_timer(self.period, self._on_tick)
         unknown = self.stage.unknown()
         self.get_logger().info(
             f"actuation_node: {len(self.config.limits)} tendons from {self.config.source}, "
-            f"{rate:g} Hz setpoints on {p['setpoint_topic']}, max speed {speed:g} m/s, "
+            f"{rate:g} Hz setpoints on {self.resolve_topic_name('tendon_setpoint')}, max speed {speed:g} m/s, "
             f"out-of-range commands: {p['out_of_range']}"
-            + (f"; start values of {len(unknown)} tendons from {p['state_topic']} or the first command"
+            + (f"; start values of {len(unknown)} tendons from "
+               f"{self.resolve_topic_name('tendon_state') if p['seed_from_state'] else '(off)'} or the first command"
                if unknown else ""))
 
     def _on_command(self, msg: TendonCommand) -> None:
         result = self.stage.command(list(msg.names), list(msg.lengths))
         if not result.accepted:
-            self.get_logger().warning(f"{self.command_topic} rejected: {result.reason}")
+            self._warn("rejected", f"tendon_cmd rejected: {result.reason}")
         elif result.reason:
-            self.get_logger().warning(f"{self.command_topic} {result.reason}")
+            self._warn("clamped", f"tendon_cmd {result.reason}")
         status = CommandStatus(accepted=result.accepted, reason=result.reason, names=list(result.names))
         status.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(status)
@@ -107,7 +121,8 @@ class ActuationNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run trussbot_ros actuation_node``."""
-    return run_node("actuation_node", ActuationNode, args)
+    return run_node("actuation_node", ActuationNode, args,
+                    help_text=usage("actuation_node", __doc__.split("\n\n")[0], PARAMETERS, INTERFACES))
 
 
 if __name__ == "__main__":

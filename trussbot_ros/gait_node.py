@@ -1,4 +1,4 @@
-"""``gait_node``: sequences the ring's tendon pairs on ``/tendon_cmd``.
+"""``gait_node``: sequences the ring's tendon pairs on ``tendon_cmd``.
 
 A cycle is the configuration's phases in order (ring: five tendon pairs). At the start of every
 phase one TendonCommand names all gait tendons: the phase's pair at its *contracted* length,
@@ -8,7 +8,7 @@ simulation time). After ``cycles`` cycles (0 = forever) or on ``~/stop`` every g
 commanded to its released length. A clock jump (backwards, or forwards by more than two
 phases — e.g. the first ``/clock`` message after start) restarts the current phase.
 
-* publishes ``/tendon_cmd`` (trussbot_msgs/TendonCommand) and ``/gait_status``
+* publishes ``tendon_cmd`` (trussbot_msgs/TendonCommand) and ``gait_status``
   (trussbot_msgs/GaitStatus: running, completed cycles, phase, phases per cycle, the contracted
   tendons) at ``status_rate_hz`` and on every change;
 * services ``~/start`` and ``~/stop`` (std_srvs/Trigger); ``start`` begins at cycle 0, phase 0.
@@ -27,25 +27,32 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 from trussbot_msgs.msg import GaitStatus, TendonCommand
 
 from .actuation import TendonConfig, load_tendon_config
-from .node_common import ParamTable, declare, run_node
+from .node_common import GuardedNode, Interface, Param, ParamTable, declare, run_node, usage
 
 PARAMETERS: ParamTable = {
-    "config": ("ring", "configuration (name or YAML path) with the gait and tendon limits"),
-    "step_duration": (0.0, "duration of one phase, s (0: the gait's steps_per_phase x dt)"),
-    "cycles": (0, "gait cycles to run, then release (0: forever)"),
-    "pattern": (Parameter.Type.STRING_ARRAY, "phases, e.g. ['pair1_a,pair1_b', ...] (default: config)"),
-    "contracted": (Parameter.Type.DOUBLE_ARRAY, "contracted lengths, m: one for all or one per tendon (default: config)"),
-    "released": (Parameter.Type.DOUBLE_ARRAY, "released lengths, m: one for all or one per tendon (default: config)"),
-    "autostart": (True, "start the gait when the node starts (else call ~/start)"),
-    "status_rate_hz": (10.0, "rate of /gait_status, Hz"),
-    "command_topic": ("/tendon_cmd", "where the gait's TendonCommands go"),
+    "config": Param("string", "ring", "configuration (name or YAML path) with the gait and tendon limits", nonempty=True),
+    "step_duration": Param("double", 0.0, "duration of one phase (0: the gait's steps_per_phase x dt)", "s",
+                           minimum=0.0),
+    "cycles": Param("int", 0, "gait cycles to run, then release (0: forever)", minimum=0),
+    "pattern": Param("string[]", None, "phases, e.g. ['pair1_a,pair1_b', ...] (default: config)"),
+    "contracted": Param("double[]", None, "contracted lengths: one for all or one per tendon (default: config)", "m"),
+    "released": Param("double[]", None, "released lengths: one for all or one per tendon (default: config)", "m"),
+    "autostart": Param("bool", True, "start the gait when the node starts (else call ~/start)"),
+    "status_rate_hz": Param("double", 10.0, "rate of gait_status", "Hz", positive=True),
 }
+
+INTERFACES = [
+    Interface("pub", "tendon_cmd", "trussbot_msgs/TendonCommand", "reliable, depth 10",
+              "one command naming every gait tendon at the start of each phase"),
+    Interface("pub", "gait_status", "trussbot_msgs/GaitStatus", "reliable, depth 10",
+              "running, completed cycles, phase, contracted tendons; at status_rate_hz and on every change"),
+    Interface("srv", "~/start", "std_srvs/Trigger", "", "start at cycle 0, phase 0 (fails while running)"),
+    Interface("srv", "~/stop", "std_srvs/Trigger", "", "stop and release every gait tendon"),
+]
 
 
 @dataclass(frozen=True)
@@ -111,7 +118,9 @@ def make_plan(config: TendonConfig, *, pattern: Sequence[str] | None = None,
             if not (math.isfinite(v) and lo <= v <= hi):
                 raise ValueError(f"parameter {label}: {n} = {v} m outside [{lo}, {hi}] m")
     duration = float(step_duration)
-    if duration <= 0.0:
+    if not duration >= 0.0:
+        raise ValueError(f"parameter step_duration: must be >= 0 (0: the gait's own), got {step_duration!r}")
+    if duration == 0.0:
         if gait is None:
             raise ValueError("parameter step_duration: must be > 0 (the configuration has no gait)")
         duration = gait.steps_per_phase * config.dt
@@ -165,22 +174,21 @@ class GaitSequencer:
         return list(self.plan.phases[self.phase]) if self.running else []
 
 
-class GaitNode(Node):
+class GaitNode(GuardedNode):
     """See the module docstring."""
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("gait_node", **node_kwargs)
         p = declare(self, PARAMETERS)
         rate = float(p["status_rate_hz"])
-        if not (math.isfinite(rate) and rate > 0):
-            raise ValueError(f"parameter status_rate_hz: must be > 0, got {p['status_rate_hz']!r}")
         self.config = load_tendon_config(str(p["config"]))
         self.plan = make_plan(self.config, pattern=p["pattern"], contracted=p["contracted"],
                               released=p["released"], step_duration=float(p["step_duration"]),
                               cycles=int(p["cycles"]))
         self.sequencer = GaitSequencer(self.plan)
-        self.command_pub = self.create_publisher(TendonCommand, str(p["command_topic"]), 10)
-        self.status_pub = self.create_publisher(GaitStatus, "/gait_status", 10)
+        # relative names: a namespace (-r __ns:=/robot1) or a remapping moves the whole robot
+        self.command_pub = self.create_publisher(TendonCommand, "tendon_cmd", 10)
+        self.status_pub = self.create_publisher(GaitStatus, "gait_status", 10)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
         self._status_period = 1.0 / rate
@@ -189,7 +197,7 @@ class GaitNode(Node):
         self.get_logger().info(
             f"gait_node: {len(self.plan.phases)} phases x {self.plan.step_duration:g} s of "
             f"{list(self.plan.tendons)} from {self.config.source}, "
-            f"{self.plan.cycles or 'endless'} cycles on {p['command_topic']}")
+            f"{self.plan.cycles or 'endless'} cycles on {self.resolve_topic_name('tendon_cmd')}")
         if p["autostart"]:
             self.start()
 
@@ -246,7 +254,8 @@ class GaitNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run trussbot_ros gait_node``."""
-    return run_node("gait_node", GaitNode, args)
+    return run_node("gait_node", GaitNode, args,
+                    help_text=usage("gait_node", __doc__.split("\n\n")[0], PARAMETERS, INTERFACES))
 
 
 if __name__ == "__main__":

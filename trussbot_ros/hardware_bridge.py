@@ -1,8 +1,8 @@
 """``hardware_bridge``: drive the physical TrussBot's servos (Teensy + StandardFirmata) from
 ``/tendon_setpoint`` — thin rclpy glue around :class:`trussbot_ros.servo_control.ServoController`.
 
-Topics: subscribes ``setpoint_topic`` (trussbot_msgs/TendonCommand: names + maximum lengths, m);
-publishes ``joint_state_topic`` (sensor_msgs/JointState: tendon names, commanded spool angles,
+Topics: subscribes ``tendon_setpoint`` (trussbot_msgs/TendonCommand: names + maximum lengths, m);
+publishes ``servo_joint_states`` (sensor_msgs/JointState: tendon names, commanded spool angles,
 rad) every control tick and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
 ``diagnostics_period_s`` and whenever the level changes.
 Services: ``~/emergency_stop`` and ``~/reset`` (std_srvs/Trigger).
@@ -20,9 +20,7 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
@@ -30,32 +28,42 @@ from std_srvs.srv import Trigger
 from trussbot_msgs.msg import TendonCommand
 
 from .firmata import DEFAULT_BAUD, FirmataBoard
+from .node_common import GuardedNode, Interface, Param, ParamTable, declare, run_node, usage
 from .servo_calibration import (
-    CalibrationError,
     default_config_path,
     load_hardware_config,
 )
-from .servo_control import Board, ControlSettings, ServoController
+from .servo_control import ESTOP_ACTIONS, WATCHDOG_ACTIONS, Board, ControlSettings, ServoController
 
 DIAGNOSTIC_NAME = "hardware_bridge: servo board"
 
-# name: (default, description)
-PARAMETERS: dict[str, tuple[Any, str]] = {
-    "port": ("/dev/ttyACM0", "serial port of the Teensy running StandardFirmata"),
-    "baud": (DEFAULT_BAUD, "serial baud rate (StandardFirmata: 57600)"),
-    "calibration_file": ("", "hardware calibration YAML; empty: share/trussbot_ros/config/hardware.yaml"),
-    "control_rate_hz": (50.0, "control loop rate, Hz (slew limit applied per tick)"),
-    "watchdog_timeout_s": (1.0, "no setpoint for this long (s) -> watchdog_action"),
-    "watchdog_action": ("hold", "hold (freeze where it is) | relax (slowly to relaxed lengths)"),
-    "estop_action": ("hold", "hold (stop sending; servos keep last pulse) | detach (no pulses)"),
-    "reconnect_period_s": (1.0, "retry period (s) for opening the serial port"),
-    "diagnostics_period_s": (1.0, "period (s) of /diagnostics messages"),
-    "setpoint_topic": ("/tendon_setpoint", "TendonCommand setpoints to follow"),
-    "joint_state_topic": ("/servo_joint_states", "JointState of commanded spool angles"),
+PARAMETERS: ParamTable = {
+    "port": Param("string", "/dev/ttyACM0", "serial port of the Teensy running StandardFirmata", nonempty=True),
+    "baud": Param("int", DEFAULT_BAUD, "serial baud rate (StandardFirmata: 57600)", "baud", positive=True),
+    "calibration_file": Param("string", "", "hardware calibration YAML; empty: share/trussbot_ros/config/hardware.yaml"),
+    "control_rate_hz": Param("double", 50.0, "control loop rate (slew limit applied per tick)", "Hz", positive=True),
+    "watchdog_timeout_s": Param("double", 1.0, "no setpoint for this long -> watchdog_action", "s", positive=True),
+    "watchdog_action": Param("string", "hold", "hold (freeze where it is) | relax (slowly to relaxed lengths)",
+                             choices=WATCHDOG_ACTIONS),
+    "estop_action": Param("string", "hold", "hold (stop sending; servos keep last pulse) | detach (no pulses)",
+                          choices=ESTOP_ACTIONS),
+    "reconnect_period_s": Param("double", 1.0, "retry period for opening the serial port", "s", positive=True),
+    "diagnostics_period_s": Param("double", 1.0, "period of /diagnostics messages", "s", positive=True),
 }
 
+INTERFACES = [
+    Interface("sub", "tendon_setpoint", "trussbot_msgs/TendonCommand", "reliable, depth 10",
+              "setpoints (maximum lengths, m) to follow"),
+    Interface("pub", "servo_joint_states", "sensor_msgs/JointState", "reliable, depth 10",
+              "commanded spool angles (rad), every control tick"),
+    Interface("pub", "/diagnostics", "diagnostic_msgs/DiagnosticArray", "reliable, depth 10",
+              "board status every diagnostics_period_s and on every level change (global, as diagnostics are)"),
+    Interface("srv", "~/emergency_stop", "std_srvs/Trigger", "", "latch the emergency stop"),
+    Interface("srv", "~/reset", "std_srvs/Trigger", "", "release the emergency stop (then holds position)"),
+]
 
-class HardwareBridge(Node):
+
+class HardwareBridge(GuardedNode):
     """ROS 2 node wrapping a :class:`ServoController` (see the module docstring)."""
 
     def __init__(
@@ -66,13 +74,7 @@ class HardwareBridge(Node):
         **node_kwargs: Any,
     ) -> None:
         super().__init__("hardware_bridge", **node_kwargs)
-        for name, (default, description) in PARAMETERS.items():
-            numeric = isinstance(default, (int, float)) and not isinstance(default, bool)
-            self.declare_parameter(
-                name, default,
-                ParameterDescriptor(description=description, read_only=True, dynamic_typing=numeric),
-            )
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare(self, PARAMETERS)
         self._monotonic = monotonic
         calib = str(p["calibration_file"]) or str(default_config_path())
         self.config = load_hardware_config(Path(calib).expanduser())
@@ -90,9 +92,11 @@ class HardwareBridge(Node):
         self._last_diag = -float("inf")
         self._last_level: int | None = None
 
-        self.joint_pub = self.create_publisher(JointState, str(p["joint_state_topic"]), 10)
+        # relative names: a namespace (-r __ns:=/robot1) or a remapping moves the whole robot;
+        # /diagnostics stays global (what diagnostic aggregators listen to)
+        self.joint_pub = self.create_publisher(JointState, "servo_joint_states", 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(TendonCommand, str(p["setpoint_topic"]), self._on_setpoint, 10)
+        self.create_subscription(TendonCommand, "tendon_setpoint", self._on_setpoint, 10)
         self.create_service(Trigger, "~/emergency_stop", self._on_estop)
         self.create_service(Trigger, "~/reset", self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -101,7 +105,7 @@ class HardwareBridge(Node):
             f"hardware_bridge: {len(self.config.tendons)} tendons from {self.config.path}, port "
             f"{p['port']} @ {p['baud']} baud, {self.settings.control_rate_hz} Hz, watchdog "
             f"{self.settings.watchdog_timeout_s} s -> {self.settings.watchdog_action}, "
-            f"e-stop -> {self.settings.estop_action}, following {p['setpoint_topic']}")
+            f"e-stop -> {self.settings.estop_action}, following {self.resolve_topic_name('tendon_setpoint')}")
 
     def _log(self, level: str, message: str) -> None:
         # one call site per severity: rclpy's logger refuses a severity change per call site
@@ -157,6 +161,10 @@ class HardwareBridge(Node):
     def shutdown(self) -> None:
         """Close the serial port; servos keep their last pulse on the board."""
         self.controller.shutdown()
+
+    def close(self) -> None:
+        """What ``run_node`` calls on the way out: :meth:`shutdown`."""
+        self.shutdown()
 
 
 def _client_node(name: str, argv: list[str]) -> tuple[Any, Node]:
@@ -250,31 +258,19 @@ def _run_command(user: list[str], argv: list[str]) -> int:
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run trussbot_ros hardware_bridge`` (see ``_USAGE``)."""
     argv = list(sys.argv[1:] if args is None else args)
-    user = remove_ros_args(args=["hardware_bridge", *argv])[1:]
-    if user and user[0] in ("-h", "--help"):
-        print(_USAGE)
+    if "--help" in argv or "-h" in argv:
+        print(_USAGE + "\n\n" + usage("hardware_bridge", __doc__.split("\n\n")[0], PARAMETERS, INTERFACES))
         return 0
+    try:
+        user = remove_ros_args(args=["hardware_bridge", *argv])[1:]
+    except RuntimeError:  # bad ROS arguments: run_node reports them in one line
+        return run_node("hardware_bridge", HardwareBridge, argv)
     if user and user[0] in _COMMANDS:
         return _run_command(user, argv)
     if user:
         print(f"hardware_bridge: unknown argument {user[0]!r}\n{_USAGE}", file=sys.stderr)
         return 2
-    rclpy.init(args=argv)
-    node: HardwareBridge | None = None
-    try:
-        node = HardwareBridge()
-        rclpy.spin(node)
-    except (CalibrationError, ValueError) as exc:
-        print(f"hardware_bridge: {exc}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node("hardware_bridge", HardwareBridge, argv)
 
 
 if __name__ == "__main__":

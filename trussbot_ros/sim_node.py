@@ -31,10 +31,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import PointCloud2
 from std_srvs.srv import SetBool, Trigger
@@ -46,7 +43,20 @@ from trussbot_core.integrator import SimulationDiverged, Simulator
 
 from . import conversions as conv
 from .actuation import ActuationStage, CommandResult, TendonLimits, validate_command
-from .node_common import ParamTable, declare, ns_to_time, run_node
+from .node_common import (
+    COMMAND_DEPTH,
+    GuardedNode,
+    Interface,
+    Param,
+    Parameters,
+    ParamTable,
+    Throttle,
+    declare,
+    ns_to_time,
+    reliable,
+    run_node,
+    usage,
+)
 
 COMMAND_SOURCES = ("tendon_cmd", "tendon_setpoint")
 OUT_OF_RANGE = ("reject", "clamp")
@@ -59,21 +69,44 @@ MAX_LAG = 0.5
 QUEUE_DEPTH = 100
 
 PARAMETERS: ParamTable = {
-    "config": ("ring", "configuration: gripper | two-chain | ring | path to a YAML file"),
-    "rate_factor": (1.0, "simulated s per wall s (1 = real time, >1 faster; 0 = as fast as possible)"),
-    "command_source": ("tendon_cmd", ("tendon_cmd: validate + ramp /tendon_cmd in-process | "
-                                      "tendon_setpoint: follow /tendon_setpoint (actuation_node)")),
-    "publish_every": (1, "publish /truss/vertices and /tendon_state every N steps"),
-    "marker_rate_hz": (10.0, "maximum rate of /truss/markers per wall second, Hz (0: with every publish)"),
-    "max_speed": (0.1, "in-process stage: maximum tendon length speed, m/s (0: jump)"),
-    "out_of_range": ("reject", "in-process stage: reject | clamp commands outside the tendon limits"),
-    "publish_clock": (True, "publish /clock (simulation time) every step"),
-    "frame_id": (conv.FRAME_ID, "frame of the vertices and markers"),
-    "tension_scale": (2.0, "tendon tension drawn full red in the markers, N"),
-    "start_paused": (False, "start paused (resume with ~/pause false)"),
-    "stats_period": (5.0, "wall s between real-time-factor log lines (0: never)"),
+    "config": Param("string", "ring", "configuration: gripper | two-chain | ring | path to a YAML file",
+                    nonempty=True),
+    "rate_factor": Param("double", 1.0, "simulated s per wall s (1 = real time, >1 faster; 0 = as fast as possible)",
+                         minimum=0.0, dynamic=True),
+    "command_source": Param("string", "tendon_cmd", ("tendon_cmd: validate + ramp tendon_cmd in-process; "
+                                                     "tendon_setpoint: follow tendon_setpoint (actuation_node)"),
+                            choices=COMMAND_SOURCES),
+    "publish_every": Param("int", 1, "publish truss/vertices and tendon_state every N steps", "steps", minimum=1),
+    "marker_rate_hz": Param("double", 10.0, "maximum rate of truss/markers per wall second (0: with every publish)",
+                            "Hz", minimum=0.0),
+    "max_speed": Param("double", 0.1, "in-process stage: maximum tendon length speed (0: jump)", "m/s", minimum=0.0),
+    "out_of_range": Param("string", "reject", "in-process stage: reject or clamp commands outside the tendon limits",
+                          choices=OUT_OF_RANGE),
+    "publish_clock": Param("bool", True, "publish /clock (simulation time) every step"),
+    "frame_id": Param("string", conv.FRAME_ID, "frame of the vertices and markers", nonempty=True),
+    "tension_scale": Param("double", 2.0, "tendon tension drawn full red in the markers", "N", positive=True),
+    "start_paused": Param("bool", False, "start paused (resume with ~/pause false)"),
+    "stats_period": Param("double", 5.0, "wall s between real-time-factor log lines (0: never)", "s", minimum=0.0),
 }
 
+INTERFACES = [
+    Interface("pub", "truss/vertices", "sensor_msgs/PointCloud2", f"reliable, depth {QUEUE_DEPTH}",
+              "one float32 x, y, z point per vertex (m), every publish_every steps"),
+    Interface("pub", "truss/markers", "visualization_msgs/MarkerArray", "reliable, depth 10",
+              "edges, faces, tendons coloured by tension; at most marker_rate_hz"),
+    Interface("pub", "tendon_state", "trussbot_msgs/TendonState", f"reliable, depth {QUEUE_DEPTH}",
+              "maximum and actual lengths (m), tensions (N) of every tendon"),
+    Interface("pub", "/clock", "rosgraph_msgs/Clock", f"reliable, depth {QUEUE_DEPTH}",
+              "simulation time, every step (publish_clock); global, as ROS time requires"),
+    Interface("pub", "tendon_cmd_status", "trussbot_msgs/CommandStatus", f"reliable, depth {COMMAND_DEPTH}",
+              "one per tendon_cmd command (command_source tendon_cmd)"),
+    Interface("sub", "tendon_cmd", "trussbot_msgs/TendonCommand", f"reliable, depth {COMMAND_DEPTH}",
+              "commands: names + maximum lengths (m) (command_source tendon_cmd)"),
+    Interface("sub", "tendon_setpoint", "trussbot_msgs/TendonCommand", "reliable, depth 1",
+              "ramped setpoints of actuation_node (command_source tendon_setpoint)"),
+    Interface("srv", "~/reset", "std_srvs/Trigger", "", "initial state, tendons at their initial lengths"),
+    Interface("srv", "~/pause", "std_srvs/SetBool", "", "true pauses, false resumes"),
+]
 
 @dataclass
 class StepStats:
@@ -100,26 +133,12 @@ class StepStats:
                 "achievable_rtf": (self.sim_s / self.steps) / per_step if self.steps and per_step > 0 else math.nan}
 
 
-def check_parameters(p: dict[str, Any]) -> None:
-    """Raise ValueError naming the bad parameter and what is allowed."""
-    if p["command_source"] not in COMMAND_SOURCES:
-        raise ValueError(f"parameter command_source: {p['command_source']!r} not in {list(COMMAND_SOURCES)}")
-    if p["out_of_range"] not in OUT_OF_RANGE:
-        raise ValueError(f"parameter out_of_range: {p['out_of_range']!r} not in {list(OUT_OF_RANGE)}")
-    for name in ("rate_factor", "marker_rate_hz", "max_speed", "tension_scale", "stats_period"):
-        if not (math.isfinite(float(p[name])) and float(p[name]) >= 0.0):
-            raise ValueError(f"parameter {name}: must be a finite number >= 0, got {p[name]!r}")
-    if int(p["publish_every"]) < 1:
-        raise ValueError(f"parameter publish_every: must be >= 1, got {p['publish_every']!r}")
-
-
-class SimNode(Node):
+class SimNode(GuardedNode):
     """The simulator node (see the module docstring). ``scenario`` overrides ``config``."""
 
     def __init__(self, *, scenario: Scenario | None = None, **node_kwargs: Any) -> None:
         super().__init__("sim_node", **node_kwargs)
-        p = declare(self, PARAMETERS, dynamic=("rate_factor",))
-        check_parameters(p)
+        p = declare(self, PARAMETERS)
         self.p = p
         self.scenario = scenario if scenario is not None else load_scenario(str(p["config"]))
         self.sim = Simulator(self.scenario)
@@ -140,32 +159,34 @@ class SimNode(Node):
         self.last_stats: dict[str, float] = {}
         self._last_marker = -math.inf
         self._last_idle_publish = -math.inf
-        self._setpoint_warned = -math.inf
         self._anchor(time.monotonic())
         self._create_interfaces(p)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        p.on_change("rate_factor", self._set_rate_factor)
+        self._warn = Throttle(lambda m: self.get_logger().warning(m), period=1.0)
         self.publish_state(markers=True)
         self.get_logger().info(
             f"sim_node: {self.scenario.name} ({self.scenario.truss.n_modules} modules, "
             f"{len(self.limits)} tendons, dt {self.dt} s) from {self.scenario.source}; rate factor "
-            f"{self.rate_factor or 'max'}, following /{self.command_source}"
+            f"{self.rate_factor or 'max'}, following {self.resolve_topic_name(self.command_source)}"
             + (" (in-process actuation stage)" if self.command_source == "tendon_cmd" else "")
             + (", paused" if self.paused else ""))
 
     # -- set-up -----------------------------------------------------------------------------
-    def _create_interfaces(self, p: dict[str, Any]) -> None:
+    def _create_interfaces(self, p: Parameters) -> None:
+        # relative names: a namespace (-r __ns:=/robot1) or a remapping moves the whole robot;
         # deep queues: one timer callback may step (and publish) many times in a row
-        self.vertices_pub = self.create_publisher(PointCloud2, "/truss/vertices", QUEUE_DEPTH)
-        self.markers_pub = self.create_publisher(MarkerArray, "/truss/markers", 10)
-        self.state_pub = self.create_publisher(TendonState, "/tendon_state", QUEUE_DEPTH)
+        self.vertices_pub = self.create_publisher(PointCloud2, "truss/vertices", QUEUE_DEPTH)
+        self.markers_pub = self.create_publisher(MarkerArray, "truss/markers", 10)
+        self.state_pub = self.create_publisher(TendonState, "tendon_state", QUEUE_DEPTH)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", QUEUE_DEPTH) if p["publish_clock"] else None
         self.status_pub = None
         if self.command_source == "tendon_cmd":
-            self.status_pub = self.create_publisher(CommandStatus, "/tendon_cmd_status", 10)
-            self.create_subscription(TendonCommand, "/tendon_cmd", self._on_command, 10)
+            # every command gets its status: a burst is queued, not overwritten (docs/ros-nodes.md)
+            self.status_pub = self.create_publisher(CommandStatus, "tendon_cmd_status", reliable(COMMAND_DEPTH))
+            self.create_subscription(TendonCommand, "tendon_cmd", self._on_command, reliable(COMMAND_DEPTH))
         else:
             # only the newest setpoint matters: depth 1 never lets a backlog delay it
-            self.create_subscription(TendonCommand, "/tendon_setpoint", self._on_setpoint, 1)
+            self.create_subscription(TendonCommand, "tendon_setpoint", self._on_setpoint, 1)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/pause", self._on_pause)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -178,16 +199,11 @@ class SimNode(Node):
             return 0.001
         return min(max(self.dt / self.rate_factor / 2.0, 0.001), 0.02)
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        for param in params:
-            if param.name == "rate_factor":
-                value = float(param.value)
-                if not (math.isfinite(value) and value >= 0.0):
-                    return SetParametersResult(successful=False, reason="rate_factor must be >= 0")
-                self.rate_factor = value
-                self._anchor(time.monotonic())
-                self.timer.timer_period_ns = int(self._tick_period() * 1e9)
-        return SetParametersResult(successful=True)
+    def _set_rate_factor(self, value: float) -> None:
+        """A checked run-time change of rate_factor (a double >= 0)."""
+        self.rate_factor = value
+        self._anchor(time.monotonic())
+        self.timer.timer_period_ns = int(self._tick_period() * 1e9)
 
     # -- time -------------------------------------------------------------------------------
     @property
@@ -282,9 +298,9 @@ class SimNode(Node):
 
     def _report(self, result: CommandResult) -> None:
         if not result.accepted:
-            self.get_logger().warning(f"/tendon_cmd rejected: {result.reason}")
+            self._warn("rejected", f"tendon_cmd rejected: {result.reason}")
         elif result.reason:
-            self.get_logger().warning(f"/tendon_cmd {result.reason}")
+            self._warn("clamped", f"tendon_cmd {result.reason}")
         if self.status_pub is not None:
             status = CommandStatus(accepted=result.accepted, reason=result.reason, names=list(result.names))
             status.header.stamp = ns_to_time(self.clock_ns)
@@ -293,10 +309,7 @@ class SimNode(Node):
     def _on_setpoint(self, msg: TendonCommand) -> None:
         result = validate_command(list(msg.names), list(msg.lengths), self.limits, clamp=True)
         if not result.accepted:
-            wall = time.monotonic()
-            if wall - self._setpoint_warned > 5.0:
-                self.get_logger().warning(f"/tendon_setpoint ignored: {result.reason}")
-                self._setpoint_warned = wall
+            self._warn("setpoint", f"tendon_setpoint ignored: {result.reason}")
             return
         self.sim.set_tendon_lengths(result.targets)
 
@@ -328,7 +341,8 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run trussbot_ros sim_node``."""
-    return run_node("sim_node", SimNode, args)
+    return run_node("sim_node", SimNode, args, help_text=usage("sim_node", __doc__.split("\n\n")[0], PARAMETERS,
+                                                                INTERFACES))
 
 
 if __name__ == "__main__":
