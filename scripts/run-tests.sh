@@ -4,7 +4,7 @@
 #   bash scripts/run-tests.sh [pytest args...]     e.g.  -k roundtrip   or   -x test/test_x.py
 #
 # Environment:
-#   TRUSSBOT_LINT=strict|warn|off   ruff check + mypy trussbot_core: fail the run on findings (default),
+#   TRUSSBOT_LINT=strict|warn|off   ruff check + mypy trussbot_core trussbot_ros: fail the run on findings (default),
 #                                   report only, or skip
 #   TRUSSBOT_SKIP_COLCON=1          skip the colcon workspace build test (~25 s)
 set -euo pipefail
@@ -21,8 +21,8 @@ if [[ "$LINT" != "off" ]]; then
   echo "== ruff check"
   "$PY" -m ruff check --no-cache . || lint_failed=1
   if [[ -d trussbot_core ]]; then
-    echo "== mypy trussbot_core"
-    "$PY" -m mypy --ignore-missing-imports trussbot_core || lint_failed=1
+    echo "== mypy trussbot_core trussbot_ros (pyproject.toml: trussbot_ros strict)"
+    "$PY" -m mypy trussbot_core trussbot_ros || lint_failed=1
   fi
   if [[ "$lint_failed" == 1 ]]; then
     if [[ "$LINT" == "strict" ]]; then

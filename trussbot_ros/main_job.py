@@ -362,7 +362,7 @@ def _drive(orch: Orchestrator, procs: dict[str, subprocess.Popen[bytes]], opts: 
     """Wait for the graph, settle, run the gait. Returns (gait start sim s, end sim s, wall s)."""
     from std_srvs.srv import SetBool, Trigger
 
-    def left():
+    def left() -> float:
         return max(deadline - time.monotonic(), 1.0)
     orch.spin_until(lambda: orch.recorder_subscribed(REQUIRED_TOPICS), left(),
                     "bag_recorder to subscribe to every topic (sim_node loads the ring first)", procs)
@@ -384,7 +384,7 @@ def _drive(orch: Orchestrator, procs: dict[str, subprocess.Popen[bytes]], opts: 
 
 def run_job(opts: JobOptions) -> JobResult:
     """Run the main job (see the module docstring) in the current ROS_DOMAIN_ID."""
-    say = (lambda _m: None) if opts.quiet else (lambda m: print(f"[main_job] {m}", flush=True))
+    say: Callable[[str], None] = (lambda _m: None) if opts.quiet else (lambda m: print(f"[main_job] {m}", flush=True))
     out = Path(opts.out_dir)
     bag = out / "bag"
     if bag.exists():

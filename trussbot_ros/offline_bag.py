@@ -41,7 +41,7 @@ if TYPE_CHECKING:
     from rosbags.interfaces import Connection
     from rosbags.typesys.store import Typestore
 
-    from .config import Scenario
+    from trussbot_core.config import Scenario
 
 MSG_PACKAGE = "trussbot_msgs"
 TOPIC_VERTICES, TOPIC_MARKERS, TOPIC_STATE, TOPIC_CMD = (
