@@ -70,7 +70,7 @@ def test_cycle_boundaries_from_gait_status() -> None:
 def test_cli_help() -> None:
     out = subprocess.run([sys.executable, "-m", "trussbot_ros.main_job", "--help"], capture_output=True,
                          text=True, timeout=60, check=True).stdout
-    assert "--cycles" in out and "--rate-factor" in out
+    assert "--cycles" in out and "--rate-factor" in out and "--namespace" in out
 
 
 def test_run_main_script_exists_and_is_executable() -> None:
@@ -85,19 +85,23 @@ def test_run_main_script_exists_and_is_executable() -> None:
 def test_end_to_end_ring_gait_cycle(tmp_path: Path, ros_domain_id: int) -> None:
     # rate factor 3: the four node processes share 2 cores; faster runs starve the actuation
     # node on a loaded machine and its ramp lags the simulated clock
-    opts = mj.JobOptions(cycles=1, rate_factor=3.0, out_dir=tmp_path / "job", timeout=120.0, quiet=True)
+    # in a namespace: the relative topic names move the whole robot (the nodes, the recorder
+    # and the job's own node follow it; /clock stays global)
+    opts = mj.JobOptions(cycles=1, rate_factor=3.0, out_dir=tmp_path / "job", timeout=120.0, quiet=True,
+                         namespace="/robot1")
     result = mj.run_job(opts)
     assert result.returncodes == dict.fromkeys(mj.NODES, 0), (tmp_path / "job" / "logs")
     assert result.twist.twist_deg and all(math.isfinite(v) for v in result.twist.twist_deg)
     assert len(result.twist.boundaries) == 2
     assert result.rtf > 1.0                     # faster than real time
-    for topic in ("/truss/vertices", "/tendon_state", "/tendon_cmd", "/tendon_setpoint", "/gait_status"):
-        assert result.counts.get(topic, 0) > 0, topic
+    for topic in ("truss/vertices", "tendon_state", "tendon_cmd", "tendon_setpoint", "gait_status"):
+        assert result.counts.get(f"/robot1/{topic}", 0) > 0, topic
+    assert not any(t.startswith(("/truss", "/tendon", "/gait")) for t in result.counts), result.counts
 
     # the gait went through the nodes into the simulated truss: during its phase (plus a
     # little slack for a loaded machine) every pair reaches its contracted length in the
     # simulator's /tendon_state
-    run = mj.read_run(result.bag)
+    run = mj.read_run(result.bag, "/robot1")
     t0, t1 = result.twist.boundaries
     from trussbot_ros.actuation import load_tendon_config
 
@@ -122,7 +126,7 @@ def test_end_to_end_ring_gait_cycle(tmp_path: Path, ros_domain_id: int) -> None:
 
     (mcap_file,) = result.bag.glob("*.mcap")
     topics = {m.channel.topic for m in read_ros2_messages(str(mcap_file))}
-    assert {"/truss/vertices", "/gait_status", "/tendon_setpoint"} <= topics
+    assert {"/robot1/truss/vertices", "/robot1/gait_status", "/robot1/tendon_setpoint"} <= topics
 
 
 def test_metric_agrees_with_the_core_ring_metric_if_present() -> None:

@@ -36,10 +36,16 @@ from typing import IO, Any
 import numpy as np
 
 NODES = ("sim_node", "actuation_node", "gait_node", "bag_recorder")
-RECORDED_TOPICS = ["/truss/vertices", "/tendon_state", "/tendon_cmd", "/tendon_setpoint",
-                   "/tendon_cmd_status", "/gait_status", "/truss/markers"]
+#: Relative names, as the nodes use them: all of them move with ``--namespace``.
+RECORDED_TOPICS = ["truss/vertices", "tendon_state", "tendon_cmd", "tendon_setpoint",
+                   "tendon_cmd_status", "gait_status", "truss/markers"]
 #: Topics the recorder must have subscribed before the gait starts.
-REQUIRED_TOPICS = ["/truss/vertices", "/tendon_state", "/tendon_cmd", "/tendon_setpoint", "/gait_status"]
+REQUIRED_TOPICS = ["truss/vertices", "tendon_state", "tendon_cmd", "tendon_setpoint", "gait_status"]
+
+
+def in_namespace(namespace: str, name: str) -> str:
+    """The absolute name of the relative ``name`` in ``namespace`` ('' or '/': the root)."""
+    return f"{namespace.rstrip('/')}/{name}" if not name.startswith("/") else name
 TRACKED_EDGE = (0, 0, 1)  # module, corner a, corner b
 
 
@@ -103,8 +109,9 @@ class RunData:
     counts: dict[str, int]
 
 
-def read_run(bag: Path) -> RunData:
-    """Vertices, gait status and tendon state of a bag (header stamps, s)."""
+def read_run(bag: Path, namespace: str = "") -> RunData:
+    """Vertices, gait status and tendon state of a bag (header stamps, s) of the robot in
+    ``namespace``."""
     from rosbags.highlevel import AnyReader
 
     from trussbot_ros.offline_bag import typestore
@@ -113,17 +120,18 @@ def read_run(bag: Path) -> RunData:
 
     times, frames, status, t_times, maxl = [], [], [], [], []
     names: list[str] = []
-    wanted = {"/truss/vertices", "/gait_status", "/tendon_state"}
+    vertices, gait_status = in_namespace(namespace, "truss/vertices"), in_namespace(namespace, "gait_status")
+    wanted = {vertices, gait_status, in_namespace(namespace, "tendon_state")}
     with AnyReader([Path(bag)], default_typestore=typestore()) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         conns = [c for c in reader.connections if c.topic in wanted]
         for conn, _ts, raw in reader.messages(connections=conns):
             msg: Any = reader.deserialize(raw, conn.msgtype)
             t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-            if conn.topic == "/truss/vertices":
+            if conn.topic == vertices:
                 times.append(t)
                 frames.append(pointcloud2_xyz(msg))
-            elif conn.topic == "/gait_status":
+            elif conn.topic == gait_status:
                 status.append((t, bool(msg.running), int(msg.cycle), int(msg.phase)))
             else:
                 names = list(msg.names)
@@ -207,6 +215,7 @@ class JobOptions:
     out_dir: Path = Path("out/main_job")
     timeout: float = 600.0              # s wall for the whole run
     quiet: bool = False
+    namespace: str = ""                 # e.g. /robot1: every node's topics and services move there
 
 
 @dataclass
@@ -224,9 +233,10 @@ class JobResult:
 def node_commands(opts: JobOptions, bag: Path) -> dict[str, list[str]]:
     """argv of every node process."""
     py = [sys.executable, "-m"]
-    sim_time = ["-p", "use_sim_time:=true"]
+    ns = ["-r", f"__ns:={opts.namespace}"] if opts.namespace else []
+    sim_time = [*ns, "-p", "use_sim_time:=true"]
     return {
-        "sim_node": [*py, "trussbot_ros.sim_node", "--ros-args", "-p", f"config:={opts.config}",
+        "sim_node": [*py, "trussbot_ros.sim_node", "--ros-args", *ns, "-p", f"config:={opts.config}",
                      "-p", f"rate_factor:={opts.rate_factor}", "-p", "command_source:=tendon_setpoint",
                      "-p", f"publish_every:={opts.publish_every}", "-p", "start_paused:=true",
                      "-p", "stats_period:=2.0"],
@@ -285,7 +295,7 @@ def stop_nodes(procs: dict[str, subprocess.Popen[bytes]], timeout: float = 15.0)
 class Orchestrator:
     """The job's own rclpy node: graph checks, the gait start service, /clock and /gait_status."""
 
-    def __init__(self) -> None:
+    def __init__(self, namespace: str = "") -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -302,8 +312,9 @@ class Orchestrator:
         self.setpoints = 0
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.node.create_subscription(Clock, "/clock", self._on_clock, qos)
-        self.node.create_subscription(GaitStatus, "/gait_status", self.status.append, 50)
-        self.node.create_subscription(TendonCommand, "/tendon_setpoint", self._on_setpoint, 10)
+        self.namespace = namespace
+        self.node.create_subscription(GaitStatus, in_namespace(namespace, "gait_status"), self.status.append, 50)
+        self.node.create_subscription(TendonCommand, in_namespace(namespace, "tendon_setpoint"), self._on_setpoint, 10)
 
     def _on_clock(self, msg: Any) -> None:
         self.clock.append((time.monotonic(), msg.clock.sec + 1e-9 * msg.clock.nanosec))
@@ -327,8 +338,8 @@ class Orchestrator:
             self.executor.spin_once(timeout_sec=0.05)
 
     def recorder_subscribed(self, topics: Sequence[str]) -> bool:
-        return all(any(i.node_name == "bag_recorder" for i in self.node.get_subscriptions_info_by_topic(t))
-                   for t in topics)
+        return all(any(i.node_name == "bag_recorder" for i in self.node.get_subscriptions_info_by_topic(
+            in_namespace(self.namespace, t))) for t in topics)
 
     def call(self, srv_type: Any, service: str, request: Any, timeout: float = 10.0) -> Any:
         client = self.node.create_client(srv_type, service)
@@ -367,11 +378,11 @@ def _drive(orch: Orchestrator, procs: dict[str, subprocess.Popen[bytes]], opts: 
     orch.spin_until(lambda: orch.recorder_subscribed(REQUIRED_TOPICS), left(),
                     "bag_recorder to subscribe to every topic (sim_node loads the ring first)", procs)
     say("all nodes up; recorder subscribed")
-    orch.call(SetBool, "/sim_node/pause", SetBool.Request(data=False), left())
+    orch.call(SetBool, in_namespace(opts.namespace, "sim_node/pause"), SetBool.Request(data=False), left())
     orch.spin_until(lambda: orch.sim_time >= opts.settle and orch.setpoints > 0, left(),
                     "the ring to settle and the first setpoints", procs)
     start_sim, start_wall = orch.sim_time, time.monotonic()
-    response = orch.call(Trigger, "/gait_node/start", Trigger.Request(), left())
+    response = orch.call(Trigger, in_namespace(opts.namespace, "gait_node/start"), Trigger.Request(), left())
     say(f"gait started at t = {start_sim:.2f} s: {response.message}")
     orch.spin_until(lambda: bool(orch.status) and _gait_done(orch.status, opts.cycles), left(),
                     f"{opts.cycles} gait cycles", procs)
@@ -397,7 +408,7 @@ def run_job(opts: JobOptions) -> JobResult:
     procs = start_nodes(opts, bag, out / "logs")
     orch: Orchestrator | None = None
     try:
-        orch = Orchestrator()
+        orch = Orchestrator(opts.namespace)
         start_sim, end_sim, gait_wall = _drive(orch, procs, opts, say, deadline)
         rtf = _rtf(orch.clock, start_sim, end_sim)
     finally:
@@ -405,7 +416,7 @@ def run_job(opts: JobOptions) -> JobResult:
             orch.close()
         codes = stop_nodes(procs)
     say(f"nodes stopped (exit codes {codes}); reading {bag}")
-    run = read_run(bag)
+    run = read_run(bag, opts.namespace)
     twist = analyse(run, opts.cycles)
     png = plot(run, twist, out / "twist.png")
     result = JobResult(bag, png, twist, rtf, time.monotonic() - t0, gait_wall, run.counts, codes)
@@ -470,11 +481,15 @@ def parse_args(argv: Sequence[str] | None) -> JobOptions:
     ap.add_argument("--max-speed", type=float, default=d.max_speed, help="actuation ramp speed, m/s")
     ap.add_argument("--out", type=Path, default=d.out_dir, help="output directory (default %(default)s)")
     ap.add_argument("--timeout", type=float, default=d.timeout, help="s wall for the whole run")
+    ap.add_argument("--namespace", default=d.namespace, metavar="NS",
+                    help="run the robot's nodes in this namespace (e.g. /robot1; default: the root)")
     a = ap.parse_args(argv)
     if a.cycles < 1:
         ap.error("--cycles must be >= 1")
+    if a.namespace and not a.namespace.startswith("/"):
+        ap.error("--namespace must be absolute (e.g. /robot1)")
     return JobOptions(a.cycles, a.config, a.rate_factor, a.step_duration, a.settle, a.publish_every,
-                      a.max_speed, a.out, a.timeout)
+                      a.max_speed, a.out, a.timeout, namespace=a.namespace.rstrip("/"))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
