@@ -345,3 +345,26 @@ def test_recorder_starts_a_new_bag_when_time_goes_backwards(tmp_path: Path, rclp
     assert [v for v in first_msgs if v >= 0] == [100.0 + k for k in range(5)]
     assert second_msgs == [200.0 + k for k in range(5)]
     assert metadata(second)["message_count"] == 5
+
+
+def test_reindex_an_sqlite3_bag_that_was_never_closed(tmp_path: Path) -> None:
+    """SQLite storage: flush() commits; reindex rebuilds metadata.yaml from the committed rows."""
+    from trussbot_core.bagfile import flush, reindex
+
+    store = tbag.typestore()
+    path = tmp_path / "sq"
+    writer = tbag.open_writer(path, "sqlite3")
+    conn = writer.add_connection("/tendon_cmd", "trussbot_msgs/msg/TendonCommand", typestore=store)
+    from trussbot_ros import conversions as conv
+
+    factory = conv.RosbagsMessages(store)
+    for k in range(12):
+        msg = conv.tendon_command(factory, ["a"], [0.01 * k], k)
+        writer.write(conn, k + 1, store.serialize_cdr(msg, "trussbot_msgs/msg/TendonCommand"))
+        if k == 9:
+            assert flush(writer)
+    writer.storage.conn.close()                                 # killed: the last 2 never committed
+    result = reindex(path)
+    assert (result.storage, result.messages) == ("sqlite3", 10)
+    assert metadata(path)["storage_identifier"] == "sqlite3" and metadata(path)["message_count"] == 10
+    assert [m.lengths[0] for m in read_rosbags(path)["/tendon_cmd"]] == pytest.approx([0.01 * k for k in range(10)])
