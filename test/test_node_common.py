@@ -186,3 +186,19 @@ def test_help_as_a_process_exits_0_and_starts_nothing(tmp_path: Path, exe: str, 
     assert proc.returncode == 0 and proc.stdout.startswith("usage:"), proc.stderr
     assert "Traceback" not in proc.stderr
     assert list(tmp_path.iterdir()) == []                        # bag_recorder made no bag folder
+
+
+def test_docs_list_every_topic_with_its_qos() -> None:
+    """docs/ros-nodes.md's QoS table names every topic a node uses, with the depth in the code."""
+    import importlib
+
+    docs = (REPO / "docs" / "ros-nodes.md").read_text()
+    table = docs[docs.index("## Topics and their QoS"):docs.index("## Parameters")]
+    rows = {line.split("|")[1].strip().strip("`"): line for line in table.splitlines() if line.startswith("| `")}
+    for exe in ENTRY_POINTS:
+        for interface in importlib.import_module(f"trussbot_ros.{exe}").INTERFACES:
+            if interface.kind == "srv" or interface.name.startswith("<"):
+                continue
+            assert interface.name in rows, (exe, interface.name)
+            depth = interface.qos.split("depth ")[-1]
+            assert depth in rows[interface.name], (exe, interface.name, depth)

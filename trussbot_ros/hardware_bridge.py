@@ -1,5 +1,5 @@
 """``hardware_bridge``: drive the physical TrussBot's servos (Teensy + StandardFirmata) from
-``/tendon_setpoint`` — thin rclpy glue around :class:`trussbot_ros.servo_control.ServoController`.
+``tendon_setpoint`` — thin rclpy glue around :class:`trussbot_ros.servo_control.ServoController`.
 
 Topics: subscribes ``tendon_setpoint`` (trussbot_msgs/TendonCommand: names + maximum lengths, m);
 publishes ``servo_joint_states`` (sensor_msgs/JointState: tendon names, commanded spool angles,

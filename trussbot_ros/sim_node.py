@@ -4,18 +4,19 @@ Runs the configuration named by ``config`` at ``rate_factor`` × real time (one 
 scenario's dt per dt / rate_factor of wall time; 0 = as fast as it can) and publishes, stamped
 with simulation time:
 
-* ``/truss/vertices`` sensor_msgs/PointCloud2 (float32 x, y, z per vertex, frame ``world``) and
-  ``/tendon_state`` trussbot_msgs/TendonState every ``publish_every`` steps;
-* ``/truss/markers`` visualization_msgs/MarkerArray (edges, faces, tendons coloured by tension)
+* ``truss/vertices`` sensor_msgs/PointCloud2 (float32 x, y, z per vertex, frame ``world``) and
+  ``tendon_state`` trussbot_msgs/TendonState every ``publish_every`` steps;
+* ``truss/markers`` visualization_msgs/MarkerArray (edges, faces, tendons coloured by tension)
   at most ``marker_rate_hz`` per wall second;
 * ``/clock`` rosgraph_msgs/Clock every step (``publish_clock``), so nodes with
   ``use_sim_time:=true`` follow simulation time (it never runs backwards, also not on reset);
-* ``/tendon_cmd_status`` trussbot_msgs/CommandStatus for every ``/tendon_cmd`` it validates.
+* ``tendon_cmd_status`` trussbot_msgs/CommandStatus for every ``tendon_cmd`` it validates.
 
+Topic names are relative (``-r __ns:=/robot1`` moves them all); ``/clock`` stays global.
 Commands (``command_source``): ``tendon_cmd`` (default) hosts the actuation stage in-process —
-``/tendon_cmd`` is validated and ramped at ``max_speed`` exactly as ``actuation_node`` does, in
-simulation time — so ``sim_node`` alone follows ``/tendon_cmd``; ``tendon_setpoint`` follows the
-already ramped ``/tendon_setpoint`` of a running ``actuation_node``.
+``tendon_cmd`` is validated and ramped at ``max_speed`` exactly as ``actuation_node`` does, in
+simulation time — so ``sim_node`` alone follows ``tendon_cmd``; ``tendon_setpoint`` follows the
+already ramped ``tendon_setpoint`` of a running ``actuation_node``.
 
 Services: ``~/reset`` (std_srvs/Trigger: initial state, tendons at their initial lengths) and
 ``~/pause`` (std_srvs/SetBool: true pauses, false resumes). A step that raises
@@ -267,7 +268,7 @@ class SimNode(GuardedNode):
         return True
 
     def publish_state(self, markers: bool = True) -> None:
-        """Publish /truss/vertices, /tendon_state and (``markers``) /truss/markers now."""
+        """Publish truss/vertices, tendon_state and (``markers``) truss/markers now."""
         ns, f, sim = self.clock_ns, self.messages, self.sim
         self.vertices_pub.publish(conv.pointcloud2(f, sim.q, ns, self.frame_id))
         tensions = sim.tendon_tensions()
