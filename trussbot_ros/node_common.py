@@ -432,6 +432,11 @@ def run_node(name: str, factory: Callable[[], Node], args: list[str] | None = No
         _spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGINT/SIGTERM while the node was being built: rclpy then raises RCLError ("context
+        # is invalid") from whatever it was creating. A shutdown like any other.
+        if rclpy.ok():
+            raise
     except ParameterError as exc:
         where = f"{sources[exc.name]}: " if exc.name in sources else ""
         print(f"{name}: {where}{exc}", file=sys.stderr)
