@@ -79,9 +79,20 @@ def test_throttle_holds_back_repeats_and_counts_them() -> None:
     for _ in range(50):
         throttle("k", "rejected")
     throttle("other", "different")
+    throttle.flush()                                           # within the period: nothing
     now[0] = 1.5
     throttle("k", "rejected again")
     assert out == ["rejected", "different", "rejected again (49 more like this in the last 1.5 s)"]
+    for k in range(30):                                        # a burst, then silence
+        throttle("k", f"burst {k}")
+    now[0] = 2.0
+    throttle.flush()
+    assert out[3:] == []
+    now[0] = 2.6
+    throttle.flush()
+    assert out[3:] == ["burst 29 (and 29 more like this in the last 1.1 s)"]
+    throttle.flush()
+    assert len(out) == 4
 
 
 # ------------------------------------------------------------------------- params files

@@ -104,6 +104,7 @@ class ActuationNode(GuardedNode):
                 self.get_logger().info(f"start values from {len(seeded)} simulated tendons")
 
     def _on_tick(self) -> None:
+        self._warn.flush()
         stamp = self.get_clock().now()
         now = stamp.nanoseconds
         dt = self.period if self._last_tick_ns is None else (now - self._last_tick_ns) * 1e-9

@@ -42,26 +42,40 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 # ======================================================================= throttled warnings
 class Throttle:
-    """At most one message per ``period`` s per key; says how many were held back meanwhile."""
+    """At most one message per ``period`` s per key; the ones held back are counted and reported
+    with the next message of that key or by :meth:`flush` once the period is over."""
 
     def __init__(self, emit: Callable[[str], None], period: float = 1.0,
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.emit, self.period, self.clock = emit, float(period), clock
         self._last: dict[str, float] = {}
-        self._held: dict[str, int] = {}
+        self._held: dict[str, tuple[int, str]] = {}
 
     def __call__(self, key: str, message: str) -> bool:
         """Emit ``message`` (shortened) unless ``key`` was emitted less than ``period`` ago."""
         now = self.clock()
         last = self._last.get(key)
         if last is not None and now - last < self.period:
-            self._held[key] = self._held.get(key, 0) + 1
+            held, _ = self._held.get(key, (0, ""))
+            self._held[key] = (held + 1, message)
             return False
-        held = self._held.pop(key, 0)
+        held, _ = self._held.pop(key, (0, ""))
         suffix = f" ({held} more like this in the last {now - last:.1f} s)" if held and last is not None else ""
         self.emit(shorten(message, MAX_REASON + 60) + suffix)
         self._last[key] = now
         return True
+
+    def flush(self) -> None:
+        """Report the held-back count of every key whose period is over (the last message held
+        back stands for them); call it from a timer."""
+        now = self.clock()
+        for key, (held, message) in list(self._held.items()):
+            last = self._last[key]
+            if now - last >= self.period:
+                del self._held[key]
+                self.emit(f"{shorten(message, MAX_REASON + 60)} (and {held - 1} more like this in the last "
+                          f"{now - last:.1f} s)" if held > 1 else shorten(message, MAX_REASON + 60))
+                self._last[key] = now
 
 
 # =============================================================================== parameters

@@ -225,6 +225,7 @@ class SimNode(GuardedNode):
 
     # -- the loop ---------------------------------------------------------------------------
     def _on_tick(self) -> None:
+        self._warn.flush()
         wall = time.monotonic()
         if self.paused:
             self._anchor(wall)
