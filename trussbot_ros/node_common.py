@@ -28,7 +28,7 @@ from typing import Any, TypeVar
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -477,22 +477,24 @@ def _rcl_message(exc: Exception) -> str:
 
 
 def _spin(node: Node) -> None:
-    """Spin until the context shuts down; an exception escaping the executor is logged."""
-    executor = SingleThreadedExecutor(context=node.context)
+    """``rclpy.spin(node)`` on the global executor, which lives until ``rclpy.shutdown`` (an
+    executor of our own, shut down before the node is destroyed, made a SIGINT end in a
+    segfault about one time in ten); an exception escaping the executor is logged."""
+    executor = rclpy.get_global_executor()
     executor.add_node(node)
     errors = Throttle(lambda m: node.get_logger().error(m), period=5.0)
     try:
-        while node.context.ok():
+        while executor.context.ok():
             try:
                 executor.spin_once(timeout_sec=0.5)
             except (KeyboardInterrupt, ExternalShutdownException):
                 break
             except Exception as exc:
-                if not node.context.ok():  # SIGINT/SIGTERM while the executor was waiting
+                if not executor.context.ok():  # SIGINT/SIGTERM while the executor was waiting
                     break
                 errors("executor", f"executor error (node keeps running): {type(exc).__name__}: {exc}")
     finally:
-        executor.shutdown()
+        executor.remove_node(node)
 
 
 def stamp_ns(stamp: Any) -> int:
