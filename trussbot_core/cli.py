@@ -6,7 +6,9 @@
     trussbot export CONFIG [--modules N] -o FILE.{json,stl,ply,glb}
     trussbot modes CONFIG [--modules N] [--count K] -o FILE.png
     trussbot simulate CONFIG --out DIR [--bag DIR] ...          (simulate_cli.py)
+    trussbot derive-gait CONFIG -o FILE [--gravity G] ...      (gait_design.py)
     trussbot view PATH | --live [--host H] [--port P] ...      (viewer.py)
+    trussbot bag reindex DIR...      rebuild a bag whose recorder was killed (trussbot_core.bagfile)
 
 ``CONFIG`` is a named configuration (``chain`` = 8 modules unless ``--modules``; ``ring`` = the
 31-module config/ring31.yaml unless ``--modules``; ``gripper``; ``two-chain``) or a YAML file.
@@ -351,6 +353,31 @@ def _add_derive_gait(sub: argparse._SubParsersAction[_Parser]) -> None:
     p.add_argument("--json", action="store_true", help="print the report as JSON too")
     p.set_defaults(func=cmd_derive_gait)
 
+# ---------------------------------------------------------------------------------------------
+# bag
+
+
+def cmd_bag_reindex(args: argparse.Namespace) -> int:
+    from .bagfile import BagfileError, reindex
+
+    failed = 0
+    for path in args.bags:
+        try:
+            print(reindex(path).summary())
+        except BagfileError as exc:
+            sys.stderr.write(f"{PROG}: error: {_one_line(str(exc))}\n")
+            failed += 1
+    return EXIT_ERROR if failed else EXIT_OK
+
+
+def _add_bag(sub: argparse._SubParsersAction[_Parser]) -> None:
+    p = sub.add_parser("bag", help="rosbag2 tools (reindex a bag whose recorder was killed)")
+    bag = p.add_subparsers(dest="bag_command", required=True, metavar="BAGCOMMAND", parser_class=_Parser)
+    r = bag.add_parser("reindex", help="rebuild summary, footer and metadata.yaml of a bag that was not closed "
+                                        "(e.g. bag_recorder killed with SIGKILL), like ros2 bag reindex")
+    r.add_argument("bags", nargs="+", type=Path, metavar="DIR", help="bag directory (with one .mcap or .db3 file)")
+    r.set_defaults(func=cmd_bag_reindex)
+
 
 # ---------------------------------------------------------------------------------------------
 # entry point
@@ -362,6 +389,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction[_Parser]], Any], ...] = 
     add_simulate_parser,
     _add_derive_gait,
     add_view_parser,
+    _add_bag,
 )
 
 
