@@ -65,8 +65,8 @@ def test_clamp_mode_clamps_out_of_range_but_still_rejects_nan_and_negative() -> 
     assert not validate_command(["t0"], [-1.0], LIMITS, clamp=True).accepted
 
 
-def test_ramp_moves_at_max_speed_and_settles() -> None:
-    ramp = SetpointRamp(np.array([0.2, 0.1]), max_speed=0.05)
+def test_ramp_moves_at_tendon_speed_and_settles() -> None:
+    ramp = SetpointRamp(np.array([0.2, 0.1]), tendon_speed=0.05)
     ramp.set_target(0, 0.1)
     ramp.set_target(1, 0.12)
     ramp.advance(1.0)
@@ -81,14 +81,14 @@ def test_ramp_moves_at_max_speed_and_settles() -> None:
 
 @pytest.mark.parametrize("speed", [0.0, math.inf])
 def test_ramp_without_speed_limit_jumps(speed: float) -> None:
-    ramp = SetpointRamp(np.array([0.2]), max_speed=speed)
+    ramp = SetpointRamp(np.array([0.2]), tendon_speed=speed)
     ramp.set_target(0, 0.05)
     ramp.advance(1e-3)
     assert ramp.current[0] == 0.05
 
 
 def test_ramp_negative_dt_does_nothing_and_reset_restores() -> None:
-    ramp = SetpointRamp(np.array([0.2]), max_speed=0.1)
+    ramp = SetpointRamp(np.array([0.2]), tendon_speed=0.1)
     ramp.set_target(0, 0.1)
     ramp.advance(-1.0)
     assert ramp.current[0] == 0.2
@@ -99,7 +99,7 @@ def test_ramp_negative_dt_does_nothing_and_reset_restores() -> None:
 
 def test_unknown_setpoints_are_seeded_or_start_at_their_first_target() -> None:
     limits = TendonLimits(LIMITS.names, LIMITS.min_lengths, LIMITS.max_lengths, np.full(3, np.nan))
-    stage = ActuationStage(limits, max_speed=0.1)
+    stage = ActuationStage(limits, tendon_speed=0.1)
     assert stage.setpoints() == ([], [])
     assert stage.unknown() == ["t0", "t1", "t2"]
     assert stage.seed(["t0", "bogus", "t2"], [0.2, 0.3, 0.5]) == ["t0", "t2"]   # t2 clamped to 0.1
@@ -111,7 +111,7 @@ def test_unknown_setpoints_are_seeded_or_start_at_their_first_target() -> None:
 
 
 def test_stage_counts_and_keeps_state_on_rejection() -> None:
-    stage = ActuationStage(LIMITS, max_speed=0.1)
+    stage = ActuationStage(LIMITS, tendon_speed=0.1)
     assert stage.command(["t0"], [0.1]).accepted
     assert not stage.command(["t0"], [math.nan]).accepted
     assert not stage.command([], []).accepted

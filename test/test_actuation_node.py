@@ -1,5 +1,5 @@
 """actuation_node in-process (a Context per test): steady /tendon_setpoint stream, ramping at
-max_speed, /tendon_cmd_status, bad commands rejected while the node keeps running, seeding from
+tendon_speed, /tendon_cmd_status, bad commands rejected while the node keeps running, seeding from
 /tendon_state, sim time, parameters."""
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def test_parameters_declared(h: Harness) -> None:
         assert node.get_parameter(name).value == spec.default
 
 
-@pytest.mark.parametrize(("name", "value"), [("rate_hz", 0.0), ("out_of_range", "x"), ("max_speed", -1.0)])
+@pytest.mark.parametrize(("name", "value"), [("rate_hz", 0.0), ("out_of_range", "x"), ("tendon_speed", -1.0)])
 def test_bad_parameters_raise(h: Harness, name: str, value) -> None:
     with pytest.raises(ValueError, match=name):
         make_node(h, **{name: value})
@@ -73,9 +73,9 @@ def test_seeds_from_tendon_state_and_streams_steadily(h: Harness) -> None:
     np.testing.assert_allclose(setpoints[-1].lengths, 0.2)
 
 
-def test_ramps_at_max_speed(h: Harness) -> None:
+def test_ramps_at_tendon_speed(h: Harness) -> None:
     setpoints, status = listen(h)
-    node = make_node(h, rate_hz=50.0, max_speed=0.1)
+    node = make_node(h, rate_hz=50.0, tendon_speed=0.1)
     seed_ring(h, 0.2)
     h.spin_until(lambda: setpoints, what="setpoints")
     h.publish("/tendon_cmd", TendonCommand(names=["pair1_a"], lengths=[0.1]))
@@ -87,9 +87,9 @@ def test_ramps_at_max_speed(h: Harness) -> None:
     assert elapsed > 0.8, elapsed             # 0.1 m at 0.1 m/s: about 1 s, never a jump
     values = [m.lengths[0] for m in setpoints]
     stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in setpoints]
-    # never faster than max_speed over the time that passed between two setpoints
+    # never faster than tendon_speed over the time that passed between two setpoints
     assert np.all(np.abs(np.diff(values)) <= 0.1 * np.diff(stamps) + 5e-4)
-    assert node.stage.ramp.max_speed == 0.1
+    assert node.stage.ramp.tendon_speed == 0.1
     assert all(m.lengths[1] == pytest.approx(0.2) for m in setpoints)  # others untouched
 
 
@@ -107,7 +107,7 @@ BAD = [
 
 def test_bad_commands_rejected_and_node_keeps_running(h: Harness) -> None:
     setpoints, status = listen(h)
-    node = make_node(h, max_speed=0.0)
+    node = make_node(h, tendon_speed=0.0)
     seed_ring(h, 0.2)
     h.spin_until(lambda: setpoints, what="setpoints")
     for k, (names, lengths, _f) in enumerate(BAD):
@@ -136,7 +136,7 @@ def test_first_command_without_start_values_starts_at_its_target(h: Harness) -> 
 
 def test_gripper_config_knows_nothing_until_seeded_and_clamp_mode(h: Harness) -> None:
     setpoints, status = listen(h)
-    make_node(h, config="gripper", out_of_range="clamp", max_speed=0.0)
+    make_node(h, config="gripper", out_of_range="clamp", tendon_speed=0.0)
     h.publish("/tendon_cmd", TendonCommand(names=["close", "open"], lengths=[1.0, 0.1]))
     h.spin_until(lambda: status and setpoints, what="status + setpoints")
     assert status[0].accepted and "clamped" in status[0].reason
@@ -147,7 +147,7 @@ def test_gripper_config_knows_nothing_until_seeded_and_clamp_mode(h: Harness) ->
 def test_follows_sim_time(h: Harness) -> None:
     """use_sim_time: the ramp advances with /clock, not with the wall clock."""
     setpoints, _ = listen(h)
-    make_node(h, use_sim_time=True, rate_hz=20.0, max_speed=0.1)
+    make_node(h, use_sim_time=True, rate_hz=20.0, tendon_speed=0.1)
     pub = h.probe.create_publisher(Clock, "/clock", 10)
     seed_ring(h, 0.2)
     sim_ns = 0

@@ -94,7 +94,7 @@ def test_config_parameter_accepts_a_name_and_a_yaml_path(h: Harness) -> None:
 
 @pytest.mark.parametrize(("name", "value", "reason"), [
     ("command_source", "bogus", "not one of"), ("publish_every", 0, ">= 1"), ("out_of_range", "maybe", "not one of"),
-    ("max_speed", -1.0, ">= 0"), ("frame_id", "", "must not be empty"), ("rate_factor", True, "expected a number"),
+    ("tendon_speed", -1.0, ">= 0"), ("frame_id", "", "must not be empty"), ("rate_factor", True, "expected a number"),
     ("publish_every", 2.5, "expected an integer"), ("start_paused", "yes", "expected true or false"),
     ("rate_factor", "fast", "expected a number"), ("tension_scale", 0.0, "> 0"), ("marker_rate_hz", math.inf, "finite")])
 def test_bad_parameters_raise(h: Harness, gripper, name: str, value, reason: str) -> None:
@@ -151,7 +151,7 @@ def test_publish_every_and_marker_rate(h: Harness, gripper) -> None:
 # -------------------------------------------------------------------- commands (stage)
 def test_tendon_cmd_moves_the_truss(h: Harness, gripper) -> None:
     box = listen_all(h)
-    node = make_node(h, gripper, max_speed=0.2)
+    node = make_node(h, gripper, tendon_speed=0.2)
     h.spin_until(lambda: len(box["vertices"]) > 2, what="first state")
     q_before = pointcloud2_xyz(box["vertices"][-1])
     h.publish("/tendon_cmd", TendonCommand(names=["close"], lengths=[0.03]))
@@ -160,7 +160,7 @@ def test_tendon_cmd_moves_the_truss(h: Harness, gripper) -> None:
     h.spin_until(lambda: box["state"][-1].max_lengths[0] == pytest.approx(0.03), what="ramp to 0.03")
     ramp = [m.max_lengths[0] for m in box["state"]]
     dl = np.abs(np.diff(ramp))
-    assert dl.max() <= 0.2 * gripper.params.dt + 1e-9        # ramped at max_speed (sim time)
+    assert dl.max() <= 0.2 * gripper.params.dt + 1e-9        # ramped at tendon_speed (sim time)
     h.spin_until(lambda: node.sim.tendon_tensions()[0] > 0, what="tendon taut")
     h.spin_for(0.3)
     moved = np.abs(pointcloud2_xyz(box["vertices"][-1]) - q_before).max()
@@ -202,7 +202,7 @@ def test_bad_commands_rejected_node_keeps_running(h: Harness, gripper) -> None:
 
 def test_out_of_range_clamp_mode(h: Harness, gripper) -> None:
     box = listen_all(h)
-    node = make_node(h, gripper, out_of_range="clamp", max_speed=0.0)
+    node = make_node(h, gripper, out_of_range="clamp", tendon_speed=0.0)
     h.publish("/tendon_cmd", TendonCommand(names=["open"], lengths=[5.0]))
     h.spin_until(lambda: box["status"], what="status")
     assert box["status"][0].accepted and "clamped" in box["status"][0].reason
@@ -246,7 +246,7 @@ def test_start_paused(h: Harness, gripper) -> None:
 
 def test_reset_restores_the_initial_state(h: Harness, gripper) -> None:
     box = listen_all(h)
-    node = make_node(h, gripper, max_speed=0.0)
+    node = make_node(h, gripper, tendon_speed=0.0)
     h.spin_until(lambda: node.clock_steps > 1, what="running")
     h.publish("/tendon_cmd", TendonCommand(names=["close"], lengths=[0.03]))
     h.spin_until(lambda: node.sim.tendon_tensions()[0] > 0 and node.clock_steps > 20, what="contracted")

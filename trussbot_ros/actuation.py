@@ -7,7 +7,7 @@ A command is a list of tendon names and maximum lengths l_k (m). It is rejected,
 with a reason naming every offending entry, when it is empty, its arrays differ in size, a name
 is empty, repeated or unknown, a length is NaN/inf, negative, or outside the tendon's
 ``[min_length, max_length]`` (unless the stage clamps out-of-range values). An accepted command
-sets the *targets* of the tendons it names; the *setpoints* move towards them at ``max_speed``
+sets the *targets* of the tendons it names; the *setpoints* move towards them at ``tendon_speed``
 (m/s) as time advances. Tendons not named keep their targets.
 
 :func:`load_tendon_config` reads what a node needs (tendon limits, the gait, dt) from a named
@@ -145,14 +145,14 @@ def validate_command(names: Sequence[str], lengths: Sequence[float], limits: Ten
 
 # ------------------------------------------------------------------------------------- ramp
 class SetpointRamp:
-    """Setpoints (m) moving towards targets at most ``max_speed`` m/s (<= 0 or inf: jump).
+    """Setpoints (m) moving towards targets at most ``tendon_speed`` m/s (<= 0 or inf: jump).
 
     A setpoint may be unknown (NaN) until it is seeded or its first target is set (it then
     starts at that target).
     """
 
-    def __init__(self, initial: np.ndarray, max_speed: float) -> None:
-        self.max_speed = float(max_speed)
+    def __init__(self, initial: np.ndarray, tendon_speed: float) -> None:
+        self.tendon_speed = float(tendon_speed)
         self._initial = np.array(initial, dtype=float)
         self.current = self._initial.copy()
         self.target = self._initial.copy()
@@ -178,11 +178,11 @@ class SetpointRamp:
             self.current[index] = float(value)
 
     def advance(self, dt: float) -> None:
-        """Move every known setpoint towards its target by at most max_speed * dt."""
+        """Move every known setpoint towards its target by at most tendon_speed * dt."""
         known = self.known()
         target, current = self.target[known], self.current[known]
-        if self.max_speed > 0.0 and math.isfinite(self.max_speed):
-            step = self.max_speed * max(float(dt), 0.0)
+        if self.tendon_speed > 0.0 and math.isfinite(self.tendon_speed):
+            step = self.tendon_speed * max(float(dt), 0.0)
             delta = target - current
             # land exactly on the target once it is within reach (no round-off residue)
             target = np.where(np.abs(delta) <= step, target, current + np.clip(delta, -step, step))
@@ -197,10 +197,10 @@ class SetpointRamp:
 class ActuationStage:
     """Validation + ramp for one truss: what actuation_node and sim_node's stage run."""
 
-    def __init__(self, limits: TendonLimits, max_speed: float, *, clamp: bool = False) -> None:
+    def __init__(self, limits: TendonLimits, tendon_speed: float, *, clamp: bool = False) -> None:
         self.limits = limits
         self.clamp = clamp
-        self.ramp = SetpointRamp(limits.initial, max_speed)
+        self.ramp = SetpointRamp(limits.initial, tendon_speed)
         self._index = limits.index()
         self.accepted = 0
         self.rejected = 0

@@ -23,6 +23,8 @@ from typing import Any
 
 from trussbot_msgs.msg import CommandStatus, TendonCommand, TendonState
 
+from trussbot_core.params import TGY_1370A_TENDON_SPEED
+
 from .actuation import ActuationStage, load_tendon_config
 from .node_common import (
     COMMAND_DEPTH,
@@ -40,7 +42,7 @@ from .node_common import (
 PARAMETERS: ParamTable = {
     "config": Param("string", "ring", "configuration (name or YAML path) whose tendons and limits apply", nonempty=True),
     "rate_hz": Param("double", 20.0, "rate of tendon_setpoint (node clock)", "Hz", positive=True),
-    "max_speed": Param("double", 0.1, "maximum tendon length speed of the setpoints (0: jump)", "m/s", minimum=0.0),
+    "tendon_speed": Param("double", round(TGY_1370A_TENDON_SPEED, 4), "maximum tendon length speed of the setpoints (default: the TGY-1370A servo on its 6.3 mm spool; 0: jump)", "m/s", minimum=0.0),
     "out_of_range": Param("string", "reject", "reject or clamp commands outside a tendon's [min, max] length",
                           choices=("reject", "clamp")),
     "seed_from_state": Param("bool", True, "take unknown start values from tendon_state (the simulator)"),
@@ -64,7 +66,7 @@ class ActuationNode(GuardedNode):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("actuation_node", **node_kwargs)
         p = declare(self, PARAMETERS)
-        rate, speed = float(p["rate_hz"]), float(p["max_speed"])
+        rate, speed = float(p["rate_hz"]), float(p["tendon_speed"])
         self.config = load_tendon_config(str(p["config"]))
         self.stage = ActuationStage(self.config.limits, speed, clamp=p["out_of_range"] == "clamp")
         self.period = 1.0 / rate

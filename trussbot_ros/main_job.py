@@ -210,12 +210,12 @@ def plot(run: RunData, result: TwistResult, path: Path) -> Path:
 @dataclass
 class JobOptions:
     cycles: int = 2
-    config: str = "ring"
+    config: str = "ring-mm-gravity"     # the ring that everts (docs/ring-weight.md)
     rate_factor: float = 5.0             # sim s per wall s; 0 = as fast as it goes
     step_duration: float = 0.0          # s of sim time per phase; 0 = config (steps_per_phase * dt)
     settle: float = 1.0                 # s of sim time before the gait starts
     publish_every: int = 1
-    max_speed: float = 0.1              # m/s
+    tendon_speed: float = 0.1           # m/s: the ring configurations' tendon_speed
     out_dir: Path = Path("out/main_job")
     timeout: float = 600.0              # s wall for the whole run
     quiet: bool = False
@@ -245,7 +245,7 @@ def node_commands(opts: JobOptions, bag: Path) -> dict[str, list[str]]:
                      "-p", f"publish_every:={opts.publish_every}", "-p", "start_paused:=true",
                      "-p", "stats_period:=2.0"],
         "actuation_node": [*py, "trussbot_ros.actuation_node", "--ros-args", *sim_time,
-                           "-p", f"config:={opts.config}", "-p", f"max_speed:={opts.max_speed}"],
+                           "-p", f"config:={opts.config}", "-p", f"tendon_speed:={opts.tendon_speed}"],
         "gait_node": [*py, "trussbot_ros.gait_node", "--ros-args", *sim_time, "-p", f"config:={opts.config}",
                       "-p", f"cycles:={opts.cycles}", "-p", f"step_duration:={opts.step_duration}",
                       "-p", "autostart:=false"],
@@ -479,7 +479,7 @@ def parse_args(argv: Sequence[str] | None) -> JobOptions:
                     help="s of simulation time per gait phase, 0 = the config's (default)")
     ap.add_argument("--settle", type=float, default=d.settle, help="s of sim time before the gait (default %(default)s)")
     ap.add_argument("--publish-every", type=int, default=d.publish_every, help="sim steps per published state")
-    ap.add_argument("--max-speed", type=float, default=d.max_speed, help="actuation ramp speed, m/s")
+    ap.add_argument("--tendon-speed", type=float, default=d.tendon_speed, help="actuation ramp speed, m/s")
     ap.add_argument("--out", type=Path, default=d.out_dir, help="output directory (default %(default)s)")
     ap.add_argument("--timeout", type=float, default=d.timeout, help="s wall for the whole run")
     ap.add_argument("--namespace", default=d.namespace, metavar="NS",
@@ -490,7 +490,7 @@ def parse_args(argv: Sequence[str] | None) -> JobOptions:
     if a.namespace and not a.namespace.startswith("/"):
         ap.error("--namespace must be absolute (e.g. /robot1)")
     return JobOptions(a.cycles, a.config, a.rate_factor, a.step_duration, a.settle, a.publish_every,
-                      a.max_speed, a.out, a.timeout, namespace=a.namespace.rstrip("/"))
+                      a.tendon_speed, a.out, a.timeout, namespace=a.namespace.rstrip("/"))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -14,7 +14,7 @@ with simulation time:
 
 Topic names are relative (``-r __ns:=/robot1`` moves them all); ``/clock`` stays global.
 Commands (``command_source``): ``tendon_cmd`` (default) hosts the actuation stage in-process —
-``tendon_cmd`` is validated and ramped at ``max_speed`` exactly as ``actuation_node`` does, in
+``tendon_cmd`` is validated and ramped at ``tendon_speed`` exactly as ``actuation_node`` does, in
 simulation time — so ``sim_node`` alone follows ``tendon_cmd``; ``tendon_setpoint`` follows the
 already ramped ``tendon_setpoint`` of a running ``actuation_node``.
 
@@ -41,6 +41,7 @@ from visualization_msgs.msg import MarkerArray
 
 from trussbot_core.config import Scenario, load_scenario
 from trussbot_core.integrator import SimulationDiverged, Simulator
+from trussbot_core.params import TGY_1370A_TENDON_SPEED
 
 from . import conversions as conv
 from .actuation import ActuationStage, CommandResult, TendonLimits, validate_command
@@ -80,7 +81,7 @@ PARAMETERS: ParamTable = {
     "publish_every": Param("int", 1, "publish truss/vertices and tendon_state every N steps", "steps", minimum=1),
     "marker_rate_hz": Param("double", 10.0, "maximum rate of truss/markers per wall second (0: with every publish)",
                             "Hz", minimum=0.0),
-    "max_speed": Param("double", 0.1, "in-process stage: maximum tendon length speed (0: jump)", "m/s", minimum=0.0),
+    "tendon_speed": Param("double", round(TGY_1370A_TENDON_SPEED, 4), "in-process stage: maximum tendon length speed (default: the TGY-1370A servo on its 6.3 mm spool; 0: jump)", "m/s", minimum=0.0),
     "out_of_range": Param("string", "reject", "in-process stage: reject or clamp commands outside the tendon limits",
                           choices=OUT_OF_RANGE),
     "publish_clock": Param("bool", True, "publish /clock (simulation time) every step"),
@@ -149,7 +150,7 @@ class SimNode(GuardedNode):
         self.frame_id = str(p["frame_id"])
         self.command_source = str(p["command_source"])
         self.limits = TendonLimits.from_tendons(self.scenario.truss.tendons)
-        self.stage = ActuationStage(self.limits, float(p["max_speed"]), clamp=p["out_of_range"] == "clamp")
+        self.stage = ActuationStage(self.limits, float(p["tendon_speed"]), clamp=p["out_of_range"] == "clamp")
         self.messages = conv.RclpyMessages()
         self._edges = self.scenario.truss.edges()
         self._tendon_pairs = self.scenario.truss.tendon_pairs()
