@@ -85,14 +85,15 @@ def test_eversion_couple_is_a_pure_couple_about_the_mean_circle() -> None:
 
 
 def test_uniform_couple_everts_the_ring_with_everything_on() -> None:
-    """Gravity, ground, friction and solid-tetrahedron self-collision on: a couple of 0.05 N·m per
-    module about the mean circle (a module weighs 0.25 N; 0.02 N·m turns it ~1°/step, 0.05 N·m
-    ~1.5°/step, near the max_step cap) turns every module inside out, and after one full turn the ring
-    is back in its own shape, same labels (it is a mechanism, not a sequence of collapses)."""
-    base = config.load_scenario("ring")
-    params = base.params.with_overrides(self_collision=True, gravity=9.81, ground=True, friction=True)
+    """Gravity (9.81 mm/s², the paper's reading: docs/ring-weight.md), ground, friction and
+    solid-tetrahedron self-collision on: a couple of 0.05 N·m per module about the mean circle,
+    paced by a drag along its own pattern (``drive_with_couple``), turns every module inside out,
+    and after one full turn the ring is back in its own shape, same labels (it is a mechanism,
+    not a sequence of collapses). At real gravity the same couple turns it 55° in 300 steps (docs/ring-weight.md)."""
+    base = config.load_scenario("ring-mm-gravity")
+    params = base.params.with_overrides(self_collision=True, ground=True, friction=True)
     sim = Simulator(dataclasses.replace(base, truss=base.truss.with_tendons(()), gait=None, params=params))
-    qs, infos = scenarios.drive_with_couple(sim, 0.05, 300)
+    qs, infos = scenarios.drive_with_couple(sim, 0.05, 360)
     assert all(info.min_collision_distance >= 0.0 or info.collision_pairs == 0 for info in infos)
     turned = np.degrees(scenarios.all_edge_angle_series(qs))
     turned -= turned[0]

@@ -118,7 +118,7 @@ def choose_layout(
     for phase in range(PHASES):
         s0, s1 = bounds[phase], max(bounds[phase + 1], bounds[phase] + 1)
         window = lengths[s0 : s1 + 1]
-        steady = (np.diff(window, axis=0) <= monotone_tol).all(axis=0)
+        steady = np.asarray((np.diff(window, axis=0) <= monotone_tol).all(axis=0))
         gain = window[0] - window[-1]
         order = [k for k in np.argsort(-gain) if steady[k] and gain[k] > 0]
         q0 = path.q[s0]

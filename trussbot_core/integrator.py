@@ -468,13 +468,13 @@ class Simulator:
         geometric stiffness G of every module (its PSD part if ``project``)."""
         p = self.params
         taut, t_blocks = _tendon_blocks(it.tendons, self._max_lengths, p.gamma_t)
-        diag = np.full((self.truss.n_vertices, 3), p.drag / p.dt + shift)
-        diag[:, 2] += it.ground_k
+        axes = np.full((self.truss.n_vertices, 3), p.drag / p.dt + shift)
+        axes[:, 2] += it.ground_k
+        diag: np.ndarray = axes
         if it.friction is not None:  # full vertex blocks: the sliding contacts' tangent is anisotropic
-            blocks3 = np.zeros((len(diag), 3, 3))
-            blocks3[:, [0, 1, 2], [0, 1, 2]] = diag
-            blocks3[start.at, :2, :2] += it.friction.stiffness
-            diag = blocks3
+            diag = np.zeros((len(axes), 3, 3))
+            diag[:, [0, 1, 2], [0, 1, 2]] = axes
+            diag[start.at, :2, :2] += it.friction.stiffness
         coll = it.collision
         rank_one = None if coll is None else (coll.pairs, coll.gradients, coll.stiffness)
         blocks = geometric_stiffness(it.frame, it.force, project)
@@ -612,11 +612,10 @@ class Simulator:
         else:
             ground_k = np.zeros(len(q))
         frame = RigidFrame(q)
-        f_coll, coll_terms, n_pairs, dmin = self._collision_terms(q, frame)
-        if coll_terms is not None:  # otherwise no pair is within the barrier range: f_coll = 0
+        contact, coll_terms, n_pairs, dmin = self._collision_terms(q, frame)
+        f_coll = None if coll_terms is None else contact  # otherwise no pair is within range: zero
+        if f_coll is not None:
             force += f_coll
-        else:
-            f_coll = None
         moved = q - start.q
         damping = p.drag / p.dt
         force -= damping * moved

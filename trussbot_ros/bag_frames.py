@@ -43,7 +43,7 @@ def _pairs_from_markers(q: np.ndarray, marker_points: np.ndarray) -> np.ndarray 
     idx = d.argmin(axis=1)
     if float(d[np.arange(len(idx)), idx].max()) > 1e-4:  # not drawn at this frame's vertices
         return None
-    return idx.reshape(-1, 2).astype(np.int64)
+    return np.asarray(idx.reshape(-1, 2), dtype=np.int64)
 
 
 def load_bag(path: Path, config: str | None = None, namespace: str = "") -> Frames:
