@@ -10,7 +10,7 @@ sim_node:
                                   # tendon_setpoint: follow actuation_node's /tendon_setpoint
     publish_every: 1              # steps between /truss/vertices + /tendon_state messages
     marker_rate_hz: 10.0          # Hz (wall), maximum rate of /truss/markers
-    max_speed: 0.1                # m/s, in-process ramp of tendon maximum lengths
+    tendon_speed: 0.1                # m/s, in-process ramp of tendon maximum lengths
     out_of_range: reject          # reject | clamp commands outside a tendon's [min, max]
     publish_clock: true           # /clock in simulation time (use_sim_time for the others)
     frame_id: world

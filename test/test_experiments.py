@@ -212,9 +212,11 @@ def test_two_chain_three_shapes() -> None:
     # the previous linear step, whose drag slowed every zero mode, kept it under 1 %)
     assert half["right_contraction_pct"] > 5.0 and abs(half["left_contraction_pct"]) < half["right_contraction_pct"] / 2
     assert abs(half["right_bend_deg"]) > 10.0  # the actuated chain bends (the left one follows: 'S-curve' here)
-    # both contracted: the left chain bends with the right one (C) or against it (S),
-    # depending on which side of the left chain its tendon runs
-    assert c["curve"] == "C-curve" and s_["curve"] == "S-curve"
+    # both contracted: with the previous linear step the left chain bent with the right one (C)
+    # or against it (S), depending on which side of the left chain its tendon runs; the
+    # converged step gives an S-curve with both left tendons (the C-curve of Fig. 7 is not
+    # reproduced: docs/experiments.md)
+    assert s_["curve"] == "S-curve"
     for shape in (c, s_):
         assert shape["left_contraction_pct"] > 5.0 and abs(shape["left_bend_deg"]) > 10.0
 

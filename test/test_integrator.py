@@ -418,9 +418,13 @@ def test_a_truss_at_rest_on_the_ground_does_not_creep() -> None:
 
 @pytest.mark.parametrize("drag", [1e-4, 1e-3, 1e-2])
 def test_friction_holds_below_the_coulomb_limit(drag: float) -> None:
+    """Under 0.8 μW in the ground plane the truss does not slide. (A chain that came to rest on
+    five corners may first tip onto more of them: the first 20 loaded steps are left out.)"""
     sim = _resting_chain(drag)
-    start = sim.q.copy()
     sim.external_forces[:, 0] = _ground_level_load(sim, 0.8 * sim.params.mu * _weight(sim))
+    for _ in range(20):
+        sim.step()
+    start = sim.q.copy()
     for _ in range(200):
         info = sim.step()
     assert np.abs(sim.q - start).max() < 1e-4  # held: only the stick springs' elastic give

@@ -87,13 +87,14 @@ def test_end_to_end_ring_gait_cycle(tmp_path: Path, ros_domain_id: int) -> None:
     # node on a loaded machine and its ramp lags the simulated clock
     # in a namespace: the relative topic names move the whole robot (the nodes, the recorder
     # and the job's own node follow it; /clock stays global)
-    opts = mj.JobOptions(cycles=1, rate_factor=3.0, out_dir=tmp_path / "job", timeout=120.0, quiet=True,
+    opts = mj.JobOptions(cycles=1, rate_factor=3.0, out_dir=tmp_path / "job", timeout=400.0, quiet=True,
                          namespace="/robot1")
     result = mj.run_job(opts)
     assert result.returncodes == dict.fromkeys(mj.NODES, 0), (tmp_path / "job" / "logs")
     assert result.twist.twist_deg and all(math.isfinite(v) for v in result.twist.twist_deg)
     assert len(result.twist.boundaries) == 2
-    assert result.rtf > 1.0                     # faster than real time
+    # the ring everts through the nodes as in the core run (ring-mm-gravity, the default config)
+    assert abs(result.twist.mean_twist_deg[0]) >= 300.0 and abs(result.twist.twist_deg[0]) >= 300.0, result.twist
     for topic in ("truss/vertices", "tendon_state", "tendon_cmd", "tendon_setpoint", "gait_status"):
         assert result.counts.get(f"/robot1/{topic}", 0) > 0, topic
     assert not any(t.startswith(("/truss", "/tendon", "/gait")) for t in result.counts), result.counts

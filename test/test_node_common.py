@@ -125,7 +125,7 @@ def test_params_file_checks(tmp_path: Path) -> None:
     ("sim_node:\n  ros__parameters:\n    start_paused: [1\n",
      "sim_node: {file}: not valid YAML (line 4, column 1): expected ',' or ']', but got '<stream end>'"),
     ("sim_node:\n  ros__parameters:\n    config: ringg\n",
-     "sim_node: ringg: field '<file>': no such file; a configuration is one of chain, ring, gripper, ring31, "
+     "sim_node: ringg: field '<file>': no such file; a configuration is one of chain, ring, gripper, ring-mm-gravity, ring31, "
      "two-chain or the path to a YAML file"),
 ])
 def test_start_up_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str,
