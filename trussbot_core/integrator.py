@@ -1,49 +1,39 @@
-"""The simulator: a linearly implicit overdamped step over the truss stiffness, then projection.
+"""The simulator: each step solved to quasi-static equilibrium by a projected Newton loop.
 
-One step of length dt (paper: 0.05 s) from vertices q (V, 3):
+One step of length dt (paper: 0.05 s) from vertices q₀ (V, 3) minimises the step's incremental
+potential over rigid module motions (the paper's edges are ~700× stiffer than its joints, so
+each module moves rigidly: a configuration change is ξ (6N,) = a translation and rotation per
+module, δp = δt + δθ × (p − c) to first order, p = c + δt + exp(δθ)(p − c) when applied):
 
-1. Forces at the current geometry: joint springs −∇E (so any prestress is included), tendons
-   (eq. 7), gravity (eq. 12), ground normal (eq. 13–14), self-collision (eq. 8–11), and
-   ``external_forces``.
-2. Displacement from the stiffness (eq. 6, F = K Δq) in the limit of rigid edges: the paper's
-   edges (100 N/mm) are ~700× stiffer than its joints, so each module moves rigidly,
-   Δq = J ξ with ξ (6N,) = a small translation and rotation per module and J (3V, 6N) the
-   rigid-motion Jacobian (δp = δt + δθ × (p − c)). Edge springs then store no energy
-   (JᵀK_edge J = 0) and ξ solves the reduced system
+    E(q) = E_joint + ½γ_t Σ max(L − l, 0)² − (F_gravity + F_external)·q + γ_n Σ Φ(z)
+           + ½(b/dt)|q − q₀|² + Σ_contacts D(u)      (+ the self-collision barrier)
 
-       Jᵀ (K_joint + H_t + H_n + H_c + S + (b/dt)·I) J ξ = Jᵀ (F + F_fric)
+1. At the iterate q: the total force F = −∇E (V, 3) and the residual r = JᵀF (6N,).
+2. Hessian H = Jᵀ(K_joint + H_t + H_n + S_f + (b/dt)·I)J + H_c + G: joint springs (exact),
+   taut tendons with their tension's geometric term (exact), the ground barrier, the friction
+   potential's Hessian S_f, the collision barrier as rank-one terms, and each module's
+   rotational geometric stiffness G_i = Σ_v (f_v·r_v)I − ½(f_v r_vᵀ + r_v f_vᵀ)
+   (:func:`geometric_stiffness`).
+3. ξ = H⁻¹r; where H is not positive definite, a Levenberg–Marquardt shift, then G projected
+   to its PSD part (``_definite_factorization``).
+4. The move is capped at ``max_step`` per vertex (trust region) and shortened so that no pair of
+   modules closes more than half its gap (``_collision_step_limit``), then accepted by an
+   Armijo line search on E (``_line_search``; the collision forces enter as their work).
+5. Stop when an update moves no vertex more than ``newton_tol`` at full length, or after
+   ``newton_max_iter`` iterations (``StepInfo.iterations``, ``.residual``, ``.converged``).
 
-   K_joint = AᵀCA of the connection rows (eq. 5), H_t the stiffness of taut tendons (with their
-   tension's geometric term), H_n/H_c of the ground and collision barriers (so stiff contacts do
-   not overshoot), S the tangential stick springs of friction, and b (``drag``, N·s/m per vertex
-   coordinate) a viscous drag that makes K's zero modes (rigid motions, mechanisms) move at a
-   finite rate. This is one backward-Euler step of the overdamped dynamics b·q̇ = F(q),
-   linearised at q: first order in dt, with the static equilibria F = 0 as fixed points. The
-   largest vertex displacement is capped at ``max_step`` (trust region), and the step is
-   shortened so that no pair of modules closes more than half its gap (``_collision_step_limit``).
-3. Friction (eq. 15, sign corrected to oppose sliding): a vertex that touches the ground gets a
-   contact anchor (its tangential position when contact began) and a tangential stick spring
-   k_f to it, solved implicitly with everything else. If the spring force after the step, the
-   tangential force needed to hold the vertex, exceeds μ|N|, the vertex slips: its spring is
-   replaced by the force μ|N| against the sliding (a re-solve without those springs, see
-   below) and its anchor moves with it. Sticking vertices therefore do not creep.
-4. Update and projection: each module is moved by its exact rigid motion (rotation by the
-   exponential map of δθ, the Rodrigues formula, via scipy's ``Rotation``), then replaced by
-   the regular tetrahedron of side s closest to it in the least-squares sense (batched Kabsch,
-   the exact minimiser of Σ|p − p̂|² over rigid placements; for modules already rigid to
-   round-off its rotation is one Newton–Schulz polar step, see ``move_and_project``), which
-   removes round-off: edge lengths hold to machine precision.
-   Joints stay springs (they are compliant by design: closing them exactly would lock the ring).
-
-The reduced matrix (6N × 6N) is factorized banded when the joints allow a narrow band
-(Cholesky, modules in a bandwidth-reducing order; tendons between distant modules and
-collision terms as a low-rank Woodbury term: the ring, chains), else dense (Cholesky, ≤ 40
-modules) or sparse (LU, minimum-degree ordering; see ``reduced``). The friction re-solve
-updates the factorization by a low-rank Woodbury term (dense; sparse with few slipping
-contacts) or refactorizes the released matrix (banded; sparse with many). Everything fixed by
-the topology (index arrays, block positions, the band order) is built once in the constructor.
-Divergence (non-finite state, a joint torn open by more than a side, runaway motion) raises
-``SimulationDiverged``.
+Each iterate is the exact rigid motion of every module (Rodrigues via scipy's ``Rotation``)
+projected onto its regular tetrahedron (``move_and_project``): edge lengths hold to machine
+precision. Friction (eq. 15, corrected): a ground contact is an elastic-plastic spring to its
+anchor, f = −min(k_f, μ|N|/|u|)u with the normal force lagged from the step's start, iterated
+with the loop; after the step sliding contacts drag their anchors along
+(``forces.anchored_friction``), so a held truss does not creep. Commanded tendon lengths move
+towards their targets at ``tendon_speed`` (``_advance_tendons``). ``mode_drag`` adds a drag along
+one pattern of motion (pacing a couple-driven mechanism). The reduced matrix is factorized
+banded (``reduced.BandedCholesky``; far couplings as a low-rank term, split so that the band
+stays definite), else dense or sparse. Divergence (non-finite state, a joint torn open by more
+than a side, runaway motion, a Hessian indefinite under every shift) raises
+``SimulationDiverged``. docs/simulator.md gives the equations.
 """
 
 from __future__ import annotations
