@@ -32,6 +32,8 @@ from trussbot_core.integrator import Simulator, project_modules
 from trussbot_core.springs import spring_energy, spring_hessian
 
 PAPER_SECONDS = {"gripper": (2311, 25.0), "ring": (1200, 196.7)}
+#: The configuration each paper run uses: the ring whose gait everts (docs/ring-weight.md).
+RUN_CONFIGS = {"gripper": "gripper", "ring": "ring-mm-gravity"}
 
 
 class DenseReference:
@@ -115,7 +117,7 @@ def paper_runs(quick: bool) -> list[dict[str, float | str]]:
     rows: list[dict[str, float | str]] = []
     for name, runner in (("gripper", run_gripper), ("ring", run_gait)):
         steps, matlab = PAPER_SECONDS[name]
-        scenario = load_scenario(name)
+        scenario = load_scenario(RUN_CONFIGS[name])
 
         def ours(scenario: Scenario = scenario, runner=runner, steps: int = steps) -> None:  # type: ignore[no-untyped-def]
             runner(Simulator(scenario), steps)
