@@ -64,7 +64,6 @@ LINE_SEARCH_HALVINGS = 5
 #: Levenberg–Marquardt shifts tried on an indefinite Hessian, in units of k_joint per vertex
 #: coordinate (the last with the geometric stiffness PSD-projected too).
 SHIFTS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
-NEWTON_MODE = "project"
 
 
 class SimulationDiverged(RuntimeError):
