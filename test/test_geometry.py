@@ -1,4 +1,4 @@
-"""Rigid helix chain and prestressed ring (paper Sec. II; notes/truss-geometry.md)."""
+"""Rigid helix chain and prestressed ring (paper Sec. II; docs/geometry.md)."""
 
 from __future__ import annotations
 
@@ -177,7 +177,7 @@ def test_measurements_on_a_perturbed_chain() -> None:
 def test_ring_joint_gaps_and_strain(ring31: tuple[topology.Truss, np.ndarray]) -> None:
     truss, q = ring31
     gaps = geometry.connection_gaps(truss, q)
-    # notes/truss-geometry.md: joint gaps under ~1 mm at s = 57.5 mm; the notes' ring
+    # docs/geometry.md: joint gaps under ~1 mm at s = 57.5 mm; the 3-lobed ring
     # (config.RING_STARTS[0]) measures 0.81 mm, rubber-band joints stretched by ~0.11 N
     assert gaps.max() < 1e-3, "joint gaps under a millimetre"
     assert gaps.min() > 0, "a closed ring is prestressed: no joint closes exactly"

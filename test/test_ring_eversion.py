@@ -1,4 +1,4 @@
-"""The 31-module ring's eversion mechanism (notes/ring-eversion-and-units.md, paper Sec. V-C).
+"""The 31-module ring's eversion mechanism (docs/geometry.md, paper Sec. V-C).
 
 The note establishes, for the ring assembled from the equal four-bar helix on a 3-lobed torus
 curve: spring energy 3.69e-4 (side 1, edges 100, joints 0.14), mean radius 1.96 s, and a full
@@ -65,7 +65,7 @@ def test_ring_has_an_exact_mechanism(unit_ring: tuple[topology.Truss, np.ndarray
     eig = np.linalg.eigvalsh(_finite_difference_hessian(truss, q))
     assert np.all(np.abs(eig[:6]) < 1e-7), "six rigid-body modes"
     # the 7th: zero to the accuracy of the relaxation and the difference quotient (the rigid
-    # modes read ~1e-11 here), six orders of magnitude below the 8th (the note: 2.9e-11, 7.0e-5)
+    # modes read ~1e-11 here), six orders of magnitude below the 8th (docs/geometry.md: ~3e-11 against 7e-5)
     assert abs(eig[6]) < 1e-10
     assert eig[7] == pytest.approx(7.0e-5, rel=0.05)
 

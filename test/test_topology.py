@@ -1,4 +1,4 @@
-"""Topology: connection pattern, corner labels, counts (paper Sec. II-A, notes/truss-geometry.md)."""
+"""Topology: connection pattern, corner labels, counts (paper Sec. II-A, docs/geometry.md)."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Search a buildable tendon layout for the 31-module ring gait with the full simulator.
 
-The paper (Section V-C) does not give the ring's tendon attachment points; the layout in
-notes/ring-eversion-and-units.md was derived for a different relaxed ring and does not transfer
+The paper (Section V-C) does not give the ring's tendon attachment points; a layout taken
+earlier on a differently relaxed ring does not transfer
 (docs/ring-gait.md). This tool finds one for *our* ring, scoring every candidate with the
 simulator itself (gravity, ground, friction and self-collision on, unless --bare):
 

@@ -154,7 +154,7 @@ class RingStart:
 
 
 #: Closed starts for the ring, tried in order until one relaxes without overlapping modules.
-#: The first is the ring of notes/ring-eversion-and-units.md: the equal four-bar helix on a
+#: The first is the ring of docs/geometry.md: the equal four-bar helix on a
 #: 3-lobed torus curve, twist corrected to 2 turns. For N = 31 it relaxes to spring energy
 #: 3.69e-4 (s = 1), mean centroid radius 1.96 s, largest joint gap 0.014 s, no overlap, and its
 #: full spring Hessian has a 7th eigenvalue ≈ 0 (next 7.0e-5): an exact mechanism, the eversion

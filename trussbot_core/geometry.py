@@ -1,7 +1,7 @@
 """Rigid geometry of the standard truss: the helix chain and its measurements.
 
 The distinct joint points of a standard chain form one sequence ``a[k]``, ``k = -3 .. 2N-1``;
-module ``i`` is ``(a[2i-3], a[2i-2], a[2i], a[2i+1])`` (notes/truss-geometry.md). Every later
+module ``i`` is ``(a[2i-3], a[2i-2], a[2i], a[2i+1])`` (docs/geometry.md). Every later
 point is the intersection of three spheres of radius ``s`` around earlier points:
 
 - even ``n``: around ``a[n-1], a[n-2], a[n-3]`` (``a[n]`` closes module ``n/2``'s v2 and module

@@ -2,7 +2,7 @@
 
 The paper (Section V) gives edge stiffness 100, joint stiffness 0.14, tendon stiffness 50,
 γ_β 1.0, γ_n 0.7, μ 0.15 and dt 0.05 s without units. The reading that makes them mutually
-sensible (notes/ring-eversion-and-units.md) is kg, N, mm: stiffnesses in N/mm, forces in N.
+sensible (docs/geometry.md, "Units") is kg, N, mm: stiffnesses in N/mm, forces in N.
 Converted to SI: k_edge = 1e5 N/m, k_joint = 140 N/m, γ_t = 5e4 N/m (a tendon is a stiff
 one-sided spring, i.e. the gain of the servo's length control), γ_β = 1 N, γ_n = 0.7 N.
 """

@@ -156,7 +156,7 @@ def bar_frame_2d(paths: Mapping[str, np.ndarray], c_key: str = "C", d_key: str =
 # gripper (Section V-A, Fig. 5-6)
 
 #: Tracked points on the inside of the 8-module gripper, as (module, corner). The joint sequence
-#: a[k] of the chain (notes/truss-geometry.md) with the tendons at modules 1 and 6:
+#: a[k] of the chain (docs/geometry.md) with the tendons at modules 1 and 6:
 #: C = a[3] = (1, v3) = (3, v0) and D = a[9] = (4, v3) = (6, v0) are the ends of the centre bar
 #: (the two joints by which the tendon modules hang on the centre); B = a[0] = (1, v1) and
 #: E = a[12] = (6, v2) are the inner corners of the tendon modules (the closing tendon runs B-E),

@@ -3,7 +3,7 @@
 A truss of N regular tetrahedral modules has 4N vertices (module ``i``'s corner ``a`` is vertex
 ``4*i + a``) and 6N edges. A connection ``[i, a, j, b]`` joins corner ``a`` of module ``i`` to
 corner ``b`` of module ``j`` (a compliant rubber-band joint). The standard TrussBot pattern joins
-module ``i`` to modules ``i±1`` and ``i±2`` (notes/truss-geometry.md): corner v2 of module ``i``
+module ``i`` to modules ``i±1`` and ``i±2`` (docs/geometry.md): corner v2 of module ``i``
 meets v1 of module ``i+1``, v3 of module ``i`` meets v0 of module ``i+2``.
 """
 
