@@ -11,53 +11,34 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from ros_harness import Harness
 
 N_BURST = 300
 RATE_HZ = 1000.0
 
 
-class Client:
-    """An rclpy node of its own Context: publishers, subscriptions, spinning, service calls."""
+class Client(Harness):
+    """The test harness on a Context of its own (an outside client, not the test's): its probe
+    node is ``node``; spinning and service calls as in :class:`ros_harness.Harness`."""
 
     def __init__(self) -> None:
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
 
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("outside_client", context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-
-    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            assert time.monotonic() < deadline, f"timed out waiting for {what}"
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 20.0) -> Any:
-        client = self.node.create_client(srv_type, name)
-        self.spin_until(client.service_is_ready, timeout, f"service {name}")
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout, f"answer of {name}")
-        return future.result()
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        super().__init__(ctx)
+        self.node = self.probe
 
     def close(self) -> None:
         import rclpy
 
-        self.executor.shutdown()
-        self.node.destroy_node()
+        super().close()
         rclpy.try_shutdown(context=self.ctx)
 
 
@@ -239,7 +220,7 @@ def test_a_string_for_rate_factor_is_refused_and_the_node_keeps_running(robots: 
 
     def set_rate(value: ParameterValue) -> Any:
         request = SetParameters.Request(parameters=[Parameter(name="rate_factor", value=value)])
-        return client.call(SetParameters, "/robot1/sim_node/set_parameters", request).results[0]
+        return client.call(SetParameters, "/robot1/sim_node/set_parameters", request, timeout=20.0).results[0]
 
     for bad in (ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="fast"),
                 ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True),
@@ -253,6 +234,6 @@ def test_a_string_for_rate_factor_is_refused_and_the_node_keeps_running(robots: 
     ok = set_rate(ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2))
     assert ok.successful, ok.reason
     read_only = client.call(SetParameters, "/robot1/sim_node/set_parameters", SetParameters.Request(parameters=[
-        Parameter(name="frame_id", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="x"))]))
+        Parameter(name="frame_id", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="x"))]), timeout=20.0)
     assert not read_only.results[0].successful
     assert robots["sim"].alive()
