@@ -22,14 +22,12 @@ module, δp = δt + δθ × (p − c) to first order, p = c + δt + exp(δθ)(p 
 5. Stop when an update moves no vertex more than ``newton_tol`` at full length, or after
    ``newton_max_iter`` iterations (``StepInfo.iterations``, ``.residual``, ``.converged``).
 
-Each iterate is the exact rigid motion of every module (Rodrigues via scipy's ``Rotation``)
-projected onto its regular tetrahedron (``move_and_project``): edge lengths hold to machine
-precision. Friction (eq. 15, corrected): a ground contact is an elastic-plastic spring to its
-anchor, f = −min(k_f, μ|N|/|u|)u with the normal force lagged from the step's start, iterated
-with the loop; after the step sliding contacts drag their anchors along
-(``forces.anchored_friction``), so a held truss does not creep. Commanded tendon lengths move
-towards their targets at ``tendon_speed`` (``_advance_tendons``). ``mode_drag`` adds a drag along
-one pattern of motion (pacing a couple-driven mechanism). The reduced matrix is factorized
+The terms of E are forces of :mod:`trussbot_core.forcing`, one class each (``Simulator.forces``;
+``Simulator.add_force`` adds one): the step loops over them for energy, forces and stiffness
+and knows none of them by name. Each iterate is the exact rigid motion of every module
+(Rodrigues via scipy's ``Rotation``) projected onto its regular tetrahedron
+(``move_and_project``): edge lengths hold to machine precision. Commanded tendon lengths move
+towards their targets at ``tendon_speed`` (``_advance_tendons``). The reduced matrix is factorized
 banded (``reduced.BandedCholesky``; far couplings as a low-rank term, split so that the band
 stays definite), else dense or sparse. Divergence (non-finite state, a joint torn open by more
 than a side, runaway motion, a Hessian indefinite under every shift) raises
@@ -48,15 +46,31 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from threadpoolctl import ThreadpoolController
 
-from .collision import CollisionResult, SelfCollision, barrier_potential
+from .collision import CollisionResult, SelfCollision
 from .config import Scenario
-from .forces import AnchoredFriction, TendonForces, anchored_friction, gravity_forces, ground_contact, slid_anchors, tendon_forces
-from .reduced import Factorization, ReducedAssembler, RigidFrame, cross
+from .forces import gravity_forces, tendon_forces
+from .forcing import (
+    STICK_STIFFNESS,
+    ContactState,
+    Drag,
+    Force,
+    GroundFriction,
+    JointSprings,
+    Loads,
+    ModeDrag,
+    SelfContact,
+    StepMatrix,
+    Tendons,
+    Term,
+    tendon_blocks,
+)
+from .forcing import Ground as GroundBarrier
+from .reduced import Factorization, ReducedAssembler, RigidFrame
 from .springs import SpringModel
 from .topology import MODULE_EDGES
 
-#: Tangential stiffness of a sticking ground contact, N/m (its elastic give: force / k_f).
-STICK_STIFFNESS = 1e4
+__all__ = ["STICK_STIFFNESS", "Force", "SimulationDiverged", "Simulator", "StepInfo", "Term", "tendon_blocks"]
+
 #: Armijo's sufficient-decrease constant of the line search.
 ARMIJO = 1e-4
 #: Halvings of a Newton move the line search tries before taking the shortest.
@@ -71,53 +85,33 @@ class SimulationDiverged(RuntimeError):
 
 
 @dataclass(frozen=True)
-class _CollisionTerms:
-    pairs: np.ndarray  # (K, 2) module pairs
-    gradients: np.ndarray  # (K, 12) reduced gap gradients
-    stiffness: np.ndarray  # (K,) N/m
-
-
-@dataclass(frozen=True)
-class _StepStart:
-    """What a step lags at its start: ``q`` (V, 3) m; the ground-contact vertices ``at`` (C,),
-    their friction ``anchors`` (C, 2) m and Coulomb limits ``caps`` (C,) = μ|N|, N."""
-
-    q: np.ndarray
-    at: np.ndarray
-    anchors: np.ndarray
-    caps: np.ndarray
-
-
-@dataclass(frozen=True)
 class _Iterate:
-    """One Newton iterate: vertices ``q`` (V, 3) m and what the loop needs there: total force
-    (V, 3) N (drag and friction included), energy J, the terms of its Hessian, the collision
-    detection at ``q``."""
+    """One Newton iterate: vertices ``q`` (V, 3) m, its rigid ``frame``, the total ``energy`` J
+    and ``force`` (V, 3) N, and every force's :class:`~trussbot_core.forcing.Term` (in the
+    simulator's force order)."""
 
     q: np.ndarray
     frame: RigidFrame
     energy: float
     force: np.ndarray
-    tendons: TendonForces
-    ground_k: np.ndarray
-    collision: _CollisionTerms | None
-    collision_result: CollisionResult | None
-    n_pairs: int
-    min_distance: float
-    friction: AnchoredFriction | None
-    spring_energy: float
-    collision_forces: np.ndarray | None  # (V, 3) N, None if no pair is in range
+    terms: tuple[Term, ...]
+
+
+def _stiffness_order(forces: list[Force]) -> list[int]:
+    """Indices of ``forces`` in the order their stiffness is added (by ``stiffness_rank``,
+    stable): a fixed summation order, so a run is reproducible to the bit."""
+    return sorted(range(len(forces)), key=lambda i: forces[i].stiffness_rank)
 
 
 def _energy_change(old: _Iterate, new: _Iterate) -> float:
-    """E(new) − E(old), J: the potentials' difference, minus the work of the self-collision
-    forces along the move by the trapezoid rule. Those act along the centroid axis (eq. 8), not
-    along the gradient of a potential, so they enter the line search as the work they do."""
+    """E(new) − E(old), J: the potentials' difference, minus the work of the forces that are
+    not a potential's gradient (the self-collision forces act along the contact direction, eq.
+    8) along the move, by the trapezoid rule."""
     change = new.energy - old.energy
-    if old.collision_forces is None and new.collision_forces is None:
+    work = [t.work_forces for it in (old, new) for t in it.terms if t.work_forces is not None]
+    if not work:
         return change
-    mean = sum(f for f in (old.collision_forces, new.collision_forces) if f is not None)
-    return change - 0.5 * float(np.einsum("vk,vk->", mean, new.q - old.q))
+    return change - 0.5 * float(np.einsum("vk,vk->", sum(work), new.q - old.q))
 
 
 @dataclass(frozen=True)
@@ -271,16 +265,6 @@ def move_and_project(
     return np.asarray(placed.reshape(-1, 3))
 
 
-def _tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float) -> tuple[np.ndarray, np.ndarray]:
-    """Stiffness of the taut tendons: (indices (K,), Hessian blocks (K, 3, 3) N/m)
-    γ_t·ûûᵀ + γ_t·max(1 − l_k/L, 0)·(I − ûûᵀ) (the tension's geometric term); slack ones add nothing."""
-    taut = (tendons.tensions > 0).nonzero()[0]
-    u = tendons.directions.take(taut, axis=0)
-    outer = u[:, :, None] * u[:, None, :]
-    geo = gamma_t * np.maximum(1.0 - max_lengths.take(taut) / np.maximum(tendons.lengths.take(taut), 1e-15), 0.0)
-    return taut, gamma_t * outer + geo[:, None, None] * (_EYE3 - outer)
-
-
 def geometric_stiffness(frame: RigidFrame, force: np.ndarray, project: bool) -> np.ndarray:
     """(N, 6, 6) rotational geometric stiffness of every module under vertex forces ``force``
     (V, 3) N, in the rotation block: G_i = Σ_v (f_v·r_v) I − ½(f_v r_vᵀ + r_v f_vᵀ), N·m (r_v
@@ -336,23 +320,37 @@ class Simulator:
         self._templates = np.where(orient[:, None, None] > 0, base[None], mirrored[None])
         self._template_scales = template_scales(self._templates)
         self._templates_t = np.ascontiguousarray(np.swapaxes(self._templates, 1, 2))
-        self._gravity = gravity_forces(self.truss.module_mass, self.params.gravity)
+        p = self.params
         self._collision = (
             SelfCollision(
                 self.truss.n_modules,
                 self.collision_exclusions(),
-                d_min=self.params.collision_d_min,
-                d_max=self.params.collision_d_max,
-                gamma_beta=self.params.gamma_beta,
+                d_min=p.collision_d_min,
+                d_max=p.collision_d_max,
+                gamma_beta=p.gamma_beta,
                 backend=collision_backend,
-                margin=2.0 * self.params.max_step,
-                exact_within=self.params.collision_d_max,  # farther pairs: a bound, resolved when they limit a step
+                margin=2.0 * p.max_step,
+                exact_within=p.collision_d_max,  # farther pairs: a bound, resolved when they limit a step
                 regular_side=self.truss.side,
-                direction=self.params.collision_direction,
+                direction=p.collision_direction,
             )
-            if self.params.self_collision
+            if p.self_collision
             else None
         )
+        initial = np.array([t.length for t in self.truss.tendons], dtype=float)
+        self._loads = Loads(gravity_forces(self.truss.module_mass, p.gravity))
+        self._joint_springs = JointSprings(self._springs)
+        self._tendon_force = Tendons(self._tendons, p.gamma_t, initial)
+        self._contact = None if self._collision is None else SelfContact(self._collision, p.gamma_beta)
+        self._mode = ModeDrag(p.dt)
+        self._friction = GroundFriction(p, self.truss.n_vertices) if (p.ground and p.friction and p.mu > 0) else None
+        #: The step's forces in the order their forces are summed (:mod:`trussbot_core.forcing`).
+        self.forces: list[Force] = [self._loads, self._joint_springs, self._tendon_force]
+        self.forces += [GroundBarrier(p)] if p.ground else []
+        self.forces += [self._contact] if self._contact is not None else []
+        self.forces += [Drag(p.drag, p.dt), self._mode]
+        self.forces += [self._friction] if self._friction is not None else []
+        self._stiffness_order = _stiffness_order(self.forces)
         self.reset()
 
     def collision_exclusions(self) -> np.ndarray:
@@ -395,7 +393,8 @@ class Simulator:
         self._q = project_modules(value, self._templates)
 
     def reset(self) -> None:
-        """Back to the scenario's initial vertices and tendon lengths, time 0."""
+        """Back to the scenario's initial vertices and tendon lengths, time 0; no user loads,
+        no mode drag."""
         self.q = self.scenario.q0
         self.time = 0.0
         self.steps = 0
@@ -403,13 +402,51 @@ class Simulator:
         self._targets = self._max_lengths.copy()
         self._start_centroid = self.q.mean(axis=0)
         self.last_info: StepInfo | None = None
-        #: (V, 3) N, user loads added to every step's forces (e.g. a push or a payload).
-        self.external_forces = np.zeros_like(self.q)
-        #: (ŵ (V, 3) unit-norm pattern, c N·s/m) or None: a drag c·(ŵ·q̇) along one pattern of
-        #: motion only (force −(c/dt)(ŵ·Δq)ŵ), which paces a driven mechanism — e.g. the ring's
-        #: eversion under a couple — while every other mode stays quasi-static.
-        self.mode_drag: tuple[np.ndarray, float] | None = None
-        self._anchors = np.full((len(self.q), 2), np.nan)
+        self._loads.external = np.zeros_like(self.q)
+        for force in self.forces:
+            force.reset(self.q)
+
+    def add_force(self, force: Force) -> None:
+        """Add a force (a :class:`~trussbot_core.forcing.Force`) to every following step; its
+        forces are summed after the built-in ones."""
+        if not isinstance(force, Force):
+            raise TypeError(f"a force must be a trussbot_core.forcing.Force, got {type(force).__name__}")
+        force.reset(self.q)
+        self.forces.append(force)
+        self._stiffness_order = _stiffness_order(self.forces)
+
+    @property
+    def _max_lengths(self) -> np.ndarray:
+        """(T,) current maximum lengths l_k, m: the tendon force's own array."""
+        return self._tendon_force.max_lengths
+
+    @_max_lengths.setter
+    def _max_lengths(self, value: np.ndarray) -> None:
+        self._tendon_force.max_lengths = value
+
+    @property
+    def external_forces(self) -> np.ndarray:
+        """(V, 3) N, user loads added to every step's forces (e.g. a push or a payload); set it
+        or write into it."""
+        return self._loads.external
+
+    @external_forces.setter
+    def external_forces(self, value: np.ndarray) -> None:
+        value = np.asarray(value, dtype=float)
+        if value.shape != self._q.shape:
+            raise ValueError(f"external_forces must have shape {self._q.shape}, got {value.shape}")
+        self._loads.external = value
+
+    @property
+    def mode_drag(self) -> tuple[np.ndarray, float] | None:
+        """(ŵ (V, 3) unit-norm pattern, c N·s/m) or None: a drag c·(ŵ·q̇) along one pattern of
+        motion only (``forcing.ModeDrag``), which paces a driven mechanism — e.g. the ring's
+        eversion under a couple — while every other mode stays quasi-static."""
+        return self._mode.mode
+
+    @mode_drag.setter
+    def mode_drag(self, value: tuple[np.ndarray, float] | None) -> None:
+        self._mode.mode = value
 
     def set_tendon_lengths(self, lengths: Mapping[str, float], immediately: bool = False) -> None:
         """Command maximum lengths l_k (m) by tendon name; values are clipped to the tendon's
@@ -451,77 +488,62 @@ class Simulator:
 
     # -- the step -------------------------------------------------------------------------------
 
-    def _factorize(self, it: _Iterate, start: _StepStart, shift: float = 0.0, project: bool = False) -> Factorization:
-        """Factorization of the reduced Hessian at ``it``:
-        Jᵀ(K_joint + H_t + H_n + S + (b/dt + ``shift``)·I)J + H_c + G, with the rotational
-        geometric stiffness G of every module (its PSD part if ``project``)."""
-        p = self.params
-        taut, t_blocks = _tendon_blocks(it.tendons, self._max_lengths, p.gamma_t)
-        axes = np.full((self.truss.n_vertices, 3), p.drag / p.dt + shift)
-        axes[:, 2] += it.ground_k
-        diag: np.ndarray = axes
-        if it.friction is not None:  # full vertex blocks: the sliding contacts' tangent is anisotropic
-            diag = np.zeros((len(axes), 3, 3))
-            diag[:, [0, 1, 2], [0, 1, 2]] = axes
-            diag[start.at, :2, :2] += it.friction.stiffness
-        coll = it.collision
-        rank_one = None if coll is None else (coll.pairs, coll.gradients, coll.stiffness)
-        blocks = geometric_stiffness(it.frame, it.force, project)
-        return self._assembler.assemble(it.frame, t_blocks, diag, rank_one, which=taut, module_blocks=blocks)
+    def _step_matrix(self, it: _Iterate, shift: float) -> StepMatrix:
+        """The forces' parts of the reduced Hessian at ``it`` on a diagonal ``shift`` (N/m),
+        added in their ``stiffness_rank`` order (:class:`~trussbot_core.forcing.StepMatrix`)."""
+        matrix = StepMatrix(np.full((self.truss.n_vertices, 3), shift))
+        for i in self._stiffness_order:
+            self.forces[i].add_stiffness(it.terms[i], matrix)
+        return matrix
 
-    def _newton_direction(self, it: _Iterate, start: _StepStart) -> np.ndarray:
+    def _factorize(self, it: _Iterate, shift: float = 0.0, project: bool = False) -> tuple[Factorization, StepMatrix]:
+        """Factorization of the reduced Hessian at ``it``: Jᵀ(K_joint + the forces' vertex
+        terms + ``shift``·I)J + their rank-one and module terms + G, with the rotational
+        geometric stiffness G of every module under the total force (its PSD part if ``project``);
+        also the forces' parts it was made of."""
+        matrix = self._step_matrix(it, shift)
+        diag = matrix.vertex_stiffness()
+        blocks = geometric_stiffness(it.frame, it.force, project)
+        for extra in matrix.module_blocks:
+            blocks = blocks + extra
+        factorization = self._assembler.assemble(
+            it.frame, matrix.tendon_blocks, diag, matrix.joined_rank_one(), which=matrix.tendon_which, module_blocks=blocks
+        )
+        return factorization, matrix
+
+    def _newton_direction(self, it: _Iterate) -> np.ndarray:
         """ξ (6N,) solving H ξ = JᵀF at ``it`` with the exact Hessian H when it is positive
         definite; where it is not (negative curvature from the prestress: G), with G
         PSD-projected module by module, plus a Levenberg–Marquardt shift σ if that is not
         enough (σ = ``SHIFTS`` × k_joint per vertex coordinate, the first that factorizes):
-        a descent direction either way."""
+        a descent direction either way. Global rank-one terms (the mode drag) by
+        Sherman–Morrison (one) or Woodbury (several) on the same factors."""
         rhs = it.frame.reduce_forces(it.force)
-        factorization = self._definite_factorization(it, start)
+        factorization, matrix = self._definite_factorization(it)
         x = np.asarray(factorization.solve(rhs))
-        if self.mode_drag is None:
+        if not matrix.global_rank_one:
             return x
-        # the mode drag's Hessian c·g gᵀ (g = Jᵀŵ) by Sherman–Morrison on the same factors
-        g = it.frame.reduce_forces(self.mode_drag[0])
-        c = self.mode_drag[1] / self.params.dt
-        a_inv_g = np.asarray(factorization.solve(g))
-        return x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
+        if len(matrix.global_rank_one) == 1:
+            pattern, c = matrix.global_rank_one[0]
+            g = it.frame.reduce_forces(pattern)
+            a_inv_g = np.asarray(factorization.solve(g))
+            return x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
+        u = np.stack([it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one], axis=1)  # (6N, m)
+        c_inv = np.diag([1.0 / c for _, c in matrix.global_rank_one])
+        a_inv_u = np.stack([np.asarray(factorization.solve(col)) for col in u.T], axis=1)
+        return x - a_inv_u @ np.linalg.solve(c_inv + u.T @ a_inv_u, u.T @ x)
 
-    def _definite_factorization(self, it: _Iterate, start: _StepStart) -> Factorization:
+    def _definite_factorization(self, it: _Iterate) -> tuple[Factorization, StepMatrix]:
         """The factorization of :meth:`_newton_direction`'s matrix: exact, else shifted or
         with the geometric stiffness projected (the first of those that is positive definite)."""
         attempts = [(0.0, False)] + [(s * self.params.k_joint, False) for s in SHIFTS[:3]] + [(0.0, True)]
         attempts += [(s * self.params.k_joint, True) for s in SHIFTS]
         for shift, project in attempts:
             try:
-                return self._factorize(it, start, shift, project)
+                return self._factorize(it, shift, project)
             except np.linalg.LinAlgError:
                 continue
         raise SimulationDiverged(f"step {self.steps + 1}: the reduced Hessian stays indefinite under every shift")
-
-    def _collision_terms(self, q: np.ndarray, frame: RigidFrame) -> tuple[np.ndarray, _CollisionTerms | None, int, float]:
-        """Barrier forces (V, 3), their stiffness as rank-one terms k·g gᵀ in reduced
-        coordinates (g = ∂(gap along û)/∂ξ of the two modules (12,)), the number of pairs in
-        range and the smallest candidate distance (m)."""
-        if self._collision is None:
-            return np.zeros_like(q), None, 0, np.inf
-        contact = self._collision.contact_forces(q, frame.centre, frame.r)
-        res = self._collision.result
-        if res is None or len(res.pairs) == 0:
-            return contact.forces, None, 0, np.inf
-        dmin = float(res.min_distance)
-        pairs, u = contact.pairs, contact.directions
-        if not len(pairs):
-            return contact.forces, None, 0, dmin
-        p = self.params
-        r = frame.r.reshape(-1, 4, 3)
-        # gap rate = Σ_a wi_a û·δp_a − Σ_b wj_b û·δp_b; per module: û·δt + (Σ w r × û)·δθ;
-        # both sides at once: rows 0..K−1 module i, K..2K−1 module j
-        arms = np.einsum("ka,kac->kc", np.concatenate([contact.shares_i, contact.shares_j]), r.take(pairs.T.ravel(), axis=0))
-        lever = cross(arms, np.concatenate([u, u]))
-        k = len(pairs)
-        grads = np.concatenate([u, lever[:k], -u, -lever[k:]], axis=1)
-        stiff = -p.gamma_beta * contact.slopes
-        return contact.forces, _CollisionTerms(pairs, grads, stiff), len(pairs), dmin
 
     def _collision_step_limit(self, q: np.ndarray, dq: np.ndarray, res: CollisionResult | None) -> float:
         """Largest fraction (≤ 1) of ``dq`` (V, 3) from ``q`` that closes no candidate pair's gap
@@ -568,59 +590,23 @@ class Simulator:
         reach = self.params.tendon_speed * self.params.dt
         self._max_lengths = self._max_lengths + np.clip(self._targets - self._max_lengths, -reach, reach)
 
-    def _step_start(self, q: np.ndarray) -> _StepStart:
-        """The lagged friction terms of a step from ``q``: its ground contacts, their anchors
-        (a vertex that touches down anchors where it is) and Coulomb limits μ|N(q)|."""
-        p = self.params
-        if not (p.ground and p.friction and p.mu > 0):
-            return _StepStart(q, np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
-        normal = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height).normal
-        at = (normal > 0.0).nonzero()[0]
-        held = self._anchors.take(at, axis=0)
-        fresh = np.isnan(held[:, 0])
-        held[fresh] = q[at[fresh], :2]
-        return _StepStart(q, at, held, p.mu * normal.take(at))
-
-    def _evaluate(self, q: np.ndarray, start: _StepStart) -> _Iterate:
-        """Forces (V, 3) N, energy (J) and stiffness terms at the iterate ``q`` of a step from
-        ``start``: springs, tendons, gravity, ground, self-collision, external loads, the drag
-        (b/dt)(q − q₀) and the anchored friction."""
-        p = self.params
-        spring_energy, grad = self._springs.energy_gradient(q, edge_forces=False)  # Jᵀ∇E_edge = 0: rigid modules
-        tendons = tendon_forces(q, self._tendons, self._max_lengths, p.gamma_t)
-        loads = self._gravity + self.external_forces
-        force = loads - grad
-        force += tendons.forces
-        stretch = np.maximum(tendons.lengths - self._max_lengths, 0.0)
-        energy = spring_energy + 0.5 * p.gamma_t * float(stretch @ stretch) - float(np.einsum("vk,vk->", loads, q))
-        if p.ground:
-            ground = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height)
-            force[:, 2] += ground.normal
-            ground_k = ground.stiffness
-            energy += p.gamma_n * float(barrier_potential(ground.heights, p.ground_d_min, p.ground_d_max).sum())
-        else:
-            ground_k = np.zeros(len(q))
+    def _evaluate(self, q: np.ndarray) -> _Iterate:
+        """Energy (J), total force (V, 3) N and every force's term at the iterate ``q`` of the
+        current step (each force summed in the order of :attr:`forces`)."""
         frame = RigidFrame(q)
-        contact, coll_terms, n_pairs, dmin = self._collision_terms(q, frame)
-        f_coll = None if coll_terms is None else contact  # otherwise no pair is within range: zero
-        if f_coll is not None:
-            force += f_coll
-        moved = q - start.q
-        damping = p.drag / p.dt
-        force -= damping * moved
-        energy += 0.5 * damping * float(np.einsum("vk,vk->", moved, moved))
-        if self.mode_drag is not None:
-            pattern, coefficient = self.mode_drag
-            along = float(np.einsum("vk,vk->", pattern, moved))
-            force -= (coefficient / p.dt * along) * pattern
-            energy += 0.5 * coefficient / p.dt * along * along
-        friction = None
-        if len(start.at):
-            friction = anchored_friction(q.take(start.at, axis=0)[:, :2], start.anchors, start.caps, STICK_STIFFNESS)
-            force[start.at, :2] += friction.forces
-            energy += friction.energy
-        result = self._collision.result if self._collision is not None else None
-        return _Iterate(q, frame, energy, force, tendons, ground_k, coll_terms, result, n_pairs, dmin, friction, spring_energy, f_coll)
+        total = np.zeros(q.shape)
+        terms = tuple(force.evaluate(q, frame, total) for force in self.forces)
+        energy = 0.0
+        for term in terms:
+            energy += term.energy
+        return _Iterate(q, frame, energy, total, terms)
+
+    def _contact_state(self, it: _Iterate) -> ContactState | None:
+        """The self-collision force's findings at ``it`` (None without self-collision)."""
+        if self._contact is None:
+            return None
+        state: ContactState = it.terms[self.forces.index(self._contact)].data
+        return state
 
     def _step(self) -> StepInfo:
         p = self.params
@@ -628,73 +614,69 @@ class Simulator:
         if not np.isfinite(q0).all():
             raise SimulationDiverged(f"step {self.steps + 1}: the state holds non-finite vertex positions")
         self._advance_tendons()
-        start = self._step_start(q0)
-        it = self._evaluate(q0, start)
+        for force in self.forces:
+            force.begin_step(q0)
+        it = self._evaluate(q0)
         iterations, update, converged = 0, math.inf, False
         while iterations < p.newton_max_iter:
             iterations += 1
-            xi = self._newton_direction(it, start)
+            xi = self._newton_direction(it)
             dq = it.frame.expand(xi)
             update = _largest_norm(dq)
             if not np.isfinite(update):
                 raise SimulationDiverged(f"step {self.steps + 1}: non-finite Newton update")
             scale = min(1.0, p.max_step / update) if update > 0 else 1.0
-            scale *= self._collision_step_limit(it.q, dq if scale == 1.0 else scale * dq, it.collision_result)
-            it = self._line_search(it, start, xi, scale)
+            contact = self._contact_state(it)
+            scale *= self._collision_step_limit(it.q, dq if scale == 1.0 else scale * dq, None if contact is None else contact.result)
+            it = self._line_search(it, xi, scale)
             if update <= p.newton_tol and scale == 1.0:
                 converged = True
                 break
         q_new = it.q
         max_gap = self._check(q_new)
-        self._settle_anchors(start, q_new)
+        for force in self.forces:
+            force.end_step(q_new)
         self._q = q_new
         self.steps += 1
         self.time = self.steps * p.dt
-        self.last_info = StepInfo(
+        self.last_info = self._step_info(it, q0, max_gap, iterations, update, converged)
+        return self.last_info
+
+    def _step_info(self, it: _Iterate, q0: np.ndarray, max_gap: float, iterations: int, update: float, converged: bool) -> StepInfo:
+        """The diagnostics of a step from ``q0`` that ended at the iterate ``it``."""
+        contact = self._contact_state(it)
+        friction = None if self._friction is None else it.terms[self.forces.index(self._friction)].data
+        return StepInfo(
             step=self.steps,
             time=self.time,
-            max_displacement=_largest_norm(q_new - q0),
-            spring_energy=it.spring_energy,
+            max_displacement=_largest_norm(it.q - q0),
+            spring_energy=it.terms[self.forces.index(self._joint_springs)].data,
             max_joint_gap=max_gap,
-            contacts=len(start.at),
-            slipping=0 if it.friction is None else int(np.count_nonzero(it.friction.slipping)),
-            collision_pairs=it.n_pairs,
-            min_collision_distance=it.min_distance,
+            contacts=0 if self._friction is None else len(self._friction.start.at),
+            slipping=0 if friction is None else int(np.count_nonzero(friction.slipping)),
+            collision_pairs=0 if contact is None else contact.n_pairs,
+            min_collision_distance=math.inf if contact is None else contact.min_distance,
             iterations=iterations,
             residual=update,
             converged=converged,
         )
-        return self.last_info
 
-    def _line_search(self, it: _Iterate, start: _StepStart, xi: np.ndarray, scale: float) -> _Iterate:
+    def _line_search(self, it: _Iterate, xi: np.ndarray, scale: float) -> _Iterate:
         """The iterate along the Newton direction ``xi`` from ``it``: the first of the lengths
         ``scale``, ``scale``/2, … (at most ``LINE_SEARCH_HALVINGS`` halvings) that lowers the
         energy by Armijo's condition, else the shortest (the barrier forces act along the
-        centroid axis, not exactly along the gradient of their potential, so near contacts the
-        energy is a slightly inconsistent merit and must not stall the loop)."""
+        contact direction, not exactly along the gradient of their potential, so near contacts
+        the energy is a slightly inconsistent merit and must not stall the loop)."""
         slope = float(it.frame.reduce_forces(it.force) @ xi)  # −dE/dα at α = 0 (> 0: descent)
         alpha = scale
         trial = it
         for _ in range(LINE_SEARCH_HALVINGS + 1):
             q_try = move_and_project(it.frame, alpha * xi, self._templates, self._template_scales, self._templates_t)
-            trial = self._evaluate(q_try, start)
+            trial = self._evaluate(q_try)
             if _energy_change(it, trial) <= -ARMIJO * alpha * slope:
                 return trial
             alpha *= 0.5
         return trial
-
-    def _settle_anchors(self, start: _StepStart, q: np.ndarray) -> None:
-        """Anchors after the step to ``q``: contacts that slid drag theirs along (to the stick
-        range), vertices off the ground lose theirs, vertices that touched down get theirs at
-        the next step's start."""
-        p = self.params
-        anchors = np.full_like(self._anchors, np.nan)
-        if len(start.at):
-            anchors[start.at] = slid_anchors(q.take(start.at, axis=0)[:, :2], start.anchors, start.caps, STICK_STIFFNESS)
-            if p.ground:
-                off = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height).normal <= 0.0
-                anchors[off] = np.nan
-        self._anchors = anchors
 
     def _check(self, q: np.ndarray) -> float:
         """Raise SimulationDiverged on a meaningless state; return the largest joint gap (m)."""

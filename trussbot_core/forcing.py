@@ -1,0 +1,339 @@
+"""The step's forces: one small protocol, one class per term of the incremental potential.
+
+A :class:`Force` contributes to a Newton iterate of the step (``integrator.Simulator``) its
+energy (J), its vertex forces (added into the iterate's (V, 3) total, N) and its part of the
+reduced Hessian (:class:`StepMatrix`). Forces that lag something over a step (friction's
+anchors, the drag's start) get :meth:`Force.begin_step` and :meth:`Force.end_step`. A new
+force — a torsion spring at the joints, a pipe to climb — is one subclass added with
+``Simulator.add_force``; the step loops over its forces and needs no other change.
+
+Stiffness forms (all in N/m or N·m, what ``reduced.ReducedAssembler`` takes): per-vertex
+diagonal or (3, 3) blocks, the tendons' vertex-pair blocks, rank-one couplings k·g gᵀ of two
+modules' 12 rigid-motion unknowns, (6, 6) blocks per module, and global rank-one terms over
+all unknowns (solved by Sherman–Morrison/Woodbury on the same factors).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .collision import CollisionResult, SelfCollision, barrier_potential
+from .forces import AnchoredFriction, TendonForces, anchored_friction, ground_contact, slid_anchors, tendon_forces
+from .params import ModelParams
+from .reduced import RigidFrame, cross
+from .springs import SpringModel
+
+#: Tangential stiffness of a sticking ground contact, N/m (its elastic give: force / k_f).
+STICK_STIFFNESS = 1e4
+
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
+
+
+@dataclass(frozen=True)
+class Term:
+    """One force's contribution at an iterate: ``energy`` J; ``work_forces`` (V, 3) N for a
+    force that is not the gradient of its energy (it enters the line search as the work it
+    does, see ``integrator``), else None; ``data``: what its stiffness and diagnostics need."""
+
+    energy: float
+    data: Any = None
+    work_forces: np.ndarray | None = None
+
+
+@dataclass
+class StepMatrix:
+    """The parts of the reduced Hessian the forces add at one iterate (the joint springs'
+    constant part and the modules' rotational geometric stiffness are the integrator's).
+
+    ``axes`` (V, 3) N/m: per-vertex stiffness on x, y, z; ``blocks`` (V, 3, 3) N/m, if a force
+    needs full vertex blocks (then used instead of ``axes``, which it includes); ``tendon_which``
+    (K,) / ``tendon_blocks`` (K, 3, 3): the taut tendons' pair blocks; ``rank_one``: (module
+    pairs (K, 2), g (K, 12), k (K,)); ``module_blocks`` (N, 6, 6); ``global_rank_one``:
+    (pattern (V, 3), c N/m) for a term c·(ŵ·δq)² over every vertex."""
+
+    axes: np.ndarray
+    blocks: np.ndarray | None = None
+    tendon_which: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    tendon_blocks: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    rank_one: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
+    module_blocks: list[np.ndarray] = field(default_factory=list)
+    global_rank_one: list[tuple[np.ndarray, float]] = field(default_factory=list)
+
+    def full_blocks(self) -> np.ndarray:
+        """(V, 3, 3) vertex blocks, created from ``axes`` on first use."""
+        if self.blocks is None:
+            self.blocks = np.zeros((len(self.axes), 3, 3))
+            self.blocks[:, [0, 1, 2], [0, 1, 2]] = self.axes
+        return self.blocks
+
+    def vertex_stiffness(self) -> np.ndarray:
+        """What the assembler takes as its diagonal: ``blocks`` if any force made them, else ``axes``."""
+        return self.axes if self.blocks is None else self.blocks
+
+    def joined_rank_one(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Every rank-one coupling as one (pairs, g, k) triple, or None."""
+        if not self.rank_one:
+            return None
+        if len(self.rank_one) == 1:
+            return self.rank_one[0]
+        pairs, grads, stiff = zip(*self.rank_one, strict=True)
+        return np.concatenate(pairs), np.concatenate(grads), np.concatenate(stiff)
+
+
+class Force:
+    """A term of the step's potential (the module docstring). Subclasses implement
+    :meth:`evaluate`; the other hooks default to nothing. Forces are summed in the simulator's
+    order, their stiffness in the order of ``stiffness_rank`` (then the simulator's order): a
+    fixed order of floating-point sums, so runs repeat to the bit."""
+
+    #: Where this force's stiffness is added among the others' (lower first).
+    stiffness_rank = 0
+
+    def reset(self, q: np.ndarray) -> None:
+        """Back to the start of a run at vertices ``q`` (V, 3), m (drop lagged state)."""
+
+    def begin_step(self, q0: np.ndarray) -> None:
+        """A step starts from ``q0`` (V, 3), m: lag what the step holds fixed."""
+
+    def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
+        """Add this force at the iterate ``q`` (V, 3) m into ``total`` (V, 3) N; return its term."""
+        raise NotImplementedError
+
+    def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
+        """Add the Hessian of this force's energy at ``term``'s iterate into ``matrix``."""
+
+    def end_step(self, q: np.ndarray) -> None:
+        """The step ended at ``q`` (V, 3), m: update the lagged state."""
+
+
+class Loads(Force):
+    """Gravity (eq. 12) and user loads: constant forces, energy −F·q."""
+
+    def __init__(self, gravity: np.ndarray) -> None:
+        self.gravity = gravity
+        #: (V, 3) N, user loads added to every step's forces (e.g. a push or a payload).
+        self.external = np.zeros_like(gravity)
+
+    def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
+        loads = self.gravity + self.external
+        total += loads
+        return Term(-float(np.einsum("vk,vk->", loads, q)))
+
+
+class JointSprings(Force):
+    """The joint springs (eq. 1–4); the modules are rigid, so the edge springs do no work.
+    Their stiffness is constant in k_joint and built into the assembler."""
+
+    def __init__(self, springs: SpringModel) -> None:
+        self.springs = springs
+
+    def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
+        energy, grad = self.springs.energy_gradient(q, edge_forces=False)  # Jᵀ∇E_edge = 0: rigid modules
+        total -= grad
+        return Term(energy, energy)
+
+
+class Tendons(Force):
+    """Length-controlled tendons (eq. 7): one-sided springs γ_t·max(L − l_k, 0) between vertex
+    ``pairs`` (T, 2); ``max_lengths`` (T,) m is set by the simulator as the servos wind."""
+
+    def __init__(self, pairs: np.ndarray, gamma_t: float, max_lengths: np.ndarray) -> None:
+        self.pairs = pairs
+        self.gamma_t = gamma_t
+        self.max_lengths = max_lengths
+
+    def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
+        tendons = tendon_forces(q, self.pairs, self.max_lengths, self.gamma_t)
+        total += tendons.forces
+        stretch = np.maximum(tendons.lengths - self.max_lengths, 0.0)
+        return Term(0.5 * self.gamma_t * float(stretch @ stretch), tendons)
+
+    def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
+        matrix.tendon_which, matrix.tendon_blocks = tendon_blocks(term.data, self.max_lengths, self.gamma_t)
+
+
+def tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Stiffness of the taut tendons: (indices (K,), Hessian blocks (K, 3, 3) N/m)
+    γ_t·ûûᵀ + γ_t·max(1 − l_k/L, 0)·(I − ûûᵀ) (the tension's geometric term); slack ones add nothing."""
+    taut = (tendons.tensions > 0).nonzero()[0]
+    u = tendons.directions.take(taut, axis=0)
+    outer = u[:, :, None] * u[:, None, :]
+    geo = gamma_t * np.maximum(1.0 - max_lengths.take(taut) / np.maximum(tendons.lengths.take(taut), 1e-15), 0.0)
+    return taut, gamma_t * outer + geo[:, None, None] * (_EYE3 - outer)
+
+
+class Ground(Force):
+    """The ground's barrier (eq. 13–14) at every vertex, energy γ_n Σ Φ(z)."""
+
+    def __init__(self, params: ModelParams) -> None:
+        self.params = params
+
+    def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
+        p = self.params
+        ground = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height)
+        total[:, 2] += ground.normal
+        return Term(p.gamma_n * float(barrier_potential(ground.heights, p.ground_d_min, p.ground_d_max).sum()), ground.stiffness)
+
+    def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
+        matrix.axes[:, 2] += term.data
+
+
+@dataclass(frozen=True)
+class ContactState:
+    """What :class:`SelfContact` found at an iterate: the detection ``result``, the pairs in
+    range ``n_pairs``, the smallest candidate distance ``min_distance`` m, and the barrier's
+    rank-one stiffness (pairs (K, 2), g (K, 12), k (K,) N/m) or None."""
+
+    result: CollisionResult | None
+    n_pairs: int
+    min_distance: float
+    rank_one: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+
+
+class SelfContact(Force):
+    """The self-collision barrier between modules (eq. 8–11). Its forces act along the contact
+    direction chosen by the detector, not exactly along its potential's gradient, so they enter
+    the line search as their work (``Term.work_forces``)."""
+
+    def __init__(self, detector: SelfCollision, gamma_beta: float) -> None:
+        self.detector = detector
+        self.gamma_beta = gamma_beta
+
+    def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
+        contact = self.detector.contact_forces(q, frame.centre, frame.r)
+        res = self.detector.result
+        if res is None or len(res.pairs) == 0:
+            return Term(0.0, ContactState(res, 0, np.inf, None))
+        dmin = float(res.min_distance)
+        pairs, u = contact.pairs, contact.directions
+        if not len(pairs):  # no pair within range: no force
+            return Term(0.0, ContactState(res, 0, dmin, None))
+        total += contact.forces
+        r = frame.r.reshape(-1, 4, 3)
+        # gap rate = Σ_a wi_a û·δp_a − Σ_b wj_b û·δp_b; per module: û·δt + (Σ w r × û)·δθ;
+        # both sides at once: rows 0..K−1 module i, K..2K−1 module j
+        arms = np.einsum("ka,kac->kc", np.concatenate([contact.shares_i, contact.shares_j]), r.take(pairs.T.ravel(), axis=0))
+        lever = cross(arms, np.concatenate([u, u]))
+        k = len(pairs)
+        grads = np.concatenate([u, lever[:k], -u, -lever[k:]], axis=1)
+        stiff = -self.gamma_beta * contact.slopes
+        return Term(0.0, ContactState(res, len(pairs), dmin, (pairs, grads, stiff)), contact.forces)
+
+    def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
+        if term.data.rank_one is not None:
+            matrix.rank_one.append(term.data.rank_one)
+
+
+class Drag(Force):
+    """The step's regulariser: a viscous drag (b/dt)(q − q₀), energy ½(b/dt)|q − q₀|². Its
+    stiffness comes first, onto the Levenberg–Marquardt shift: (b/dt + σ) + the others."""
+
+    stiffness_rank = -1
+
+    def __init__(self, drag: float, dt: float) -> None:
+        self.damping = drag / dt
+        self.q0: np.ndarray | None = None
+
+    def begin_step(self, q0: np.ndarray) -> None:
+        self.q0 = q0
+
+    def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
+        assert self.q0 is not None, "begin_step first"
+        moved = q - self.q0
+        total -= self.damping * moved
+        return Term(0.5 * self.damping * float(np.einsum("vk,vk->", moved, moved)))
+
+    def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
+        matrix.axes += self.damping
+
+
+class ModeDrag(Force):
+    """A drag c·(ŵ·q̇) along one pattern of motion only (force −(c/dt)(ŵ·Δq)ŵ), which paces a
+    driven mechanism — e.g. the ring's eversion under a couple — while every other mode stays
+    quasi-static. ``mode`` = (ŵ (V, 3) unit-norm pattern, c N·s/m), or None (off)."""
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self.mode: tuple[np.ndarray, float] | None = None
+        self.q0: np.ndarray | None = None
+
+    def reset(self, q: np.ndarray) -> None:
+        self.mode = None
+
+    def begin_step(self, q0: np.ndarray) -> None:
+        self.q0 = q0
+
+    def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
+        if self.mode is None:
+            return Term(0.0)
+        assert self.q0 is not None, "begin_step first"
+        pattern, coefficient = self.mode
+        along = float(np.einsum("vk,vk->", pattern, q - self.q0))
+        total -= (coefficient / self.dt * along) * pattern
+        return Term(0.5 * coefficient / self.dt * along * along)
+
+    def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
+        if self.mode is not None:
+            matrix.global_rank_one.append((self.mode[0], self.mode[1] / self.dt))
+
+
+@dataclass(frozen=True)
+class FrictionStart:
+    """What friction lags at a step's start: the ground-contact vertices ``at`` (C,), their
+    ``anchors`` (C, 2) m and Coulomb limits ``caps`` (C,) = μ|N|, N."""
+
+    at: np.ndarray
+    anchors: np.ndarray
+    caps: np.ndarray
+
+
+class GroundFriction(Force):
+    """Coulomb friction (eq. 15, corrected) as an elastic-plastic spring from each ground
+    contact to its anchor, the normal force lagged from the step's start
+    (``forces.anchored_friction``); after the step sliding contacts drag their anchors along
+    (``forces.slid_anchors``), so a held truss does not creep."""
+
+    def __init__(self, params: ModelParams, n_vertices: int) -> None:
+        self.params = params
+        self.anchors = np.full((n_vertices, 2), np.nan)
+        self.start = FrictionStart(np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
+
+    def reset(self, q: np.ndarray) -> None:
+        self.anchors = np.full((len(q), 2), np.nan)
+
+    def begin_step(self, q0: np.ndarray) -> None:
+        p = self.params
+        normal = ground_contact(q0, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height).normal
+        at = (normal > 0.0).nonzero()[0]
+        held = self.anchors.take(at, axis=0)
+        fresh = np.isnan(held[:, 0])
+        held[fresh] = q0[at[fresh], :2]  # a vertex that touches down anchors where it is
+        self.start = FrictionStart(at, held, p.mu * normal.take(at))
+
+    def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
+        s = self.start
+        if not len(s.at):
+            return Term(0.0)
+        friction = anchored_friction(q.take(s.at, axis=0)[:, :2], s.anchors, s.caps, STICK_STIFFNESS)
+        total[s.at, :2] += friction.forces
+        return Term(friction.energy, friction)
+
+    def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
+        friction: AnchoredFriction | None = term.data
+        if friction is not None:  # full vertex blocks: the sliding contacts' tangent is anisotropic
+            matrix.full_blocks()[self.start.at, :2, :2] += friction.stiffness
+
+    def end_step(self, q: np.ndarray) -> None:
+        """Contacts that slid drag their anchors along (to the stick range), vertices off the
+        ground lose theirs, vertices that touched down get theirs at the next step's start."""
+        p, s = self.params, self.start
+        anchors = np.full_like(self.anchors, np.nan)
+        if len(s.at):
+            anchors[s.at] = slid_anchors(q.take(s.at, axis=0)[:, :2], s.anchors, s.caps, STICK_STIFFNESS)
+            off = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height).normal <= 0.0
+            anchors[off] = np.nan
+        self.anchors = anchors
