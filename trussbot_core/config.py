@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from . import geometry, springs
-from .params import BOOL_PARAMS, CHOICE_PARAMS, INT_PARAMS, PARAM_NAMES, PARAM_RANGES, ModelParams
+from .params import BOOL_PARAMS, CHOICE_PARAMS, INT_PARAMS, PARAM_NAMES, PARAM_RANGES, ModelParams, ParamError
 from .topology import HARDWARE_SIDE, Tendon, Truss, chain, ring, two_chain
 
 #: Mass of a passive module, kg: six 1/8" x 1-3/8" spring-steel bars (π·1.5875²·34.925 mm³ ·
@@ -413,10 +413,10 @@ def _params(spec: Any, source: str) -> ModelParams:
         else:
             lo, hi, inclusive = PARAM_RANGES[key]
             values[key] = _number(value, source, f"params.{key}", lo, hi, inclusive)
-    p = ModelParams().with_overrides(**values)
-    _require(p.collision_d_max > p.collision_d_min, source, "params.collision_d_max", "must exceed collision_d_min")
-    _require(p.ground_d_max > p.ground_d_min, source, "params.ground_d_max", "must exceed ground_d_min")
-    return p
+    try:
+        return ModelParams().with_overrides(**values)  # the cross-field rules: ModelParams' own
+    except ParamError as exc:
+        raise ConfigError(source, f"params.{exc.name}", exc.problem) from None
 
 
 def _gait(spec: Any, tendons: tuple[Tendon, ...], source: str) -> GaitPattern | None:

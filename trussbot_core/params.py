@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields, replace
+from numbers import Integral, Real
 from typing import Any
 
 #: Factor from the paper's stiffness unit (N/mm) to SI (N/m).
@@ -62,7 +63,21 @@ class ModelParams:
     self_collision: bool = True
     friction: bool = True
 
+    def __post_init__(self) -> None:
+        """Every field checked against its type and ``PARAM_RANGES`` / ``CHOICE_PARAMS``:
+        ``ParamError`` names the first that is wrong (so no bad value reaches a simulation)."""
+        for name in PARAM_NAMES:
+            check_param(name, getattr(self, name))
+        if not self.collision_d_max > self.collision_d_min:
+            raise ParamError("collision_d_max", f"must exceed collision_d_min ({self.collision_d_min}), got {self.collision_d_max}")
+        if not self.ground_d_max > self.ground_d_min:
+            raise ParamError("ground_d_max", f"must exceed ground_d_min ({self.ground_d_min}), got {self.ground_d_max}")
+
     def with_overrides(self, **values: Any) -> ModelParams:
+        """A copy with ``values`` replaced (validated; unknown names raise ``ParamError``)."""
+        unknown = sorted(set(values) - set(PARAM_NAMES))
+        if unknown:
+            raise ParamError(unknown[0], f"is not a model parameter; known: {', '.join(PARAM_NAMES)}")
         return replace(self, **values)
 
     def as_dict(self) -> dict[str, Any]:
@@ -96,3 +111,35 @@ BOOL_PARAMS = tuple(f.name for f in fields(ModelParams) if f.type in ("bool", bo
 INT_PARAMS = tuple(f.name for f in fields(ModelParams) if f.type in ("int", int))
 #: name → allowed values of the string parameters.
 CHOICE_PARAMS: dict[str, tuple[str, ...]] = {"collision_direction": ("contact", "centroid", "witness")}
+
+
+class ParamError(ValueError):
+    """A model parameter outside its type or range: ``name`` and what is wrong."""
+
+    def __init__(self, name: str, problem: str) -> None:
+        super().__init__(f"{name}: {problem}")
+        self.name = name
+        self.problem = problem
+
+
+def check_param(name: str, value: Any) -> None:
+    """Raise ``ParamError`` unless ``value`` is a valid ``name``: a bool for the switches, one of
+    ``CHOICE_PARAMS`` for the choices, an integer or a finite real within ``PARAM_RANGES``."""
+    if name in BOOL_PARAMS:
+        if not isinstance(value, bool):
+            raise ParamError(name, f"must be true or false, got {value!r}")
+        return
+    if name in CHOICE_PARAMS:
+        if value not in CHOICE_PARAMS[name]:
+            raise ParamError(name, f"must be one of {list(CHOICE_PARAMS[name])}, got {value!r}")
+        return
+    if isinstance(value, bool) or not isinstance(value, Integral if name in INT_PARAMS else Real):
+        kind = "an integer" if name in INT_PARAMS else "a number"
+        raise ParamError(name, f"must be {kind}, got {value!r}")
+    if not math.isfinite(value):
+        raise ParamError(name, f"must be finite, got {value!r}")
+    lo, hi, lo_inclusive = PARAM_RANGES.get(name, (None, None, True))
+    if lo is not None and (value < lo or (value == lo and not lo_inclusive)):
+        raise ParamError(name, f"must be {'≥' if lo_inclusive else '>'} {lo}, got {value!r}")
+    if hi is not None and value > hi:
+        raise ParamError(name, f"must be ≤ {hi}, got {value!r}")
