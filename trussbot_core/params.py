@@ -136,10 +136,11 @@ def check_param(name: str, value: Any) -> None:
     if isinstance(value, bool) or not isinstance(value, Integral if name in INT_PARAMS else Real):
         kind = "an integer" if name in INT_PARAMS else "a number"
         raise ParamError(name, f"must be {kind}, got {value!r}")
-    if not math.isfinite(value):
+    v = float(value)
+    if not math.isfinite(v):
         raise ParamError(name, f"must be finite, got {value!r}")
     lo, hi, lo_inclusive = PARAM_RANGES.get(name, (None, None, True))
-    if lo is not None and (value < lo or (value == lo and not lo_inclusive)):
+    if lo is not None and (v < lo or (v == lo and not lo_inclusive)):
         raise ParamError(name, f"must be {'≥' if lo_inclusive else '>'} {lo}, got {value!r}")
-    if hi is not None and value > hi:
+    if hi is not None and v > hi:
         raise ParamError(name, f"must be ≤ {hi}, got {value!r}")
