@@ -50,5 +50,11 @@ setup(
             "hardware_bridge = trussbot_ros.hardware_bridge:main",
             "bag_recorder = trussbot_ros.bag_recorder:main",
         ],
+        # what trussbot_core's command line needs from the ROS layer (trussbot_core/plugins.py)
+        "trussbot.run_recorders": ["rosbag2 = trussbot_ros.offline_bag:RunBagWriter"],
+        "trussbot.viewer_sources": [
+            "bag = trussbot_ros.bag_frames:load_bag",
+            "live = trussbot_ros.live_view:serve_live",
+        ],
     },
 )

@@ -24,7 +24,7 @@
 - PNG figures like the paper's: ``gripper_paths.png`` (Fig. 6), ``two_chain_lengths.png``
   (Fig. 7), ``ring_twist.png`` (Fig. 9), and ``snapshots.png``.
 
-``--bag DIR`` also streams the run into a rosbag2 (MCAP) at DIR through ``trussbot_ros.offline_bag``.
+``--bag DIR`` also streams the run into a rosbag2 (MCAP) at DIR through the ``rosbag2`` run recorder that trussbot_ros provides (``plugins``).
 Exit codes: 0 completed, 1 stopped early (diverged or interrupted; outputs written), 2 usage
 or configuration errors.
 """
@@ -44,6 +44,7 @@ import numpy as np
 
 from . import scenarios
 from .config import ConfigError, Scenario, load_scenario
+from .plugins import RUN_RECORDERS, PluginMissing, load_plugin
 
 #: Seconds between summary/trajectory checkpoints during a run.
 CHECKPOINT_S = 10.0
@@ -239,6 +240,12 @@ def run_simulate(args: argparse.Namespace) -> int:
     bag_path = Path(args.bag) if args.bag else None
     if bag_path is not None and bag_path.exists():
         return _usage_error(f"{bag_path}: exists; choose a new directory for the bag")
+    recorder = None
+    if bag_path is not None:
+        try:  # bags are ROS output: the writer lives with the nodes (rosbags only, no rclpy)
+            recorder = load_plugin(RUN_RECORDERS, "rosbag2", "--bag")
+        except PluginMissing as exc:
+            return _usage_error(str(exc))
     if experiment == "ring" and scenario.gait is None:
         return _usage_error(f"{scenario.source}: the ring experiment needs a gait section")
 
@@ -247,12 +254,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     record = RunRecord(out, experiment, scenario, planned, traj)
     record.write_summary(with_metrics=False)
 
-    bag = None
-    if bag_path is not None:
-        # bags are ROS output: the writer lives with the nodes (rosbags only, no rclpy)
-        from trussbot_ros.offline_bag import RunBagWriter
-
-        bag = RunBagWriter(bag_path, scenario)
+    bag = None if recorder is None else recorder(bag_path, scenario)
     last_cmd: dict[str, float] = {}
 
     bar = None

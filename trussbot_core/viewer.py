@@ -11,7 +11,7 @@ or a rosbag2 (MCAP/SQLite bag directory, or its ``.mcap`` file) written by ``bag
 tetrahedra with their edges, the joints (every vertex), the tendons coloured by tension (grey
 slack, green -> yellow -> red at ``--tension-scale`` N) and the ground, with play/pause, a time
 slider, the playback speed and looping. ``--live`` follows a running ``sim_node`` instead
-(``trussbot_ros.live_view``: its ``truss/vertices`` and ``tendon_state``).
+(the ``live`` viewer source of trussbot_ros: its ``truss/vertices`` and ``tendon_state``).
 
 The viewer's web client is part of the viser wheel: nothing is fetched from the internet, the
 page works offline. The server binds ``--host`` (default 127.0.0.1: only this machine can open
@@ -23,8 +23,9 @@ the tendon stiffness come from the configuration: ``--config``, else the ``confi
 ``summary.json`` next to a trajectory, else a shipped configuration with the same number of
 vertices and the same tendon names; for bags also from the ``truss/markers`` tendon segments.
 
-This module imports neither rclpy nor rosbags (bags are read by ``trussbot_ros.bag_frames``,
-imported when needed; viser is imported when serving).
+This module imports neither rclpy nor rosbags: bags are read and live topics followed by the
+viewer sources trussbot_ros registers (``plugins.VIEWER_SOURCES``), loaded when needed; viser
+is imported when serving.
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .plugins import VIEWER_SOURCES, PluginMissing, load_plugin
 
 #: Tetrahedron faces (corner indices of one module), wound outwards for a regular tetrahedron
 #: with either handedness (the mesh is drawn double-sided).
@@ -193,9 +196,12 @@ def load_frames(path: str | Path, config: str | None = None, namespace: str = ""
     is_bag = (p.is_dir() and ((p / "metadata.yaml").is_file() or any(p.glob("*.mcap")) or any(p.glob("*.db3")))) \
         or (p.is_file() and p.suffix in (".mcap", ".db3"))
     if is_bag:
-        from trussbot_ros.bag_frames import load_bag  # rosbags, no rclpy
-
-        return load_bag(p, config=config, namespace=namespace)
+        try:
+            load_bag = load_plugin(VIEWER_SOURCES, "bag", "viewing a rosbag2")  # rosbags, no rclpy
+        except PluginMissing as exc:
+            raise ViewerError(str(exc)) from exc
+        frames: Frames = load_bag(p, config=config, namespace=namespace)
+        return frames
     raise ViewerError(f"{p}: neither a trajectory (.npz, or a directory with trajectory.npz) nor a rosbag2 "
                       "(directory with metadata.yaml, .mcap, .db3)")
 
@@ -500,11 +506,12 @@ def run_view(args: Any) -> int:
     try:
         if args.live:
             try:
-                from trussbot_ros.live_view import serve_live
-            except ImportError as exc:
-                return _error(f"--live needs ROS 2 (rclpy) and the trussbot_ros package: {exc}")
-            return serve_live(namespace=args.namespace, host=args.host, port=args.port, config=args.config,
-                              tension_scale=args.tension_scale, stop=stop, on_ready=ready)
+                serve_live = load_plugin(VIEWER_SOURCES, "live", "--live (ROS 2, rclpy)")
+            except PluginMissing as exc:
+                return _error(str(exc))
+            code: int = serve_live(namespace=args.namespace, host=args.host, port=args.port, config=args.config,
+                                   tension_scale=args.tension_scale, stop=stop, on_ready=ready)
+            return code
         frames = load_frames(args.path, config=args.config, namespace=args.namespace)
         for note in frames.notes:
             sys.stderr.write(f"trussbot: warning: view: {note}\n")
