@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from trussbot_core import analysis, config, geometry, springs, topology
+from trussbot_core import analysis, geometry, springs, topology
 from trussbot_core.params import ModelParams
 from trussbot_core.topology import HARDWARE_SIDE
 
@@ -21,12 +21,12 @@ def helix(n: int) -> tuple[topology.Truss, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def ring31() -> tuple[topology.Truss, np.ndarray]:
-    return topology.ring(31, S), config.ring_vertices(31, S)
+    return topology.ring(31, S), geometry.ring_vertices(31, S)
 
 
 @pytest.fixture(scope="module")
 def ring24() -> tuple[topology.Truss, np.ndarray]:
-    return topology.ring(24, S), config.ring_vertices(24, S, allow_overlap=True)
+    return topology.ring(24, S), geometry.ring_vertices(24, S, allow_overlap=True)
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ S = HARDWARE_SIDE
 @pytest.fixture(scope="module")
 def ring31() -> tuple[topology.Truss, np.ndarray]:
     """The 31-module prestressed ring (relaxed once per process, ~5 s)."""
-    return topology.ring(31, S), config.ring_vertices(31, S)
+    return topology.ring(31, S), geometry.ring_vertices(31, S)
 
 
 def _angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -178,7 +178,7 @@ def test_ring_joint_gaps_and_strain(ring31: tuple[topology.Truss, np.ndarray]) -
     truss, q = ring31
     gaps = geometry.connection_gaps(truss, q)
     # docs/geometry.md: joint gaps under ~1 mm at s = 57.5 mm; the 3-lobed ring
-    # (config.RING_STARTS[0]) measures 0.81 mm, rubber-band joints stretched by ~0.11 N
+    # (geometry.RING_STARTS[0]) measures 0.81 mm, rubber-band joints stretched by ~0.11 N
     assert gaps.max() < 1e-3, "joint gaps under a millimetre"
     assert gaps.min() > 0, "a closed ring is prestressed: no joint closes exactly"
     strain = np.abs(geometry.edge_lengths(q) - S) / S
@@ -199,3 +199,16 @@ def test_ring_modules_do_not_interpenetrate(ring31: tuple[topology.Truss, np.nda
     truss, q = ring31
     detector = SelfCollision(truss.n_modules, truss.connected_module_pairs(), d_min=0.0, d_max=0.25 * S, backend="numpy")
     assert detector.detect(q).min_distance > -2e-4
+
+
+def test_the_ring_is_relaxed_with_the_configurations_own_stiffness() -> None:
+    """The prestress is held by the joints (their gaps barely change with the stiffness), the
+    edges strain by force / k_edge, force ∝ k_joint·gap: the edge strain scales with the ratio."""
+    truss = topology.ring(31, 1.0)
+    soft = geometry.ring_vertices(31, 1.0)
+    stiff = geometry.ring_vertices(31, 1.0, k_joint=10 * ModelParams().k_joint)
+    ratio = geometry.module_regularity_error(stiff, 1.0) / geometry.module_regularity_error(soft, 1.0)
+    assert ratio == pytest.approx(10.0, rel=0.05)
+    assert geometry.connection_gaps(truss, stiff).max() == pytest.approx(geometry.connection_gaps(truss, soft).max(), rel=0.05)
+    sc = config.scenario_from_dict({"truss": {"builder": "ring"}, "params": {"k_joint": 1400.0}, "placement": {"ground": False}})
+    assert np.allclose(sc.q0, stiff * sc.truss.side)

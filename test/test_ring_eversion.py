@@ -3,7 +3,7 @@
 The note establishes, for the ring assembled from the equal four-bar helix on a 3-lobed torus
 curve: spring energy 3.69e-4 (side 1, edges 100, joints 0.14), mean radius 1.96 s, and a full
 spring Hessian whose 7th eigenvalue is ≈ 0 (2.9e-11; the 8th 7.0e-5): an exact mechanism, the
-eversion. These tests re-derive that for ``config.ring_vertices`` with an independent Hessian
+eversion. These tests re-derive that for ``geometry.ring_vertices`` with an independent Hessian
 (central differences of the analytic gradient, no clipping of compressed edges), then drive
 the mechanism in the full simulator (gravity, ground, friction, self-collision on) with a
 uniform couple about the mean circle and check that the ring turns inside out and comes back
@@ -26,7 +26,7 @@ K_EDGE, K_JOINT = 100.0, 0.14  # the paper's values, side-1 units
 
 @pytest.fixture(scope="module")
 def unit_ring() -> tuple[topology.Truss, np.ndarray]:
-    return topology.ring(N, 1.0), config.ring_vertices(N, 1.0)
+    return topology.ring(N, 1.0), geometry.ring_vertices(N, 1.0)
 
 
 def _finite_difference_hessian(truss: topology.Truss, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
@@ -47,7 +47,7 @@ def test_ring_is_the_notes_ring(unit_ring: tuple[topology.Truss, np.ndarray]) ->
     truss, q = unit_ring
     energy, _ = springs.spring_energy(truss, q, K_EDGE, K_JOINT)
     assert energy == pytest.approx(3.69e-4, rel=5e-3)
-    flat = config.place_on_ground(q)  # the ring's mean plane horizontal
+    flat = geometry.place_on_ground(q)  # the ring's mean plane horizontal
     centroids = geometry.module_centroids(flat)
     radius = np.linalg.norm(centroids[:, :2] - centroids[:, :2].mean(axis=0), axis=1).mean()
     assert radius == pytest.approx(1.96, abs=0.01)
@@ -71,7 +71,7 @@ def test_ring_has_an_exact_mechanism(unit_ring: tuple[topology.Truss, np.ndarray
 
 
 def test_eversion_couple_is_a_pure_couple_about_the_mean_circle() -> None:
-    q = config.place_on_ground(config.ring_vertices(N, 0.0575))
+    q = geometry.place_on_ground(geometry.ring_vertices(N, 0.0575))
     forces = scenarios.eversion_couple(q, 0.03).reshape(N, 4, 3)
     m = q.reshape(N, 4, 3)
     centroid = m.mean(axis=1)

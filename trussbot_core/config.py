@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +34,7 @@ import numpy as np
 import yaml
 
 from . import geometry, springs
-from .params import BOOL_PARAMS, CHOICE_PARAMS, INT_PARAMS, PARAM_NAMES, PARAM_RANGES, ModelParams, ParamError
+from .params import BOOL_PARAMS, CHOICE_PARAMS, INT_PARAMS, N_PER_MM, PARAM_NAMES, PARAM_RANGES, ModelParams, ParamError
 from .topology import HARDWARE_SIDE, Tendon, Truss, chain, ring, two_chain
 
 #: Mass of a passive module, kg: six 1/8" x 1-3/8" spring-steel bars (π·1.5875²·34.925 mm³ ·
@@ -132,112 +131,6 @@ class Scenario:
 
 
 # ---------------------------------------------------------------------------------------------
-# geometry of the builders
-
-
-@dataclass(frozen=True)
-class RingStart:
-    """A closed start for the ring: a helix (``modules_per_turn``; None = the equal four-bar,
-    the most modules per turn a rigid helix has, 22.25) with its axis on a circle
-    (``lobes`` = 0) or on a (1, ``lobes``) torus curve of relative ``tube_radius``, its twist
-    corrected to ``turns`` full turns."""
-
-    modules_per_turn: float | None
-    turns: int
-    lobes: int = 0
-    tube_radius: float = 0.0
-
-    def __str__(self) -> str:
-        helix = "equal four-bar" if self.modules_per_turn is None else f"{self.modules_per_turn:g}/turn"
-        axis = f"{self.lobes}-lobed torus curve r={self.tube_radius:g}" if self.lobes else "circle"
-        return f"{helix} on a {axis}, {self.turns} turn(s)"
-
-
-#: Closed starts for the ring, tried in order until one relaxes without overlapping modules.
-#: The first is the ring of docs/geometry.md: the equal four-bar helix on a
-#: 3-lobed torus curve, twist corrected to 2 turns. For N = 31 it relaxes to spring energy
-#: 3.69e-4 (s = 1), mean centroid radius 1.96 s, largest joint gap 0.014 s, no overlap, and its
-#: full spring Hessian has a 7th eigenvalue ≈ 0 (next 7.0e-5): an exact mechanism, the eversion
-#: (docs/ring-gait.md). The others are the helix bent onto a plain circle (14…22.25 modules per
-#: turn, 0…3 corrective turns); for N = 31, (18, 1) relaxes without overlap (energy 4.9e-4, a
-#: soft mode but no mechanism). Other sizes take the first start that relaxes without overlap.
-RING_STARTS: tuple[RingStart, ...] = (
-    RingStart(None, 2, lobes=3, tube_radius=0.15),
-    RingStart(18.0, 1),
-    RingStart(18.0, 2),
-    RingStart(14.0, 2),
-    RingStart(18.0, 0),
-    RingStart(14.0, 1),
-    RingStart(18.0, 3),
-    RingStart(None, 1),
-    RingStart(None, 2),
-)
-
-
-#: Relaxation tolerance of the ring (largest vertex force / (k_edge·side), side-1 units).
-RING_GTOL = 1e-11
-
-
-class RingAssemblyError(ValueError):
-    """No closed start relaxed into a ring without overlapping modules."""
-
-
-def _relax_ring(n_modules: int, start: RingStart) -> np.ndarray:
-    psi = geometry.equal_four_bar_psi() if start.modules_per_turn is None else geometry.psi_odd_for_modules_per_turn(start.modules_per_turn)
-    if start.lobes:
-        q0 = geometry.lobed_helix(n_modules, 1.0, psi, start.lobes, start.tube_radius, start.turns)
-    else:
-        q0 = geometry.bent_helix(n_modules, 1.0, psi, twist_turns=start.turns)
-    # tight: largest vertex force 1e-9 (k_joint·gap ~ 2e-3) resolves the mechanism's
-    # eigenvalue down to ~3e-11 (at 1.4e-7 it reads 2e-8)
-    q, _, _ = springs.relax(ring(n_modules, 1.0), q0, 100.0, 0.14, gtol=RING_GTOL, max_iter=20000)
-    return q
-
-
-def _overlap(n_modules: int, q: np.ndarray) -> float:
-    """Deepest overlap (side units, ≥ 0) between modules that share no joint."""
-    from .collision import SelfCollision
-
-    truss = ring(n_modules, 1.0)
-    res = SelfCollision(n_modules, truss.connected_module_pairs(), d_min=0.0, d_max=0.05, backend="numpy").detect(q)
-    return float(max(0.0, -res.min_distance)) if len(res.pairs) else 0.0
-
-
-@lru_cache(maxsize=8)
-def _relaxed_ring_unit(n_modules: int, allow_overlap: bool) -> np.ndarray:
-    """Prestressed ring of side 1 (relaxed spring energy, edge/joint stiffness ratio 100/0.14)."""
-    tried = []
-    for start in RING_STARTS:
-        q = _relax_ring(n_modules, start)
-        depth = _overlap(n_modules, q)
-        if depth == 0.0 or allow_overlap:
-            return q
-        tried.append(f"{start}: overlap {depth:.3g} s")
-    raise RingAssemblyError(f"no non-overlapping prestressed ring of {n_modules} modules from the starts tried ({'; '.join(tried)})")
-
-
-def ring_vertices(n_modules: int, side: float, allow_overlap: bool = False) -> np.ndarray:
-    """(4N, 3) prestressed ring (m): a closed helix, relaxed (see RING_STARTS).
-
-    Geometry is scale-free (all springs are quadratic), so it is relaxed at side 1 and scaled.
-    Raises RingAssemblyError if every start relaxes into overlapping modules, unless
-    ``allow_overlap`` (then the first start's ring is returned: for K and R analysis only).
-    """
-    return _relaxed_ring_unit(n_modules, allow_overlap) * side
-
-
-def place_on_ground(q: np.ndarray, height: float = 0.0, clearance: float = 1e-3) -> np.ndarray:
-    """Rotate ``q`` so its flattest direction is vertical, centre it in x/y, lowest point at
-    ``height + clearance`` (m)."""
-    centred = q - q.mean(axis=0)
-    _, _, vt = np.linalg.svd(centred, full_matrices=False)
-    frame = vt if np.linalg.det(vt) > 0 else vt * np.array([[1.0], [1.0], [-1.0]])
-    out = centred @ frame.T
-    out[:, 2] += height + clearance - out[:, 2].min()
-    return np.asarray(out)
-
-
-# ---------------------------------------------------------------------------------------------
 # validation helpers
 
 
@@ -313,7 +206,7 @@ def validate_connections(connections: np.ndarray, n_modules: int, source: str, f
 # building
 
 
-def _build_truss(spec: dict[str, Any], source: str, allow_overlap: bool = False) -> tuple[Truss, np.ndarray]:
+def _build_truss(spec: dict[str, Any], source: str, params: ModelParams, allow_overlap: bool = False) -> tuple[Truss, np.ndarray]:
     spec = _mapping(spec, source, "truss", {"builder", "modules", "side", "remove_connections", "add_connections", "modules_per_turn", "psi_odd_deg"})
     builder = spec.get("builder", "chain")
     _require(builder in BUILDERS, source, "truss.builder", f"must be one of {list(BUILDERS)}, got {builder!r}")
@@ -335,8 +228,8 @@ def _build_truss(spec: dict[str, Any], source: str, allow_overlap: bool = False)
         psi = geometry.psi_odd_for_modules_per_turn(turns)
     if builder == "ring":
         try:
-            q = ring_vertices(n, side, allow_overlap=allow_overlap)
-        except RingAssemblyError as exc:
+            q = geometry.ring_vertices(n, side, allow_overlap=allow_overlap, k_edge=params.k_edge, k_joint=params.k_joint)
+        except geometry.RingAssemblyError as exc:
             raise ConfigError(source, "truss.modules", str(exc)) from exc
     else:
         q = geometry.helix_chain_vertices(n, side, psi_odd=psi)
@@ -356,7 +249,8 @@ def _build_truss(spec: dict[str, Any], source: str, allow_overlap: bool = False)
     validate_connections(conn, n, source, "truss.add_connections" if added else "truss.connections")
     truss = replace(truss, connections=conn)
     if added:  # close the new joints: relax the springs from the builder's geometry
-        q, _, _ = springs.relax(truss, q, 100.0, 0.14, gtol=1e-6 * 0.14 / 100.0, max_iter=3000)
+        k_edge, k_joint = params.k_edge / N_PER_MM, params.k_joint / N_PER_MM  # N/mm: the paper's numbers
+        q, _, _ = springs.relax(truss, q, k_edge, k_joint, gtol=1e-6 * k_joint / k_edge, max_iter=3000)
     return truss, q
 
 
@@ -463,14 +357,14 @@ def scenario_from_dict(data: Any, source: str = "<dict>", modules: int | None = 
     truss_spec = dict(raw_truss or {})
     if modules is not None:
         truss_spec["modules"] = modules
-    truss, q = _build_truss(truss_spec, source, allow_overlap)
     params = _params(data.get("params"), source)
+    truss, q = _build_truss(truss_spec, source, params, allow_overlap)
     truss = replace(truss, name=str(data.get("name", truss.name)), module_mass=_masses(data.get("mass"), truss.n_modules, source))
     placement = _mapping(data.get("placement"), source, "placement", {"ground"})
     on_ground = placement.get("ground", params.ground)
     _require(isinstance(on_ground, bool), source, "placement.ground", f"must be true or false, got {on_ground!r}")
     if on_ground:
-        q = place_on_ground(q, params.ground_height, clearance=0.5 * params.ground_d_max)
+        q = geometry.place_on_ground(q, params.ground_height, clearance=0.5 * params.ground_d_max)
     truss = truss.with_tendons(_tendons(data.get("tendons"), truss, q, source))
     gait = _gait(data.get("gait"), truss.tendons, source)
     experiment = data.get("experiment")

@@ -23,7 +23,10 @@ from functools import lru_cache
 import numpy as np
 from scipy.optimize import brentq
 
-from .topology import MODULE_EDGES, Truss
+from .collision import SelfCollision
+from .params import N_PER_MM, ModelParams
+from .springs import relax
+from .topology import MODULE_EDGES, Truss, ring
 
 #: Offset of ``a[0]`` in the stored point array (``a[-3]`` is row 0).
 _OFFSET = 3
@@ -366,3 +369,114 @@ def lobed_helix(n_modules: int, side: float, psi_odd: float, lobes: int, tube_ra
     normal, binormal = _transported_frame(curve)
     at = np.clip(np.searchsorted(arc, x), 0, samples - 1)
     return np.asarray(curve[at] + y[:, None] * normal[at] + z[:, None] * binormal[at])
+
+
+# ---------------------------------------------------------------------------------------------
+# the prestressed ring: a closed helix, relaxed
+
+DEFAULT_K_EDGE, DEFAULT_K_JOINT = ModelParams.k_edge, ModelParams.k_joint
+
+
+@dataclass(frozen=True)
+class RingStart:
+    """A closed start for the ring: a helix (``modules_per_turn``; None = the equal four-bar,
+    the most modules per turn a rigid helix has, 22.25) with its axis on a circle
+    (``lobes`` = 0) or on a (1, ``lobes``) torus curve of relative ``tube_radius``, its twist
+    corrected to ``turns`` full turns."""
+
+    modules_per_turn: float | None
+    turns: int
+    lobes: int = 0
+    tube_radius: float = 0.0
+
+    def __str__(self) -> str:
+        helix = "equal four-bar" if self.modules_per_turn is None else f"{self.modules_per_turn:g}/turn"
+        axis = f"{self.lobes}-lobed torus curve r={self.tube_radius:g}" if self.lobes else "circle"
+        return f"{helix} on a {axis}, {self.turns} turn(s)"
+
+
+#: Closed starts for the ring, tried in order until one relaxes without overlapping modules.
+#: The first is the ring of docs/geometry.md: the equal four-bar helix on a
+#: 3-lobed torus curve, twist corrected to 2 turns. For N = 31 it relaxes to spring energy
+#: 3.69e-4 (s = 1), mean centroid radius 1.96 s, largest joint gap 0.014 s, no overlap, and its
+#: full spring Hessian has a 7th eigenvalue ≈ 0 (next 7.0e-5): an exact mechanism, the eversion
+#: (docs/ring-gait.md). The others are the helix bent onto a plain circle (14…22.25 modules per
+#: turn, 0…3 corrective turns); for N = 31, (18, 1) relaxes without overlap (energy 4.9e-4, a
+#: soft mode but no mechanism). Other sizes take the first start that relaxes without overlap.
+RING_STARTS: tuple[RingStart, ...] = (
+    RingStart(None, 2, lobes=3, tube_radius=0.15),
+    RingStart(18.0, 1),
+    RingStart(18.0, 2),
+    RingStart(14.0, 2),
+    RingStart(18.0, 0),
+    RingStart(14.0, 1),
+    RingStart(18.0, 3),
+    RingStart(None, 1),
+    RingStart(None, 2),
+)
+
+
+#: Relaxation tolerance of the ring (largest vertex force / (k_edge·side), side-1 units).
+RING_GTOL = 1e-11
+
+
+class RingAssemblyError(ValueError):
+    """No closed start relaxed into a ring without overlapping modules."""
+
+
+def _relax_ring(n_modules: int, start: RingStart, k_edge_mm: float, k_joint_mm: float) -> np.ndarray:
+    """The ring from ``start`` at side 1, its springs (stiffness in N/mm) relaxed."""
+    psi = equal_four_bar_psi() if start.modules_per_turn is None else psi_odd_for_modules_per_turn(start.modules_per_turn)
+    if start.lobes:
+        q0 = lobed_helix(n_modules, 1.0, psi, start.lobes, start.tube_radius, start.turns)
+    else:
+        q0 = bent_helix(n_modules, 1.0, psi, twist_turns=start.turns)
+    # tight: largest vertex force 1e-9 (k_joint·gap ~ 2e-3) resolves the mechanism's
+    # eigenvalue down to ~3e-11 (at 1.4e-7 it reads 2e-8)
+    q, _, _ = relax(ring(n_modules, 1.0), q0, k_edge_mm, k_joint_mm, gtol=RING_GTOL, max_iter=20000)
+    return q
+
+
+def _overlap(n_modules: int, q: np.ndarray) -> float:
+    """Deepest overlap (side units, ≥ 0) between modules that share no joint."""
+    truss = ring(n_modules, 1.0)
+    res = SelfCollision(n_modules, truss.connected_module_pairs(), d_min=0.0, d_max=0.05, backend="numpy").detect(q)
+    return float(max(0.0, -res.min_distance)) if len(res.pairs) else 0.0
+
+
+@lru_cache(maxsize=8)
+def _relaxed_ring_unit(n_modules: int, allow_overlap: bool, k_edge_mm: float, k_joint_mm: float) -> np.ndarray:
+    """Prestressed ring of side 1 (relaxed spring energy; only the stiffness ratio matters)."""
+    tried = []
+    for start in RING_STARTS:
+        q = _relax_ring(n_modules, start, k_edge_mm, k_joint_mm)
+        depth = _overlap(n_modules, q)
+        if depth == 0.0 or allow_overlap:
+            return q
+        tried.append(f"{start}: overlap {depth:.3g} s")
+    raise RingAssemblyError(f"no non-overlapping prestressed ring of {n_modules} modules from the starts tried ({'; '.join(tried)})")
+
+
+def ring_vertices(
+    n_modules: int, side: float, allow_overlap: bool = False, k_edge: float = DEFAULT_K_EDGE, k_joint: float = DEFAULT_K_JOINT
+) -> np.ndarray:
+    """(4N, 3) prestressed ring (m): a closed helix, its springs ``k_edge``, ``k_joint`` (N/m)
+    relaxed (see RING_STARTS).
+
+    Geometry is scale-free (all springs are quadratic), so it is relaxed at side 1 (stiffness in
+    N/mm, the paper's numbers) and scaled. Raises RingAssemblyError if every start relaxes into
+    overlapping modules, unless ``allow_overlap`` (then the first start's ring is returned: for
+    K and R analysis only).
+    """
+    return _relaxed_ring_unit(n_modules, allow_overlap, k_edge / N_PER_MM, k_joint / N_PER_MM) * side
+
+
+def place_on_ground(q: np.ndarray, height: float = 0.0, clearance: float = 1e-3) -> np.ndarray:
+    """Rotate ``q`` so its flattest direction is vertical, centre it in x/y, lowest point at
+    ``height + clearance`` (m)."""
+    centred = q - q.mean(axis=0)
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    frame = vt if np.linalg.det(vt) > 0 else vt * np.array([[1.0], [1.0], [-1.0]])
+    out = centred @ frame.T
+    out[:, 2] += height + clearance - out[:, 2].min()
+    return np.asarray(out)
