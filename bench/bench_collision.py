@@ -27,11 +27,8 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from trussbot_core.collision import (
-    SelfCollision,
-    barrier,
-    tetra_distance_reference,
-)
+from trussbot_core.barrier import barrier
+from trussbot_core.collision import SelfCollision, tetra_distance_reference
 
 SIDE = 0.0575
 D_MIN = 0.0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trussbot_core.collision import barrier_with_derivative, clamped_barrier_with_derivative
+from trussbot_core.barrier import barrier_with_derivative, clamped_barrier_with_derivative
 from trussbot_core.forces import coulomb_friction, gravity_forces, ground_contact, tendon_forces
 
 

@@ -46,7 +46,7 @@ Corrections to the printed equations:
 
 * **Barrier (eq. 10).** As printed, β(d) = ((d−d_min)/d)² − ((d_max−d_min)/d_max)² is ≤ 0 on
   (d_min, d_max) – an *attractive* force along p_ci − p_cj – bounded, and identically zero when
-  d_min = 0. We use the repulsive rational barrier (see :func:`barrier`)
+  d_min = 0. We use the repulsive rational barrier (see :func:`trussbot_core.barrier.barrier`)
   β(d) = ((d_max − d)/(d − d_min))², d_min < d < d_max, and 0 for d ≥ d_max.
 * **Distribution (eq. 11).** The printed f_ji/|V_pi| is a typo: f_ji is divided by |V_pj|,
   the size of module j's closest feature; otherwise momentum is not conserved.
@@ -84,11 +84,11 @@ from functools import partial
 from typing import Any, Literal, NamedTuple, cast
 
 import numpy as np
-from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
+from .barrier import DEFAULT_BETA_MAX, barrier_open, barrier_with_derivative, check_range
+
 __all__ = [
-    "DEFAULT_BETA_MAX",
     "DEFAULT_D_MAX",
     "DEFAULT_D_MIN",
     "DEFAULT_GAMMA_BETA",
@@ -96,12 +96,8 @@ __all__ = [
     "CollisionForces",
     "CollisionResult",
     "SelfCollision",
-    "barrier",
-    "barrier_derivative",
-    "barrier_with_derivative",
     "barycentric_weights",
     "brute_force_pairs",
-    "clamped_barrier_with_derivative",
     "closest_vertex_sets",
     "regular_barycentric_weights",
     "segment_closest_points",
@@ -115,8 +111,6 @@ DEFAULT_D_MAX = 2.0e-3
 """Default d_max, m (0.035 of the 57.5 mm module side; see the module docstring)."""
 DEFAULT_GAMMA_BETA = 1.0
 """Default barrier strength γ_β, N (paper: 1.0 in kg·N·mm units, i.e. 1 N)."""
-DEFAULT_BETA_MAX = 1.0e4
-"""Cap of the dimensionless barrier, reached at d − d_min = (d_max − d_min)/101."""
 FEATURE_TOLERANCE = 1.0e-4
 """Barycentric weight above which a corner is in the closest feature (≈ 6 µm at s = 57.5 mm)."""
 BRUTE_FORCE_MAX_MODULES = 40
@@ -145,136 +139,6 @@ def _adjugate_indices() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 _ADJ_A, _ADJ_B, _ADJ_C, _ADJ_D = _adjugate_indices()
-
-
-# ---------------------------------------------------------------------------------------------
-# barrier
-
-
-def _check_range(d_min: float, d_max: float) -> None:
-    if not d_max > d_min:
-        raise ValueError(f"need d_max > d_min, got d_min={d_min}, d_max={d_max}")
-
-
-def barrier(
-    d: ArrayLike, d_min: float, d_max: float, beta_max: float = DEFAULT_BETA_MAX
-) -> np.ndarray:
-    """Dimensionless repulsive barrier β(d), elementwise; force magnitude = γ·β(d) N.
-
-    β(d) = ((d_max − d)/(d − d_min))² for d_min < d < d_max, 0 for d ≥ d_max, capped at
-    ``beta_max`` (and equal to it for d ≤ d_min). Distances in metres (any array shape).
-
-    Why this one: it keeps the paper's squared-ratio form, is zero *with zero slope* at d_max (C¹:
-    no force jump when a pair enters the range), equals 1 at mid-range, increases monotonically as
-    d decreases and diverges like (d − d_min)⁻², so any bounded load (50 N tendons against
-    γ_β = 1 N) is balanced at a finite gap. An IPC-style log barrier diverges only
-    logarithmically: balancing 50 N with γ = 1 N needs (d − d_min)/(d_max − d_min) ≈ e⁻⁵⁰, i.e.
-    interpenetration in practice. The same β serves the ground contact (eq. 13) with γ_n.
-    """
-    _check_range(d_min, d_max)
-    x = np.asarray(d, dtype=float)
-    gap = x - d_min
-    out = np.zeros_like(x)
-    inside = (gap > 0.0) & (x < d_max)
-    ratio = (d_max - x[inside]) / gap[inside]
-    out[inside] = np.minimum(ratio * ratio, beta_max)
-    out[~(gap > 0.0) & ~np.isnan(x)] = beta_max
-    return out
-
-
-def barrier_derivative(
-    d: ArrayLike, d_min: float, d_max: float, beta_max: float = DEFAULT_BETA_MAX
-) -> np.ndarray:
-    """dβ/dd (1/m), elementwise, of :func:`barrier` (≤ 0; finite everywhere).
-
-    −2 (d_max − d)(d_max − d_min)/(d − d_min)³ in the uncapped range, 0 at and beyond d_max, and 0
-    where β is capped (d − d_min ≤ (d_max − d_min)/(1 + √β_max), including penetration).
-    """
-    _check_range(d_min, d_max)
-    x = np.asarray(d, dtype=float)
-    gap = x - d_min
-    out = np.zeros_like(x)
-    inside = (gap > 0.0) & (x < d_max)
-    g = gap[inside]
-    ratio = (d_max - x[inside]) / g
-    val = -2.0 * ratio * (d_max - d_min) / (g * g)
-    out[inside] = np.where(ratio * ratio < beta_max, val, 0.0)
-    return out
-
-
-def barrier_with_derivative(
-    d: np.ndarray, d_min: float, d_max: float, beta_max: float = DEFAULT_BETA_MAX
-) -> tuple[np.ndarray, np.ndarray]:
-    """(:func:`barrier`, :func:`barrier_derivative`) of ``d`` in one pass (same values, same
-    bits), for float arrays ``d`` (m) evaluated at every step (the ground at every vertex)."""
-    _check_range(d_min, d_max)
-    gap = d - d_min
-    beta = np.zeros_like(d)
-    slope = np.zeros_like(d)
-    touching = gap > 0.0
-    inside = np.flatnonzero(touching & (d < d_max))
-    if len(inside):
-        beta[inside], slope[inside] = _barrier_open(d[inside], d_min, d_max, beta_max)
-    beta[~touching & ~np.isnan(d)] = beta_max
-    return beta, slope
-
-
-def clamped_barrier_with_derivative(
-    d: np.ndarray, d_min: float, d_max: float, beta_max: float = DEFAULT_BETA_MAX
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`barrier_with_derivative` (β, dβ/dd in 1/m) of float distances ``d`` (any shape), m,
-    the same values bit for bit (up to the sign of zero slopes), in about half the numpy calls
-    (the ground at the 124 vertices of the ring: 9 against 16 µs).
-
-    Every entry goes through the formula (:func:`_barrier_open`) at a clamped distance instead
-    of selecting the ones in range: distances ≥ d_max (and NaN) are clamped to d_max, where
-    β = 0 with zero slope; distances below d_min + g_cap/4, g_cap = (d_max − d_min)/(1 + √β_max)
-    the gap where the cap starts, to that distance, deep inside the capped range, where
-    β = β_max with zero slope as at and below d_min. Distances in between are their own.
-    """
-    _check_range(d_min, d_max)
-    lowest = d_min + 0.25 * (d_max - d_min) / (1.0 + math.sqrt(beta_max))
-    return _barrier_open(np.maximum(np.fmin(d, d_max), lowest), d_min, d_max, beta_max)
-
-
-def _barrier_in_range(
-    d: np.ndarray, d_min: float, d_max: float, beta_max: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`barrier_with_derivative` (same bits) of distances ``d`` (K,), m, all < ``d_max``
-    (the pairs that receive a force), with fewer array operations when none is ≤ ``d_min``."""
-    if not len(d):
-        return np.zeros(0), np.zeros(0)
-    if not d.min() > d_min:  # (d − d_min > 0 exactly when d > d_min)
-        return barrier_with_derivative(d, d_min, d_max, beta_max)
-    return _barrier_open(d, d_min, d_max, beta_max)
-
-
-def _barrier_open(
-    d: np.ndarray, d_min: float, d_max: float, beta_max: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """β and dβ/dd (1/m) of distances ``d`` (any shape), m, all in (d_min, d_max]: the rational
-    barrier's formula, the one place every other barrier evaluation takes its bits from."""
-    gap = d - d_min
-    ratio = (d_max - d) / gap
-    square = ratio * ratio
-    # −2·ratio·(d_max − d_min)/gap², as ratio·(−2·(d_max − d_min))/gap²: the same rounding (−2· is exact)
-    slope = np.where(square < beta_max, ratio * (-2.0 * (d_max - d_min)) / (gap * gap), 0.0)
-    return np.minimum(square, beta_max), slope
-
-
-def barrier_potential(d: np.ndarray, d_min: float, d_max: float, beta_max: float = DEFAULT_BETA_MAX) -> np.ndarray:
-    """Φ(d) = ∫_d^{d_max} β(s) ds (m), elementwise, of :func:`barrier`: the energy whose negative
-    derivative is the barrier (−dΦ/dd = β). With g = d − d_min and D = d_max − d_min,
-    Φ = D²/g − 2D·ln(D/g) − g on the uncapped range, 0 at and beyond d_max, continued linearly
-    (slope −β_max) below the gap g_cap = D/(1 + √β_max) where β is capped. Used by the step's
-    line search (energy = γ·Φ)."""
-    _check_range(d_min, d_max)
-    span = d_max - d_min
-    g_cap = span / (1.0 + math.sqrt(beta_max))
-    gap = np.minimum(np.asarray(d, dtype=float) - d_min, span)
-    g = np.maximum(gap, g_cap)
-    phi = span * span / g - 2.0 * span * np.log(span / g) - g
-    return np.asarray(phi + beta_max * np.maximum(g_cap - gap, 0.0))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -837,7 +701,7 @@ class SelfCollision:
     ) -> None:
         if n_modules < 1:
             raise ValueError(f"n_modules must be >= 1, got {n_modules}")
-        _check_range(d_min, d_max)
+        check_range(d_min, d_max)
         if gamma_beta < 0.0 or beta_max <= 0.0:
             raise ValueError(f"need gamma_beta >= 0 and beta_max > 0, got {gamma_beta}, {beta_max}")
         if backend not in _BACKENDS:
@@ -1005,7 +869,7 @@ class SelfCollision:
         d_act = d.take(act)
         a = len(act)
         if d_act.min() > self.d_min:  # none penetrates: every pair is pushed at its closest features
-            beta, slope = _barrier_open(d_act, self.d_min, self.d_max, self.beta_max)
+            beta, slope = barrier_open(d_act, self.d_min, self.d_max, self.beta_max)
             masks = self._feature_sets(mods, rel, cent, sides, points)
             n_penetrating = 0
         else:

@@ -1,9 +1,8 @@
 """External and actuation forces (paper eq. 7, 12–15), each a small function on (V, 3) arrays.
 
 All positions in metres, forces in newtons. Self-collision (eq. 8–11) lives in ``collision``;
-its barrier β serves the ground too (eq. 13), evaluated by ``collision``'s clamped formulation
-(fewer numpy calls: these functions run at every step on small arrays, where the per-call
-overhead of numpy is the cost).
+the ground uses the same barrier β (eq. 13, ``barrier``), in its clamped formulation (fewer
+numpy calls at every vertex of every iterate).
 """
 
 from __future__ import annotations
@@ -12,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .collision import clamped_barrier_with_derivative
+from .barrier import clamped_barrier_with_derivative
 
 
 @dataclass(frozen=True)

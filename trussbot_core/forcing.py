@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from .collision import CollisionResult, SelfCollision, barrier_potential
+from .barrier import barrier_potential
+from .collision import CollisionResult, SelfCollision
 from .forces import AnchoredFriction, TendonForces, anchored_friction, ground_contact, slid_anchors, tendon_forces
 from .params import ModelParams
 from .reduced import RigidFrame, cross
