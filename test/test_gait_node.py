@@ -12,8 +12,9 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 from trussbot_msgs.msg import GaitStatus, TendonCommand
 
+from trussbot_core.gait import GaitSequencer
 from trussbot_ros.actuation import load_tendon_config
-from trussbot_ros.gait_node import PARAMETERS, GaitNode, GaitSequencer, make_plan, parse_pattern
+from trussbot_ros.gait_node import PARAMETERS, GaitNode, make_plan, parse_pattern
 
 
 @pytest.fixture(scope="module")

@@ -34,6 +34,7 @@ import numpy as np
 import yaml
 
 from . import geometry, springs
+from .gait import GaitError, GaitPattern
 from .params import BOOL_PARAMS, CHOICE_PARAMS, INT_PARAMS, N_PER_MM, PARAM_NAMES, PARAM_RANGES, ModelParams, ParamError
 from .topology import HARDWARE_SIDE, Tendon, Truss, chain, ring, two_chain
 
@@ -81,39 +82,6 @@ class ConfigError(ValueError):
         super().__init__(f"{source}: field '{field_name}': {message}")
         self.source = source
         self.field = field_name
-
-
-@dataclass(frozen=True)
-class GaitPattern:
-    """Ring gait: phases of tendons contracted together, each releasing as the next contracts.
-
-    ``phases``: tendon names per phase; ``contracted``/``released``: maximum lengths (m) per
-    tendon name; ``steps_per_phase``: simulation steps each phase lasts.
-    """
-
-    phases: tuple[tuple[str, ...], ...]
-    contracted: dict[str, float]
-    released: dict[str, float]
-    steps_per_phase: int
-    ramp_steps: int = 40
-
-    def targets(self, phase: int) -> dict[str, float]:
-        """Maximum length (m) of every gait tendon at the end of ``phase`` (wraps around)."""
-        active = set(self.phases[phase % len(self.phases)])
-        names = sorted({n for p in self.phases for n in p})
-        return {n: (self.contracted[n] if n in active else self.released[n]) for n in names}
-
-    def ramped(self, step: int, start: dict[str, float] | None = None) -> dict[str, float]:
-        """Commanded lengths (m) during ``step`` (0-based): each phase moves every tendon
-        linearly from the previous phase's target to its own over its first ``ramp_steps``
-        steps, then holds it (a servo winds and pays out at a finite rate; a step change would
-        let one quasi-static step jump to an unrelated equilibrium). Phase 0 starts from
-        ``start`` (name → m; default: its own targets, i.e. no ramp)."""
-        phase, into = divmod(step, self.steps_per_phase)
-        new = self.targets(phase)
-        old = self.targets(phase - 1) if phase > 0 else {n: (start or new).get(n, v) for n, v in new.items()}
-        f = min((into + 1) / self.ramp_steps, 1.0)
-        return {n: old[n] + f * (new[n] - old[n]) for n in new}
 
 
 @dataclass
@@ -341,7 +309,10 @@ def _gait(spec: Any, tendons: tuple[Tendon, ...], source: str) -> GaitPattern | 
 
     steps = _integer(spec.get("steps_per_phase", 48), source, "gait.steps_per_phase", 1, 10**7)
     ramp = _integer(spec.get("ramp_steps", min(40, steps)), source, "gait.ramp_steps", 1, steps)
-    return GaitPattern(phases=tuple(parsed), contracted=lengths("contracted"), released=lengths("released"), steps_per_phase=steps, ramp_steps=ramp)
+    try:
+        return GaitPattern(phases=tuple(parsed), contracted=lengths("contracted"), released=lengths("released"), steps_per_phase=steps, ramp_steps=ramp)
+    except GaitError as exc:
+        raise ConfigError(source, "gait", str(exc)) from None
 
 
 def scenario_from_dict(data: Any, source: str = "<dict>", modules: int | None = None, allow_overlap: bool = False) -> Scenario:

@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from .config import GaitPattern, Scenario
+from .config import Scenario
+from .gait import GaitPattern
 from .integrator import Simulator, StepInfo
 from .scenarios import all_edge_angle_series, drive_with_couple, module_centroids, ring_metrics, run_ring_gait
 from .topology import Tendon

@@ -29,12 +29,12 @@ import numpy as np
 
 from trussbot_core.config import (
     NAMED,
-    GaitPattern,
     Scenario,
     config_dir,
     load_scenario,
     load_yaml,
 )
+from trussbot_core.gait import GaitPattern
 from trussbot_core.params import ModelParams
 from trussbot_core.topology import Tendon
 
@@ -302,7 +302,7 @@ def _fast_tendons(items: Any) -> list[Tendon] | None:
 
 
 def _fast_gait(spec: Any, tendons: Sequence[Tendon]) -> GaitPattern | None:
-    """The YAML gait (phases, contracted, released, steps_per_phase), validated; raises
+    """The YAML gait (phases, contracted, released, steps_per_phase, ramp_steps), validated; raises
     ValueError when something is off (the full loader then reports it precisely)."""
     by_name = {t.name: t for t in tendons}
     phases = tuple(tuple(p) for p in spec["phases"])
@@ -318,9 +318,8 @@ def _fast_gait(spec: Any, tendons: Sequence[Tendon]) -> GaitPattern | None:
                 raise ValueError(f"gait.{key}.{n}")
             lengths[key][n] = v
     steps = spec.get("steps_per_phase", 48)
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError("gait.steps_per_phase")
-    return GaitPattern(phases, lengths["contracted"], lengths["released"], steps)
+    ramp = spec.get("ramp_steps", min(40, steps) if isinstance(steps, int) else 1)
+    return GaitPattern(phases, lengths["contracted"], lengths["released"], steps, ramp)  # GaitError: a ValueError
 
 
 def _fast_config(data: Any, source: str) -> TendonConfig | None:

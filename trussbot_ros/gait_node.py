@@ -24,11 +24,12 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 from std_srvs.srv import Trigger
 from trussbot_msgs.msg import GaitStatus, TendonCommand
+
+from trussbot_core.gait import GaitPattern, GaitPlan, GaitSequencer
 
 from .actuation import TendonConfig, load_tendon_config
 from .node_common import GuardedNode, Interface, Param, ParamTable, declare, run_node, usage
@@ -53,23 +54,6 @@ INTERFACES = [
     Interface("srv", "~/start", "std_srvs/Trigger", "", "start at cycle 0, phase 0 (fails while running)"),
     Interface("srv", "~/stop", "std_srvs/Trigger", "", "stop and release every gait tendon"),
 ]
-
-
-@dataclass(frozen=True)
-class GaitPlan:
-    """Phases of tendon names, contracted/released lengths (m), phase duration (s), cycles."""
-
-    phases: tuple[tuple[str, ...], ...]
-    tendons: tuple[str, ...]
-    contracted: dict[str, float]
-    released: dict[str, float]
-    step_duration: float
-    cycles: int
-
-    def targets(self, phase: int | None) -> dict[str, float]:
-        """Length of every gait tendon in ``phase`` (None: all released)."""
-        active = set(self.phases[phase]) if phase is not None else set()
-        return {n: self.contracted[n] if n in active else self.released[n] for n in self.tendons}
 
 
 def parse_pattern(pattern: Sequence[str]) -> tuple[tuple[str, ...], ...]:
@@ -97,7 +81,8 @@ def _lengths(name: str, values: Sequence[float] | None, tendons: tuple[str, ...]
 def make_plan(config: TendonConfig, *, pattern: Sequence[str] | None = None,
               contracted: Sequence[float] | None = None, released: Sequence[float] | None = None,
               step_duration: float = 0.0, cycles: int = 0) -> GaitPlan:
-    """The gait of ``config`` with parameter overrides, validated (ValueError)."""
+    """The gait of ``config`` with parameter overrides, validated (ValueError): the core's
+    ``GaitPattern`` on a clock, sequenced by ``trussbot_core.gait.GaitSequencer``."""
     gait = config.gait
     if pattern:
         phases = parse_pattern(pattern)
@@ -128,50 +113,8 @@ def make_plan(config: TendonConfig, *, pattern: Sequence[str] | None = None,
         raise ValueError(f"parameter step_duration: must be finite, got {step_duration!r}")
     if int(cycles) < 0:
         raise ValueError(f"parameter cycles: must be >= 0, got {cycles!r}")
-    return GaitPlan(phases, tendons, c, r, duration, int(cycles))
-
-
-class GaitSequencer:
-    """Phase clock of a GaitPlan (pure; times in s of any monotonic clock)."""
-
-    def __init__(self, plan: GaitPlan) -> None:
-        self.plan = plan
-        self.running = False
-        self.cycle = 0
-        self.phase = 0
-        self._phase_start = 0.0
-
-    def start(self, now: float) -> dict[str, float]:
-        """Begin at cycle 0, phase 0; returns the phase's targets."""
-        self.running, self.cycle, self.phase, self._phase_start = True, 0, 0, now
-        return self.plan.targets(0)
-
-    def stop(self) -> dict[str, float]:
-        """Stop; returns the released targets."""
-        self.running = False
-        return self.plan.targets(None)
-
-    def update(self, now: float) -> dict[str, float] | None:
-        """Advance to ``now``; the new targets if the phase changed (released when done).
-
-        A clock jump (backwards, or forwards by more than two phases, e.g. the first /clock
-        message) restarts the current phase instead of skipping phases."""
-        if now < self._phase_start or now > self._phase_start + 2.0 * self.plan.step_duration:
-            self._phase_start = now
-        changed = False
-        while self.running and now >= self._phase_start + self.plan.step_duration:
-            self._phase_start += self.plan.step_duration
-            self.phase += 1
-            changed = True
-            if self.phase == len(self.plan.phases):
-                self.phase = 0
-                self.cycle += 1
-                if self.plan.cycles and self.cycle >= self.plan.cycles:
-                    return self.stop()
-        return self.plan.targets(self.phase) if changed else None
-
-    def contracted_now(self) -> list[str]:
-        return list(self.plan.phases[self.phase]) if self.running else []
+    steps, ramp = (gait.steps_per_phase, gait.ramp_steps) if gait is not None else (1, 1)
+    return GaitPlan(GaitPattern(phases, c, r, steps, ramp), duration, int(cycles))
 
 
 class GaitNode(GuardedNode):
