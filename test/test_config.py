@@ -282,3 +282,24 @@ def test_validate_connections_directly() -> None:
     bad[0, 1] = 5
     with pytest.raises(ConfigError, match=r"corner outside \[0, 3\]"):
         config.validate_connections(bad, 4, "<test>")
+
+
+def test_parsing_builds_no_geometry_and_states_what_building_gives(monkeypatch: pytest.MonkeyPatch) -> None:
+    cfg = config
+    data = cfg.load_yaml(cfg.CONFIG_DIR / cfg.NAMED["ring"])
+    built = cfg.build_scenario(cfg.parse_config(data, "ring31.yaml"))
+
+    def no_geometry(*args: object, **kwargs: object) -> None:
+        raise AssertionError("parse_config built geometry")
+
+    monkeypatch.setattr(geometry, "ring_vertices", no_geometry)
+    monkeypatch.setattr(geometry, "helix_chain_vertices", no_geometry)
+    monkeypatch.setattr(geometry, "psi_odd_for_modules_per_turn", no_geometry)
+    spec = cfg.parse_config(data, "ring31.yaml")
+    stated = spec.stated_tendons()
+    assert stated is not None and [(t.name, t.min_length, t.max_length) for t in stated] == [
+        (t.name, t.min_length, t.max_length) for t in built.truss.tendons
+    ]
+    assert spec.gait == built.gait and spec.params == built.params
+    with pytest.raises(cfg.ConfigError, match=r"field 'params.dt': must be > 0"):
+        cfg.parse_config({**data, "params": {"dt": -1.0}}, "ring31.yaml")

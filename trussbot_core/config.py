@@ -174,7 +174,20 @@ def validate_connections(connections: np.ndarray, n_modules: int, source: str, f
 # building
 
 
-def _build_truss(spec: dict[str, Any], source: str, params: ModelParams, allow_overlap: bool = False) -> tuple[Truss, np.ndarray]:
+@dataclass(frozen=True)
+class TrussShape:
+    """How a truss's start geometry is built (``_truss_vertices``): the ``builder``'s helix
+    (angle ``psi_odd`` rad if stated, else the one with ``modules_per_turn``) or prestressed
+    ring, relaxed again when joints were ``added``."""
+
+    builder: str
+    psi_odd: float | None
+    modules_per_turn: float
+    added: bool
+
+
+def _parse_truss(spec: dict[str, Any], source: str) -> tuple[Truss, TrussShape]:
+    """The truss's topology (modules, joints, side), validated; no geometry."""
     spec = _mapping(spec, source, "truss", {"builder", "modules", "side", "remove_connections", "add_connections", "modules_per_turn", "psi_odd_deg"})
     builder = spec.get("builder", "chain")
     _require(builder in BUILDERS, source, "truss.builder", f"must be one of {list(BUILDERS)}, got {builder!r}")
@@ -189,19 +202,8 @@ def _build_truss(spec: dict[str, Any], source: str, params: ModelParams, allow_o
         truss = ring(n, side)
     else:
         truss = two_chain(side)
-    if "psi_odd_deg" in spec:
-        psi = math.radians(_number(spec["psi_odd_deg"], source, "truss.psi_odd_deg", 22.3, 55.3))
-    else:
-        turns = _number(spec.get("modules_per_turn", 14.0), source, "truss.modules_per_turn", 11.5, 22.2)
-        psi = geometry.psi_odd_for_modules_per_turn(turns)
-    if builder == "ring":
-        try:
-            q = geometry.ring_vertices(n, side, allow_overlap=allow_overlap, k_edge=params.k_edge, k_joint=params.k_joint)
-        except geometry.RingAssemblyError as exc:
-            raise ConfigError(source, "truss.modules", str(exc)) from exc
-    else:
-        q = geometry.helix_chain_vertices(n, side, psi_odd=psi)
-
+    psi = math.radians(_number(spec["psi_odd_deg"], source, "truss.psi_odd_deg", 22.3, 55.3)) if "psi_odd_deg" in spec else None
+    turns = 14.0 if psi is not None else _number(spec.get("modules_per_turn", 14.0), source, "truss.modules_per_turn", 11.5, 22.2)
     removed = _connection_list(spec.get("remove_connections"), n, source, "truss.remove_connections")
     added = _connection_list(spec.get("add_connections"), n, source, "truss.add_connections")
     conn = truss.connections
@@ -215,11 +217,24 @@ def _build_truss(spec: dict[str, Any], source: str, params: ModelParams, allow_o
     if added:
         conn = np.concatenate([conn, np.array(added, dtype=np.int64)])
     validate_connections(conn, n, source, "truss.add_connections" if added else "truss.connections")
-    truss = replace(truss, connections=conn)
-    if added:  # close the new joints: relax the springs from the builder's geometry
+    return replace(truss, connections=conn), TrussShape(builder, psi, turns, bool(added))
+
+
+def _truss_vertices(truss: Truss, shape: TrussShape, params: ModelParams, source: str, allow_overlap: bool) -> np.ndarray:
+    """(4N, 3) start vertices, m: the builder's geometry, relaxed with the config's springs."""
+    n, side = truss.n_modules, truss.side
+    if shape.builder == "ring":
+        try:
+            q = geometry.ring_vertices(n, side, allow_overlap=allow_overlap, k_edge=params.k_edge, k_joint=params.k_joint)
+        except geometry.RingAssemblyError as exc:
+            raise ConfigError(source, "truss.modules", str(exc)) from exc
+    else:
+        psi = shape.psi_odd if shape.psi_odd is not None else geometry.psi_odd_for_modules_per_turn(shape.modules_per_turn)
+        q = geometry.helix_chain_vertices(n, side, psi_odd=psi)
+    if shape.added:  # close the new joints: relax the springs from the builder's geometry
         k_edge, k_joint = params.k_edge / N_PER_MM, params.k_joint / N_PER_MM  # N/mm: the paper's numbers
         q, _, _ = springs.relax(truss, q, k_edge, k_joint, gtol=1e-6 * k_joint / k_edge, max_iter=3000)
-    return truss, q
+    return q
 
 
 def _masses(spec: Any, n: int, source: str) -> np.ndarray:
@@ -234,11 +249,33 @@ def _masses(spec: Any, n: int, source: str) -> np.ndarray:
     return masses
 
 
-def _tendons(spec: Any, truss: Truss, q: np.ndarray, source: str) -> tuple[Tendon, ...]:
+@dataclass(frozen=True)
+class TendonSpec:
+    """A tendon as its configuration states it: ``max_length`` and ``length`` (m) None where
+    they default to the built geometry (2 × and 1 × the corners' rest distance, in range)."""
+
+    name: str
+    a: tuple[int, int]
+    b: tuple[int, int]
+    min_length: float
+    max_length: float | None
+    length: float | None
+
+    def tendon(self, rest: float | None = None) -> Tendon:
+        """The ``Tendon``, its defaults from the corners' ``rest`` distance (m); without it, a
+        defaulted initial length is NaN (unknown) and a defaulted limit a ValueError."""
+        if self.max_length is None and rest is None:
+            raise ValueError(f"tendon {self.name!r}: max_length defaults to the geometry, which is not built")
+        hi = self.max_length if self.max_length is not None else max(2.0 * float(rest), self.min_length)  # type: ignore[arg-type]
+        length = self.length if self.length is not None else (math.nan if rest is None else min(max(rest, self.min_length), hi))
+        return Tendon(name=self.name, a=self.a, b=self.b, length=length, min_length=self.min_length, max_length=hi)
+
+
+def _parse_tendons(spec: Any, truss: Truss, source: str) -> tuple[TendonSpec, ...]:
     if spec is None:
         return ()
     _require(isinstance(spec, list), source, "tendons", "must be a list of tendon mappings")
-    out: list[Tendon] = []
+    out: list[TendonSpec] = []
     names: set[str] = set()
     for k, item in enumerate(spec):
         f = f"tendons[{k}]"
@@ -250,12 +287,27 @@ def _tendons(spec: Any, truss: Truss, q: np.ndarray, source: str) -> tuple[Tendo
         a = _corner(item.get("a"), truss.n_modules, source, f"{f}.a")
         b = _corner(item.get("b"), truss.n_modules, source, f"{f}.b")
         _require(a != b, source, f"{f}.b", "a tendon needs two different corners")
-        rest = float(np.linalg.norm(q[truss.vertex(*a)] - q[truss.vertex(*b)]))
         lo = _number(item.get("min_length", 0.0), source, f"{f}.min_length", 0.0, 100.0)
-        hi = _number(item.get("max_length", max(2.0 * rest, lo)), source, f"{f}.max_length", 0.0, 100.0, lo_inclusive=False)
-        _require(hi > lo, source, f"{f}.max_length", f"must be > min_length ({lo})")
-        length = _number(item.get("length", min(max(rest, lo), hi)), source, f"{f}.length", lo, hi)
-        out.append(Tendon(name=name, a=a, b=b, length=length, min_length=lo, max_length=hi))
+        hi = None
+        if "max_length" in item:
+            hi = _number(item["max_length"], source, f"{f}.max_length", 0.0, 100.0, lo_inclusive=False)
+            _require(hi > lo, source, f"{f}.max_length", f"must be > min_length ({lo})")
+        length = _number(item["length"], source, f"{f}.length", lo, 100.0 if hi is None else hi) if "length" in item else None
+        out.append(TendonSpec(name, a, b, lo, hi, length))
+    return tuple(out)
+
+
+def _build_tendons(specs: tuple[TendonSpec, ...], truss: Truss, q: np.ndarray, source: str) -> tuple[Tendon, ...]:
+    """The tendons with their geometric defaults (rest distances at ``q`` (4N, 3), m)."""
+    out = []
+    for k, t in enumerate(specs):
+        rest = float(np.linalg.norm(q[truss.vertex(*t.a)] - q[truss.vertex(*t.b)]))
+        tendon = t.tendon(rest)
+        f = f"tendons[{k}]"
+        _require(tendon.max_length > tendon.min_length, source, f"{f}.max_length", f"must be > min_length ({tendon.min_length})")
+        if t.length is not None:
+            _number(t.length, source, f"{f}.length", tendon.min_length, tendon.max_length)
+        out.append(tendon)
     return tuple(out)
 
 
@@ -281,7 +333,7 @@ def _params(spec: Any, source: str) -> ModelParams:
         raise ConfigError(source, f"params.{exc.name}", exc.problem) from None
 
 
-def _gait(spec: Any, tendons: tuple[Tendon, ...], source: str) -> GaitPattern | None:
+def _parse_gait(spec: Any, tendons: tuple[TendonSpec, ...], source: str) -> GaitPattern | None:
     if spec is None:
         return None
     spec = _mapping(spec, source, "gait", {"phases", "contracted", "released", "steps_per_phase", "ramp_steps"})
@@ -304,7 +356,7 @@ def _gait(spec: Any, tendons: tuple[Tendon, ...], source: str) -> GaitPattern | 
         for name in used:
             _require(name in value, source, f"gait.{key}", f"missing tendon {name!r}")
             t = by_name[name]
-            out[name] = _number(value[name], source, f"gait.{key}.{name}", t.min_length, t.max_length)
+            out[name] = _number(value[name], source, f"gait.{key}.{name}", t.min_length, 100.0 if t.max_length is None else t.max_length)
         return out
 
     steps = _integer(spec.get("steps_per_phase", 48), source, "gait.steps_per_phase", 1, 10**7)
@@ -315,11 +367,33 @@ def _gait(spec: Any, tendons: tuple[Tendon, ...], source: str) -> GaitPattern | 
         raise ConfigError(source, "gait", str(exc)) from None
 
 
-def scenario_from_dict(data: Any, source: str = "<dict>", modules: int | None = None, allow_overlap: bool = False) -> Scenario:
-    """Validate a parsed YAML mapping and build its ``Scenario``.
+@dataclass(frozen=True)
+class ConfigSpec:
+    """A configuration parsed and validated, nothing built (:func:`parse_config`): the truss's
+    topology with its masses, how its geometry is built, the parameters, the tendons as stated,
+    the gait, the experiment. :func:`build_scenario` turns it into a ``Scenario``."""
 
-    ``allow_overlap``: accept a ring whose modules overlap when no start relaxes without (for
-    the rigidity/stiffness analysis, which does not care; the simulator rejects it)."""
+    name: str
+    source: str
+    truss: Truss
+    shape: TrussShape
+    params: ModelParams
+    on_ground: bool
+    tendons: tuple[TendonSpec, ...]
+    gait: GaitPattern | None
+    experiment: str | None
+
+    def stated_tendons(self) -> tuple[Tendon, ...] | None:
+        """The tendons when every limit is stated (initial lengths NaN where they default to
+        the geometry), else None: what a node needs without building the geometry."""
+        if any(t.max_length is None for t in self.tendons):
+            return None
+        return tuple(t.tendon() for t in self.tendons)
+
+
+def parse_config(data: Any, source: str = "<dict>", modules: int | None = None) -> ConfigSpec:
+    """Validate a parsed YAML mapping (cheap: no geometry, no relaxation); ConfigError names the
+    file, the field and what is allowed. ``modules`` overrides the module count."""
     _require(isinstance(data, dict), source, "<top level>", "must be a mapping")
     unknown = sorted(set(map(str, data)) - TOP_LEVEL_KEYS)
     _require(not unknown, source, "<top level>", f"unknown key(s) {unknown}; allowed: {sorted(TOP_LEVEL_KEYS)}")
@@ -329,18 +403,45 @@ def scenario_from_dict(data: Any, source: str = "<dict>", modules: int | None = 
     if modules is not None:
         truss_spec["modules"] = modules
     params = _params(data.get("params"), source)
-    truss, q = _build_truss(truss_spec, source, params, allow_overlap)
+    truss, shape = _parse_truss(truss_spec, source)
     truss = replace(truss, name=str(data.get("name", truss.name)), module_mass=_masses(data.get("mass"), truss.n_modules, source))
     placement = _mapping(data.get("placement"), source, "placement", {"ground"})
     on_ground = placement.get("ground", params.ground)
     _require(isinstance(on_ground, bool), source, "placement.ground", f"must be true or false, got {on_ground!r}")
-    if on_ground:
-        q = geometry.place_on_ground(q, params.ground_height, clearance=0.5 * params.ground_d_max)
-    truss = truss.with_tendons(_tendons(data.get("tendons"), truss, q, source))
-    gait = _gait(data.get("gait"), truss.tendons, source)
+    tendons = _parse_tendons(data.get("tendons"), truss, source)
+    gait = _parse_gait(data.get("gait"), tendons, source)
     experiment = data.get("experiment")
     _require(experiment in (None, "gripper", "two-chain", "ring"), source, "experiment", f"must be gripper, two-chain or ring, got {experiment!r}")
-    return Scenario(name=truss.name, truss=truss, params=params, q0=q, gait=gait, experiment=experiment, source=source)
+    return ConfigSpec(truss.name, source, truss, shape, params, on_ground, tendons, gait, experiment)
+
+
+def build_scenario(spec: ConfigSpec, allow_overlap: bool = False) -> Scenario:
+    """The ``Scenario`` of a parsed configuration: geometry (the ring's relaxation), placement,
+    the tendons' geometric defaults.
+
+    ``allow_overlap``: accept a ring whose modules overlap when no start relaxes without (for
+    the rigidity/stiffness analysis, which does not care; the simulator rejects it)."""
+    q = _truss_vertices(spec.truss, spec.shape, spec.params, spec.source, allow_overlap)
+    if spec.on_ground:
+        q = geometry.place_on_ground(q, spec.params.ground_height, clearance=0.5 * spec.params.ground_d_max)
+    truss = spec.truss.with_tendons(_build_tendons(spec.tendons, spec.truss, q, spec.source))
+    _check_gait_limits(spec.gait, truss.tendons, spec.source)
+    return Scenario(name=truss.name, truss=truss, params=spec.params, q0=q, gait=spec.gait, experiment=spec.experiment, source=spec.source)
+
+
+def scenario_from_dict(data: Any, source: str = "<dict>", modules: int | None = None, allow_overlap: bool = False) -> Scenario:
+    """``build_scenario(parse_config(data, source, modules), allow_overlap)``."""
+    return build_scenario(parse_config(data, source, modules), allow_overlap)
+
+
+def _check_gait_limits(gait: GaitPattern | None, tendons: tuple[Tendon, ...], source: str) -> None:
+    """The gait's lengths within the built tendons' limits (those that defaulted to geometry)."""
+    if gait is None:
+        return
+    by_name = {t.name: t for t in tendons}
+    for key, lengths in (("contracted", gait.contracted), ("released", gait.released)):
+        for name, value in lengths.items():
+            _number(value, source, f"gait.{key}.{name}", by_name[name].min_length, by_name[name].max_length)
 
 
 def load_yaml(path: str | Path) -> Any:

@@ -11,9 +11,9 @@ sets the *targets* of the tendons it names; the *setpoints* move towards them at
 (m/s) as time advances. Tendons not named keep their targets.
 
 :func:`load_tendon_config` reads what a node needs (tendon limits, the gait, dt) from a named
-configuration or a YAML file without building the truss geometry (the ring's geometry takes
-seconds to assemble); it falls back to :func:`trussbot_core.config.load_scenario` when the file
-leaves a limit to be derived from the geometry.
+configuration or a YAML file through :func:`trussbot_core.config.parse_config`, without
+building the truss geometry (the ring's geometry takes seconds to assemble); it builds the
+scenario only when the file leaves a limit to be derived from the geometry.
 """
 
 from __future__ import annotations
@@ -23,19 +23,19 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from trussbot_core.config import (
     NAMED,
     Scenario,
+    build_scenario,
     config_dir,
     load_scenario,
     load_yaml,
+    parse_config,
 )
 from trussbot_core.gait import GaitPattern
-from trussbot_core.params import ModelParams
 from trussbot_core.topology import Tendon
 
 from .text import MAX_REASON, short_list, shorten
@@ -273,81 +273,18 @@ def resolve_config_path(name_or_path: str) -> Path | None:
     return Path(name_or_path).expanduser()
 
 
-def _finite_number(value: Any) -> float | None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return None
-    v = float(value)
-    return v if math.isfinite(v) else None
-
-
-def _fast_tendons(items: Any) -> list[Tendon] | None:
-    """Tendons whose limits the YAML states explicitly (no geometry needed), else None."""
-    if items is None:
-        return []
-    if not isinstance(items, list):
-        return None
-    out = []
-    for item in items:
-        if not isinstance(item, dict) or not isinstance(item.get("name"), str):
-            return None
-        lo, hi = _finite_number(item.get("min_length")), _finite_number(item.get("max_length"))
-        if lo is None or hi is None or not 0.0 <= lo < hi:
-            return None
-        length = _finite_number(item.get("length")) if "length" in item else math.nan
-        if length is None or (math.isfinite(length) and not lo <= length <= hi):
-            return None
-        a, b = tuple(item.get("a") or (0, 0)), tuple(item.get("b") or (0, 0))
-        out.append(Tendon(name=item["name"], a=a, b=b, length=length, min_length=lo, max_length=hi))
-    return out if len({t.name for t in out}) == len(out) else None
-
-
-def _fast_gait(spec: Any, tendons: Sequence[Tendon]) -> GaitPattern | None:
-    """The YAML gait (phases, contracted, released, steps_per_phase, ramp_steps), validated; raises
-    ValueError when something is off (the full loader then reports it precisely)."""
-    by_name = {t.name: t for t in tendons}
-    phases = tuple(tuple(p) for p in spec["phases"])
-    used = sorted({n for p in phases for n in p})
-    if not phases or not all(phases) or any(n not in by_name for n in used):
-        raise ValueError("gait phases")
-    lengths: dict[str, dict[str, float]] = {}
-    for key in ("contracted", "released"):
-        lengths[key] = {}
-        for n in used:
-            v = _finite_number(spec[key][n])
-            if v is None or not by_name[n].min_length <= v <= by_name[n].max_length:
-                raise ValueError(f"gait.{key}.{n}")
-            lengths[key][n] = v
-    steps = spec.get("steps_per_phase", 48)
-    ramp = spec.get("ramp_steps", min(40, steps) if isinstance(steps, int) else 1)
-    return GaitPattern(phases, lengths["contracted"], lengths["released"], steps, ramp)  # GaitError: a ValueError
-
-
-def _fast_config(data: Any, source: str) -> TendonConfig | None:
-    if not isinstance(data, dict):
-        return None
-    tendons = _fast_tendons(data.get("tendons"))
-    if tendons is None:
-        return None
-    dt = _finite_number((data.get("params") or {}).get("dt", ModelParams().dt))
-    if dt is None or dt <= 0.0:
-        return None
-    try:
-        gait = _fast_gait(data["gait"], tendons) if data.get("gait") is not None else None
-    except (KeyError, TypeError, ValueError):
-        return None
-    initial_known = all(math.isfinite(t.length) for t in tendons)
-    limits = TendonLimits.from_tendons(tendons, initial_known=initial_known)
-    return TendonConfig(source, limits, gait, dt)
-
-
 def load_tendon_config(name_or_path: str) -> TendonConfig:
-    """Tendon limits, gait and dt of a configuration (see the module docstring).
-
-    When the YAML gives no ``length`` for a tendon its initial setpoint is unknown (NaN in
-    ``limits.initial``); the full loader is used only when a limit itself is missing."""
+    """Tendon limits, gait and dt of a configuration (see the module docstring): parsed and
+    validated by ``trussbot_core.config.parse_config`` (ConfigError on a bad file), built only
+    when a limit defaults to the geometry. Where the YAML gives no ``length`` for a tendon its
+    initial setpoint is unknown (NaN in ``limits.initial``)."""
     path = resolve_config_path(name_or_path)
     if path is not None and path.is_file():
-        fast = _fast_config(load_yaml(path), str(path))
-        if fast is not None:
-            return fast
+        spec = parse_config(load_yaml(path), str(path))
+        tendons = spec.stated_tendons()
+        if tendons is not None:
+            initial_known = all(math.isfinite(t.length) for t in tendons)
+            limits = TendonLimits.from_tendons(tendons, initial_known=initial_known)
+            return TendonConfig(spec.source, limits, spec.gait, spec.params.dt)
+        return tendon_config_from_scenario(build_scenario(spec))
     return tendon_config_from_scenario(load_scenario(name_or_path))
