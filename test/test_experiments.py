@@ -225,6 +225,9 @@ def test_two_chain_settles_before_actuation(two_chain_run: S.TwoChainResult) -> 
     labels = np.asarray(two_chain_run.trajectory.phases)
     n_settle = int(np.sum(labels == "settle"))
     assert 0 < n_settle < S.TWO_CHAIN_SETTLE_STEPS  # came to rest before the cap
+    # the planned total (the progress bar's) bounds the run: settling at most, then 600 steps
+    planned = S.total_steps("two-chain", load_scenario("two-chain"), 600, None)
+    assert two_chain_run.steps == n_settle + 600 <= planned == S.TWO_CHAIN_SETTLE_STEPS + 600
 
 
 # ---------------------------------------------------------------------------------------------

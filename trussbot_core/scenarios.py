@@ -491,6 +491,11 @@ def settle(sim: Simulator, traj: Trajectory, max_steps: int, on_step: StepCallba
     return True, ""
 
 
+def two_chain_phase_steps(steps: int | None) -> int:
+    """Steps of each of the 2-DoF truss's three actuation phases for ``steps`` actuation steps."""
+    return max(int(steps) // 3, 2) if steps is not None else TWO_CHAIN_PHASE_STEPS
+
+
 def run_two_chain(
     scenario: Scenario | None = None,
     steps: int | None = None,
@@ -506,7 +511,7 @@ def run_two_chain(
     del cycles
     scenario = scenario or load_scenario("two-chain")
     sim = Simulator(scenario)
-    phase_steps = max(int(steps) // 3, 2) if steps is not None else TWO_CHAIN_PHASE_STEPS
+    phase_steps = two_chain_phase_steps(steps)
     traj = trajectory if trajectory is not None else Trajectory()
     completed, reason = settle(sim, traj, settle_steps, on_step)
     if completed:
@@ -852,13 +857,14 @@ def run_experiment(
 
 
 def total_steps(experiment: str, scenario: Scenario, steps: int | None, cycles: int | None) -> int:
-    """Number of steps :func:`run_experiment` will take (for progress bars)."""
+    """Number of steps :func:`run_experiment` will take at most (for progress bars); the 2-DoF
+    truss's ``steps`` are its actuation steps, after an adaptive settling phase."""
+    if experiment == "two-chain":
+        return TWO_CHAIN_SETTLE_STEPS + 3 * two_chain_phase_steps(steps)
     if steps is not None:
         return int(steps)
     if experiment == "gripper":
         return GRIPPER_STEPS * (cycles or 1)
-    if experiment == "two-chain":  # settling is adaptive: at most this many
-        return TWO_CHAIN_SETTLE_STEPS + 3 * TWO_CHAIN_PHASE_STEPS
     gait = scenario.gait
     assert gait is not None
     return (cycles or 5) * gait.steps_per_phase * len(gait.phases)
