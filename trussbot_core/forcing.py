@@ -51,15 +51,15 @@ class StepMatrix:
     constant part and the modules' rotational geometric stiffness are the integrator's).
 
     ``axes`` (V, 3) N/m: per-vertex stiffness on x, y, z; ``blocks`` (V, 3, 3) N/m, if a force
-    needs full vertex blocks (then used instead of ``axes``, which it includes); ``tendon_which``
-    (K,) / ``tendon_blocks`` (K, 3, 3): the taut tendons' pair blocks; ``rank_one``: (module
-    pairs (K, 2), g (K, 12), k (K,)); ``module_blocks`` (N, 6, 6); ``global_rank_one``:
-    (pattern (V, 3), c N/m) for a term c·(ŵ·δq)² over every vertex."""
+    needs full vertex blocks (then used instead of ``axes``, which it includes);
+    ``pair_blocks``: (indices (K,) among the assembler's non-joint vertex pairs, blocks
+    (K, 3, 3) N/m), e.g. the taut tendons; ``rank_one``: (module pairs (K, 2), g (K, 12),
+    k (K,)); ``module_blocks`` (N, 6, 6); ``global_rank_one``: (pattern (V, 3), c N/m) for a
+    term c·(ŵ·δq)² over every vertex."""
 
     axes: np.ndarray
     blocks: np.ndarray | None = None
-    tendon_which: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    tendon_blocks: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    pair_blocks: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     rank_one: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
     module_blocks: list[np.ndarray] = field(default_factory=list)
     global_rank_one: list[tuple[np.ndarray, float]] = field(default_factory=list)
@@ -74,6 +74,15 @@ class StepMatrix:
     def vertex_stiffness(self) -> np.ndarray:
         """What the assembler takes as its diagonal: ``blocks`` if any force made them, else ``axes``."""
         return self.axes if self.blocks is None else self.blocks
+
+    def joined_pair_blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every vertex-pair block as one (indices (K,), blocks (K, 3, 3)) pair."""
+        if len(self.pair_blocks) == 1:
+            return self.pair_blocks[0]
+        if not self.pair_blocks:
+            return np.zeros(0, np.int64), np.zeros((0, 3, 3))
+        which, blocks = zip(*self.pair_blocks, strict=True)
+        return np.concatenate(which), np.concatenate(blocks)
 
     def joined_rank_one(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """Every rank-one coupling as one (pairs, g, k) triple, or None."""
@@ -154,7 +163,7 @@ class Tendons(Force):
         return Term(0.5 * self.gamma_t * float(stretch @ stretch), tendons)
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
-        matrix.tendon_which, matrix.tendon_blocks = tendon_blocks(term.data, self.max_lengths, self.gamma_t)
+        matrix.pair_blocks.append(tendon_blocks(term.data, self.max_lengths, self.gamma_t))
 
 
 def tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float) -> tuple[np.ndarray, np.ndarray]:

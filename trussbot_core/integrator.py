@@ -506,9 +506,8 @@ class Simulator:
         blocks = geometric_stiffness(it.frame, it.force, project)
         for extra in matrix.module_blocks:
             blocks = blocks + extra
-        factorization = self._assembler.assemble(
-            it.frame, matrix.tendon_blocks, diag, matrix.joined_rank_one(), which=matrix.tendon_which, module_blocks=blocks
-        )
+        which, pair_blocks = matrix.joined_pair_blocks()
+        factorization = self._assembler.assemble(it.frame, pair_blocks, diag, matrix.joined_rank_one(), which=which, module_blocks=blocks)
         return factorization, matrix
 
     def _newton_direction(self, it: _Iterate) -> np.ndarray:
