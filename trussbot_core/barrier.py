@@ -99,7 +99,7 @@ def clamped_barrier_with_derivative(
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`barrier_with_derivative` (β, dβ/dd in 1/m) of float distances ``d`` (any shape), m,
     the same values bit for bit (up to the sign of zero slopes), in about half the numpy calls
-    (the ground at the 124 vertices of the ring: 9 against 16 µs).
+    (it runs at every vertex of every Newton iterate).
 
     Every entry goes through the formula (:func:`barrier_open`) at a clamped distance instead
     of selecting the ones in range: distances ≥ d_max (and NaN) are clamped to d_max, where

@@ -404,8 +404,8 @@ def build_parser() -> _Parser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``trussbot`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
 
-    BLAS runs single-threaded: the analysis is sparse LU plus thin QR/SVD, and multithreaded
-    OpenBLAS on a busy 2-core machine turns 10 ms dense steps into 0.1–1 s.
+    BLAS runs single-threaded: the analysis is sparse LU plus thin QR/SVD on small matrices,
+    where BLAS threads only contend (docs/performance.md).
     """
     parser = build_parser()
     try:

@@ -20,9 +20,8 @@ Pipeline of :meth:`SelfCollision.forces` for vertices ``q`` (4N, 3), metres:
    passes d_max: its step limit resolves, through :meth:`SelfCollision.narrow_phase`, the few
    bounded pairs that could limit a step), a vectorised separating-axis bound comes first
    (:func:`separation_lower_bounds`, along the centroid axis); pairs whose bound is already
-   ≥ ``exact_within`` keep that bound as their distance and skip GJK (31-ring gait: 23 of ~35
-   candidates a step; ~12 go to GJK, ~5 are within d_max, and the step limit resolves ~0.7 a
-   step). The bound reuses the broad phase's centroid offsets.
+   ≥ ``exact_within`` keep that bound as their distance and skip GJK (most candidates of the
+   ring). The bound reuses the broad phase's centroid offsets.
 3. **Forces** – for pairs with d < d_max, f_ij = γ_β β(d) û on the vertices of module i that span
    the feature (vertex, edge or face) containing p_i, split equally, and f_ji = −f_ij on the
    feature of module j containing p_j (read from the barycentric coordinates of p_i, p_j:
@@ -34,13 +33,7 @@ Pipeline of :meth:`SelfCollision.forces` for vertices ``q`` (4N, 3), metres:
    ``n_capped``) are filled on first access, the closest points of the exact pairs beyond
    d_max by the narrow phase run again.
 
-Cost (31-ring gait, 1200 recorded steps, :meth:`SelfCollision.contact_forces` alone, with
-``exact_within`` = 8 mm as measured then; d_max saves ~5 more GJK calls a step): ~100 µs
-a step with ``regular_side``, ~110 µs without, ~95 µs when the caller passes the centroids and
-arms it already has; of this ~25 µs are the ~17 coal calls, ~11 µs the broad phase, ~10 µs the
-separating-axis bound, ~10 µs the barrier and closest features and ~11 µs the force scatter;
-the rest is numpy call overhead (~1 µs a call on these small arrays; row gathers use ``take``,
-several times cheaper than fancy indexing here).
+Its cost per step is broken down in docs/performance.md (bench/bench_collision.py).
 
 Corrections to the printed equations:
 
@@ -55,13 +48,16 @@ Corrections to the printed equations:
   over all four corners of each module, and is counted in :attr:`CollisionResult.n_penetrating`.
   The barrier is also capped at β_max just above d_min (counted in ``n_capped``); no NaN/inf.
 
-Direction û: ``direction="centroid"`` (paper, default) uses (p_ci − p_cj)/‖·‖;
+Direction û: ``direction="centroid"`` (the paper's) uses (p_ci − p_cj)/‖·‖;
 ``direction="witness"`` uses the closest-point separation (p_i − p_j)/‖·‖, the contact normal,
 which is the physical push direction for non-spherical bodies (for face–face contact it is the
 face normal, while the centroid axis tilts strongly when the faces are offset sideways, adding a
 spurious tangential push); it falls back to the centroid axis when ‖p_i − p_j‖ < 1e-12 m or
 d ≤ max(d_min, 0) (for overlapping bodies GJK/EPA witness points give p_i − p_j pointing into
-the other body, i.e. an attractive direction).
+the other body, i.e. an attractive direction). ``direction="contact"`` (the simulator's
+default, ``ModelParams.collision_direction``) uses the witness normal with the forces spread by
+the closest points' barycentric weights: the gradient of the gap, so that the barrier is the
+force of a potential, which the Newton step needs.
 
 Default distances (module side s = 57.5 mm): d_min = 0 (solid tetrahedra may touch, not
 overlap) and d_max = 2 mm ≈ 0.035 s. d_max must stay below the closest approach of modules
@@ -115,8 +111,7 @@ FEATURE_TOLERANCE = 1.0e-4
 """Barycentric weight above which a corner is in the closest feature (≈ 6 µm at s = 57.5 mm)."""
 BRUTE_FORCE_MAX_MODULES = 40
 """Up to this many modules the broad phase tests every non-excluded pair (listed once) instead
-of building a k-d tree: faster below ~45 modules (chains on the ground: 14 against 29 µs at 16
-modules, 24 against 33 µs at 31; 61 against 41 µs at 60)."""
+of building a k-d tree, which is cheaper for so few (docs/performance.md)."""
 
 Direction = Literal["centroid", "witness", "contact"]
 
@@ -331,8 +326,8 @@ def barycentric_weights(tets: np.ndarray, points: np.ndarray) -> np.ndarray:
     edges = (tets[:, 1:] - tets[:, :1]).reshape(k, 9)  # e1, e2, e3 from corner 0, flat
     r = np.asarray(points, dtype=float) - tets[:, 0]
     # Cramer's rule on [e1 e2 e3] x = r: the rows of the adjugate are e2×e3, e3×e1, e1×e2, all
-    # nine components from four flat gathers (a batched np.linalg.solve of a few 3 x 3 systems
-    # costs ~0.1 ms of call overhead, this ~10 µs)
+    # nine components from four flat gathers (cheaper than a batched np.linalg.solve of a few
+    # 3 x 3 systems, whose cost is call overhead)
     adj = (edges.take(_ADJ_A, axis=1) * edges.take(_ADJ_B, axis=1) - edges.take(_ADJ_C, axis=1) * edges.take(_ADJ_D, axis=1)).reshape(k, 3, 3)
     det = np.einsum("ki,ki->k", edges[:, :3], adj[:, 0])
     x = np.einsum("kji,ki->kj", adj, r) / det[:, None]
@@ -440,7 +435,7 @@ class _CoalNarrow:
 
     def near(self, mods: np.ndarray, pairs: np.ndarray, within: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:func:`_near_points` (closest points fetched only for the pairs closer than ``within``:
-        each fetch is a Python-level copy, ~0.4 µs)."""
+        each fetch is a Python-level copy)."""
         va, vb, fn, req, res, tf = self._va, self._vb, self._fn, self._req, self._res, self._tf
         d: list[float] = []
         near: list[int] = []

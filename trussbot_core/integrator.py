@@ -145,7 +145,7 @@ def _blas_libraries() -> tuple[Any, ...]:
 def _limit_blas_threads(n: int) -> list[tuple[Any, int]]:
     """Set every BLAS library not at ``n`` threads to ``n``; returns (library, previous count)
     of those changed, for the caller to restore: threadpoolctl's ``limit`` without its per-call
-    library lookup and context manager (~1 µs instead of ~10 µs per step)."""
+    library lookup and context manager, which cost more than a small step's solve."""
     changed = []
     for lib in _blas_libraries():
         count = lib.num_threads
@@ -573,10 +573,10 @@ class Simulator:
         """Advance one time step ``params.dt``; returns diagnostics. Raises SimulationDiverged.
 
         BLAS runs single-threaded inside the step (``blas_threads``): its matrices are small,
-        and on a loaded 2-core machine a multi-threaded BLAS made the ring step 2.5× slower."""
+        and BLAS threads only contend with each other there (docs/performance.md)."""
         if self.blas_threads is None:
             return self._step()
-        changed = _limit_blas_threads(self.blas_threads)  # try/finally: ~1.5 µs less than a context manager
+        changed = _limit_blas_threads(self.blas_threads)  # try/finally: cheaper than a context manager
         try:
             return self._step()
         finally:

@@ -25,8 +25,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-#: Reduced systems up to this many unknowns (40 modules) use dense Cholesky: measured crossover
-#: with the sparse LU on this 2-core machine (bench/bench_sim.py).
+#: Reduced systems up to this many unknowns (40 modules) use dense Cholesky, larger ones the
+#: sparse LU: the crossover of the two (bench/bench_sim.py, docs/performance.md).
 DENSE_MAX = 240
 
 #: Systems whose joints allow a module order of half-bandwidth kd with kd + 1 ≤ n / BANDED_RATIO
