@@ -31,6 +31,11 @@
   <!-- viser (`trussbot view`, the browser 3D viewer; its web client ships in the wheel) is
        pip-only: `pip install viser` (declared in setup.py). -->
 
+  <!-- trussbot optimize: cma (CMA-ES), dask and distributed (the cluster that runs the
+       evaluations). Ubuntu 24.04 packages python3-dask and python3-distributed (2023.12); no
+       rosdep key for them or for cma was confirmed, so they are pip dependencies here:
+       `pip install cma dask distributed` (declared in setup.py; scripts/setup.sh pins them). -->
+
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_copyright</test_depend>
 

@@ -32,6 +32,10 @@ setup(
         "threadpoolctl>=3.1",
         # trussbot view: 3D viewer in the browser; the web client ships inside the wheel
         "viser>=1.0,<2",
+        # trussbot optimize: CMA-ES and the Dask cluster that runs its evaluations
+        "cma>=3.3",
+        "dask>=2023.12",
+        "distributed>=2023.12",
     ],
     extras_require={
         "test": ["pytest>=7", "mcap>=1.1", "mcap-ros2-support>=0.5", "python-fcl>=0.7", "ruff", "mypy"],

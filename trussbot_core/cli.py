@@ -7,6 +7,7 @@
     trussbot modes CONFIG [--modules N] [--count K] -o FILE.png
     trussbot simulate CONFIG --out DIR [--bag DIR] ...          (simulate_cli.py)
     trussbot derive-gait CONFIG -o FILE [--gravity G] ...      (gait_design.py)
+    trussbot optimize CONFIG --objective NAME --budget N --out DIR ...   (optimize/cli.py)
     trussbot view PATH | --live [--host H] [--port P] ...      (viewer.py)
     trussbot bag reindex DIR...      rebuild a bag whose recorder was killed (trussbot_core.bagfile)
 
@@ -37,6 +38,7 @@ import numpy as np
 
 from . import analysis, geometry
 from .config import CONFIG_DIR, NAMED, ConfigError, Scenario, load_scenario
+from .optimize.cli import add_optimize_parser
 from .simulate_cli import add_simulate_parser, positive_int
 from .viewer import add_view_parser
 
@@ -388,6 +390,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction[_Parser]], Any], ...] = 
     _add_modes,
     add_simulate_parser,
     _add_derive_gait,
+    add_optimize_parser,
     add_view_parser,
     _add_bag,
 )
