@@ -113,7 +113,8 @@ def evaluate(problem: Problem, candidate: Candidate) -> Outcome:
 def dask_client(workers: int = 1, scheduler: str | None = None, connect_timeout_s: float = 30.0) -> Iterator[Any]:
     """A ``distributed.Client``: on an existing scheduler at ``scheduler`` (``tcp://host:port``),
     else on a LocalCluster of ``workers`` processes, one thread and one BLAS thread each, every
-    socket on 127.0.0.1 and no dashboard. Closed (with its cluster) on exit."""
+    socket on 127.0.0.1 and no dashboard (the scheduler's HTTP health/metrics endpoint listens on
+    a free 127.0.0.1 port). Closed (with its cluster) on exit."""
     import logging
 
     from distributed import Client, LocalCluster
@@ -131,8 +132,10 @@ def dask_client(workers: int = 1, scheduler: str | None = None, connect_timeout_
         processes=True,
         host=LOCAL_HOST,
         scheduler_port=0,
-        dashboard_address=None,
+        dashboard_address=None,  # no dashboard
         worker_dashboard_address=None,
+        # the scheduler's small HTTP endpoint (health, metrics) stays up: on loopback, any free port
+        scheduler_kwargs={"dashboard_address": f"{LOCAL_HOST}:0"},
         silence_logs=logging.ERROR,
         env=dict(BLAS_ENV),
     )
