@@ -59,6 +59,7 @@ def test_improves_a_poor_start(uninterrupted: Any) -> None:
     assert len(records) == 8 and all(r.score is not None for r in records), [r.error for r in records]
     start, best = records[0], uninterrupted.best
     assert start.evaluation == 0 and start.generation == 0
+    assert start.params == pytest.approx({p.name: p.start for p in uninterrupted.state.space.parameters})  # the poor start itself
     assert best.score < start.score - 2.0, (start.score, best.score)  # stroke in mm, negated
     assert len({r.worker for r in records}) == 2  # both workers evaluated
     out = uninterrupted.out

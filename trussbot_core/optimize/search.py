@@ -15,6 +15,7 @@ budget (and is not told: the search ends there).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import pickle
 import time
@@ -239,6 +240,8 @@ def run_search(
             np.random.set_state(state.np_state)
             xs = state.es.ask()
             state.np_state = np.random.get_state()
+            if state.generation == 0:  # the injected start, exactly (cma's bound handling moves points at a bound)
+                xs[0] = problem.space.start()
             take = min(len(xs), budget - len(state.records))
             layouts: list[Layout | None] = []
             moves: list[str] = []
@@ -286,7 +289,8 @@ def run_search(
     finally:
         if bar is not None:
             bar.close()
-        client.cancel(shared)
+        with contextlib.suppress(Exception):  # a lost connection must not hide why the loop ended
+            client.cancel(shared)
         if state.records:
             _write_outputs(out, problem, state, meta, plot=True)
     return SearchResult(state, state.best, len(state.records), len(state.records) >= budget or bool(state.es.stop()), out)
