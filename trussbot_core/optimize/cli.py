@@ -167,7 +167,7 @@ def run_optimize(args: argparse.Namespace) -> int:
 def _print_result(result: Any) -> None:
     state, best = result.state, result.best
     failed = sum(r.score is None for r in state.records)
-    print(f"{state.settings.objective}: {result.evaluations} evaluations in {state.generation} generations ({failed} failed)")
+    print(f"{state.settings.objective}: {result.evaluations} evaluations in {state.generation} generation(s) ({failed} failed)")
     if best is None:
         print("  no evaluation succeeded")
         return
