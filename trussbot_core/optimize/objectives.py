@@ -1,7 +1,8 @@
 """The objective registry: one function per objective, each a full simulation scored lower-is-better.
 
 - ``ring-twist`` — the ring gait (``scenarios.run_ring_gait``): the largest consistent twist per
-  cycle (the mean module twist of the cycle that turns least, in the run's sense of turning),
+  cycle (the mean module twist of the cycle that turns least, in the run's sense of turning; the
+  first cycle is left out when there are two or more, see ``ring_score``),
   minus one degree per mm of centroid drift and per degree of net rotation about the vertical,
   per cycle. Searches every gait tendon's contracted and released length, the phase length and
   its ramp, and moves tendon attachments (buildable: ``parameters.random_move``).
@@ -93,7 +94,10 @@ def ring_score(scenario: Scenario, settings: EvalSettings, hook: StepHook) -> tu
     if twists.size == 0 or not np.all(np.isfinite(twists)):
         raise ValueError("no complete gait cycle")
     sense = np.sign(twists.sum()) or 1.0
-    consistent = float(np.min(sense * twists))
+    # the first cycle starts from the assembled ring, not from the gait's own periodic state: it
+    # can overshoot once (docs/optimize.md); with 2 or more cycles only the later ones count
+    steady = twists[1:] if twists.size >= 2 else twists
+    consistent = float(np.min(sense * steady))
     drift_mm = 1e3 * float(m["centroid_drift_m"]) / cycles
     rotation = abs(float(m["net_rotation_deg"])) / cycles
     score = -consistent + RING_DRIFT_WEIGHT * drift_mm + RING_ROTATION_WEIGHT * rotation
