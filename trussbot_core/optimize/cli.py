@@ -94,7 +94,7 @@ def add_optimize_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue the search checkpointed in DIR (same arguments; --budget may grow)")
     p.add_argument("--popsize", type=_popsize, default=None, metavar="L", help="CMA-ES population per generation (default 4 + 3 ln n)")
     p.add_argument("--sigma0", type=_sigma0, default=0.25, metavar="S", help="initial CMA-ES step in the unit cube (default 0.25)")
-    p.add_argument("--cycles", type=positive_int, default=None, metavar="C", help="ring cycles per evaluation (default 1)")
+    p.add_argument("--cycles", type=positive_int, default=None, metavar="C", help="ring cycles per evaluation (default 2: the first is left out of the consistent twist)")
     p.add_argument("--steps", type=positive_int, default=None, metavar="S", help="steps per evaluation, as simulate --steps (gripper total, two-chain actuation)")
     p.add_argument("--settle-steps", type=positive_int, default=None, metavar="S", help="two-chain: settling steps at most (default 1500)")
     p.add_argument("--timeout", type=_positive_float, default=900.0, metavar="SECONDS", help="wall time of one evaluation at most (default 900)")

@@ -86,7 +86,7 @@ def ring_space(scenario: Scenario) -> ParameterSpace:
 
 
 def ring_score(scenario: Scenario, settings: EvalSettings, hook: StepHook) -> tuple[float, dict[str, float]]:
-    cycles = settings.cycles or 1
+    cycles = settings.cycles or 2
     result = scenarios.run_ring_gait(scenario, cycles=cycles, on_step=hook)
     _fail(result)
     m = result.metrics
