@@ -21,8 +21,8 @@ from trussbot_core.optimize.evaluate import dask_client
 from trussbot_core.optimize.parameters import ParameterSpace
 from trussbot_core.optimize.search import SearchSettings, run_search
 
-#: Gripper steps per evaluation: a close/open cycle short enough for ~1 s per evaluation.
-STEPS = 40
+#: Gripper steps per evaluation: a short close/open cycle (about 0.5 s per evaluation on an idle core).
+STEPS = 24
 SETTINGS = SearchSettings(config="gripper", objective="gripper-opening", seed=3, popsize=4, eval=objectives.EvalSettings(steps=STEPS, timeout_s=120.0))
 
 
