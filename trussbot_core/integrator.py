@@ -13,7 +13,8 @@ module, δp = δt + δθ × (p − c) to first order, p = c + δt + exp(δθ)(p 
    taut tendons with their tension's geometric term (exact), the ground barrier, the friction
    potential's Hessian S_f, the collision barrier as rank-one terms, and each module's
    rotational geometric stiffness G_i = Σ_v (f_v·r_v)I − ½(f_v r_vᵀ + r_v f_vᵀ)
-   (:func:`geometric_stiffness`).
+   (:func:`geometric_stiffness`); with ``k_torsion`` > 0 the joints' torsion springs
+   (torsion.py: their torques as pure couples, their exact Hessian in reduced coordinates).
 3. ξ = H⁻¹r; where H is not positive definite, a Levenberg–Marquardt shift, then G projected
    to its PSD part (``_definite_factorization``).
 4. The move is capped at ``max_step`` per vertex (trust region) and shortened so that no pair of
@@ -54,6 +55,7 @@ from .forces import AnchoredFriction, TendonForces, anchored_friction, gravity_f
 from .reduced import Factorization, ReducedAssembler, RigidFrame, cross
 from .springs import SpringModel
 from .topology import MODULE_EDGES
+from .torsion import JointTorsion
 
 #: Tangential stiffness of a sticking ground contact, N/m (its elastic give: force / k_f).
 STICK_STIFFNESS = 1e4
@@ -107,6 +109,7 @@ class _Iterate:
     friction: AnchoredFriction | None
     spring_energy: float
     collision_forces: np.ndarray | None  # (V, 3) N, None if no pair is in range
+    torsion_angles: np.ndarray | None = None  # (M, 3) rad, the joints' torsion (k_torsion > 0)
 
 
 def _energy_change(old: _Iterate, new: _Iterate) -> float:
@@ -337,6 +340,8 @@ class Simulator:
         self._template_scales = template_scales(self._templates)
         self._templates_t = np.ascontiguousarray(np.swapaxes(self._templates, 1, 2))
         self._gravity = gravity_forces(self.truss.module_mass, self.params.gravity)
+        #: the joints' torsion springs (torsion.py), None at k_torsion = 0 (the paper's model)
+        self._torsion = JointTorsion(self.truss.connections[:, [0, 2]], scenario.q0, self.params.k_torsion) if self.params.k_torsion > 0 else None
         self._collision = (
             SelfCollision(
                 self.truss.n_modules,
@@ -467,7 +472,11 @@ class Simulator:
         coll = it.collision
         rank_one = None if coll is None else (coll.pairs, coll.gradients, coll.stiffness)
         blocks = geometric_stiffness(it.frame, it.force, project)
-        return self._assembler.assemble(it.frame, t_blocks, diag, rank_one, which=taut, module_blocks=blocks)
+        joint_blocks = None
+        if self._torsion is not None and it.torsion_angles is not None:
+            torsion_diag, joint_blocks = self._torsion.hessian_blocks(it.torsion_angles, project)
+            blocks += torsion_diag
+        return self._assembler.assemble(it.frame, t_blocks, diag, rank_one, which=taut, module_blocks=blocks, joint_blocks=joint_blocks)
 
     def _newton_direction(self, it: _Iterate, start: _StepStart) -> np.ndarray:
         """ξ (6N,) solving H ξ = JᵀF at ``it`` with the exact Hessian H when it is positive
@@ -601,6 +610,11 @@ class Simulator:
         else:
             ground_k = np.zeros(len(q))
         frame = RigidFrame(q)
+        torsion_angles = None
+        if self._torsion is not None:  # torques as pure couples: Jᵀf = (0, τ), no geometric stiffness
+            torsion_angles = self._torsion.angles(frame)
+            force += self._torsion.vertex_forces(frame, torsion_angles)
+            energy += self._torsion.energy(torsion_angles)
         contact, coll_terms, n_pairs, dmin = self._collision_terms(q, frame)
         f_coll = None if coll_terms is None else contact  # otherwise no pair is within range: zero
         if f_coll is not None:
@@ -620,7 +634,7 @@ class Simulator:
             force[start.at, :2] += friction.forces
             energy += friction.energy
         result = self._collision.result if self._collision is not None else None
-        return _Iterate(q, frame, energy, force, tendons, ground_k, coll_terms, result, n_pairs, dmin, friction, spring_energy, f_coll)
+        return _Iterate(q, frame, energy, force, tendons, ground_k, coll_terms, result, n_pairs, dmin, friction, spring_energy, f_coll, torsion_angles)
 
     def _step(self) -> StepInfo:
         p = self.params

@@ -36,7 +36,9 @@ class ModelParams:
     or pays out a tendon: commanded lengths ramp at this speed);
     collision_d_min/d_max and ground_d_min/d_max (m, barrier ranges); ground_height (m);
     collision_direction ("contact": the contact normal at the closest points, the gradient of
-    the gap; "centroid": the paper's eq. 8 along the centroid axis; see collision).
+    the gap; "centroid": the paper's eq. 8 along the centroid axis; see collision);
+    k_torsion (N·m/rad per connection: a rotational spring on the change of the joined modules'
+    relative orientation, torsion.py; 0 = the paper's ball joints).
     """
 
     k_edge: float = 100.0 * N_PER_MM
@@ -58,9 +60,14 @@ class ModelParams:
     ground_d_max: float = 2e-3
     ground_height: float = 0.0
     collision_direction: str = "contact"
+    k_torsion: float = 0.0
     ground: bool = True
     self_collision: bool = True
     friction: bool = True
+
+    def __post_init__(self) -> None:
+        if not (self.k_torsion >= 0.0 and math.isfinite(self.k_torsion)):
+            raise ValueError(f"k_torsion must be a finite number >= 0 N·m/rad, got {self.k_torsion!r}")
 
     def with_overrides(self, **values: Any) -> ModelParams:
         return replace(self, **values)
@@ -89,6 +96,7 @@ PARAM_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "ground_d_min": (0.0, 1.0, True),
     "ground_d_max": (0.0, 1.0, False),
     "ground_height": (None, None, True),
+    "k_torsion": (0.0, None, True),
 }
 
 PARAM_NAMES = tuple(f.name for f in fields(ModelParams))

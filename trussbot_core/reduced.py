@@ -301,6 +301,7 @@ class ReducedAssembler:
             later = position[ji] > position[jj]
             #: (2, M) the joint ends (a, b) swapped where needed so that −k J_aᵀJ_b is that block
             self._lower_joint_ends = np.where(later, jp.T, jp[:, ::-1].T)
+            self._joint_swapped = ~later
             lower_i, lower_j = self._lower_joint_ends // 4
             band_fixed = [self._band_slots(self._layout[0]), self._band_slots(_block_keys(lower_i, lower_j, n))]
             self._band = _Slots(np.concatenate([part.ravel() for part in band_fixed]), self._band_slots(self._layout[3]), lower_joints=True)
@@ -323,6 +324,7 @@ class ReducedAssembler:
         reuse: bool = True,
         which: np.ndarray | None = None,
         module_blocks: np.ndarray | None = None,
+        joint_blocks: np.ndarray | None = None,
     ) -> Factorization:
         """Factorization of JᵀHJ (``reuse``: may be a stale LU + CG, see ``StaleFactorization``;
         pass False for one-off matrices so they do not displace the step's cached LU).
@@ -332,13 +334,15 @@ class ReducedAssembler:
         stiffness on x, y, z, or (V, 3, 3) full blocks. ``rank_one`` = (module pairs (K, 2),
         g (K, 12) reduced gradients, k (K,) N/m) adds k·g gᵀ on the two modules' 12 unknowns.
         ``module_blocks`` (N, 6, 6), if given, is added to each module's diagonal block as it is
-        (terms that live in rigid-motion coordinates, e.g. the rotational geometric stiffness)."""
+        (terms that live in rigid-motion coordinates, e.g. the rotational geometric stiffness);
+        ``joint_blocks`` (M, 6, 6), if given, to each joint's off-diagonal block (rows the module of
+        its first vertex, columns that of its second; e.g. the joints' torsion springs)."""
         which = np.arange(len(self.pairs) - self.joints) if which is None else which
         if self.banded:
-            banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which, module_blocks)
+            banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which, module_blocks, joint_blocks)
             if banded is not None:
                 return banded
-        vals, slots = self._values(frame, pair_blocks, which, diag_blocks, self._slots, module_blocks)
+        vals, slots = self._values(frame, pair_blocks, which, diag_blocks, self._slots, module_blocks, joint_blocks)
         if self.dense:
             mat = np.bincount(slots, weights=vals, minlength=self.n * self.n).reshape(self.n, self.n)
             if rank_one is not None:
@@ -365,6 +369,7 @@ class ReducedAssembler:
         rank_one: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
         which: np.ndarray,
         module_blocks: np.ndarray | None = None,
+        joint_blocks: np.ndarray | None = None,
     ) -> BandedCholesky | None:
         """Banded part + low-rank far terms; None if there are too many of those to pay off."""
         is_far = self._far[which]
@@ -395,7 +400,7 @@ class ReducedAssembler:
             for side, part in ((pairs[:, 0], grads[:, :6]), (pairs[:, 1], grads[:, 6:])):
                 np.add.at(own, side, 2.0 * k[:, None, None] * part[:, :, None] * part[:, None, :])
             module_blocks = own
-        vals, slots = self._values(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._band, module_blocks)
+        vals, slots = self._values(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._band, module_blocks, joint_blocks)
         band = np.bincount(slots, weights=vals, minlength=(self.kd + 1) * self.n + 1)
         ut = np.zeros((n_low, self.n))  # Uᵀ, so that U = ut.T is in the Fortran order LAPACK takes
         c = np.zeros((n_low, n_low))
@@ -424,6 +429,7 @@ class ReducedAssembler:
         diag_blocks: np.ndarray,
         slots: _Slots,
         module_blocks: np.ndarray | None = None,
+        joint_blocks: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Block values (flat) and where they go (``slots``: one of the assembler's tables) of the
         module diagonals, the joints and the block pairs ``which`` with ``pair_blocks``."""
@@ -440,6 +446,8 @@ class ReducedAssembler:
             module_diag += module_blocks
         ends = self._lower_joint_ends if slots.lower_joints else self.pairs[: self.joints].T
         off = (-self.k_joint) * (np.swapaxes(jac.take(ends[0], axis=0), 1, 2) @ jac.take(ends[1], axis=0))  # (M, 6, 6): −J_aᵀ k J_b
+        if joint_blocks is not None:  # given as (first, second vertex's module); the band may swap them
+            off += np.where(self._joint_swapped[:, None, None], np.swapaxes(joint_blocks, 1, 2), joint_blocks) if slots.lower_joints else joint_blocks
         parts = [module_diag.ravel(), off.ravel()]
         if not slots.lower_joints:
             parts.append(np.swapaxes(off, 1, 2).ravel())
