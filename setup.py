@@ -25,6 +25,8 @@ setup(
         "PyYAML>=6.0",
         "trimesh>=4.0",
         "matplotlib>=3.6",
+        # animate.py: GIFs through matplotlib's Pillow writer (MP4 needs an ffmpeg executable)
+        "Pillow>=9",
         "tqdm>=4.64",
         "coal>=3.0",
         "rosbags>=0.10",

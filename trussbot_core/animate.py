@@ -12,6 +12,7 @@ from __future__ import annotations
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -85,10 +86,10 @@ def write_animation(
     title = ax.set_title("", fontsize=8)
     fig.subplots_adjust(0, 0, 1, 0.94)
 
-    def draw(k: int) -> tuple[object, ...]:
+    def draw(k: int) -> list[Any]:
         lines.set_segments(pts[k][edges])
         title.set_text(titles[int(idx[k])] if titles is not None else f"sample {int(idx[k])}")
-        return lines, title
+        return [lines, title]
 
     anim = animation.FuncAnimation(fig, draw, frames=len(idx), blit=False)
     p.parent.mkdir(parents=True, exist_ok=True)

@@ -9,6 +9,7 @@
     trussbot derive-gait CONFIG -o FILE [--gravity G] ...      (gait_design.py)
     trussbot view PATH | --live [--host H] [--port P] ...      (viewer.py)
     trussbot bag reindex DIR...      rebuild a bag whose recorder was killed (trussbot_core.bagfile)
+    trussbot reproduce --out DIR [--quick] [--only ID,...]   every claim of the paper (reproduce/)
 
 ``CONFIG`` is a named configuration (``chain`` = 8 modules unless ``--modules``; ``ring`` = the
 31-module config/ring31.yaml unless ``--modules``; ``gripper``; ``two-chain``) or a YAML file.
@@ -37,6 +38,7 @@ import numpy as np
 
 from . import analysis, geometry
 from .config import CONFIG_DIR, NAMED, ConfigError, Scenario, load_scenario
+from .reproduce.cli import add_reproduce_parser
 from .simulate_cli import add_simulate_parser, positive_int
 from .viewer import add_view_parser
 
@@ -390,6 +392,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction[_Parser]], Any], ...] = 
     _add_derive_gait,
     add_view_parser,
     _add_bag,
+    add_reproduce_parser,
 )
 
 

@@ -520,7 +520,9 @@ def run_two_chain(
 TWO_CHAIN_S_CURVE_LEFT = ((0, 3), (2, 3))
 
 
-def run_two_chain_shapes(scenario: Scenario | None = None, phase_steps: int = 200, ratio: float = TWO_CHAIN_RATIO) -> dict[str, Any]:
+def run_two_chain_shapes(
+    scenario: Scenario | None = None, phase_steps: int = 200, ratio: float = TWO_CHAIN_RATIO, settle_steps: int = TWO_CHAIN_SETTLE_STEPS
+) -> dict[str, Any]:
     """Fig. 7 (middle): the three shapes of the 2-DoF truss, each from the settled state with
     the decoupled layout: 'half-actuated' (right tendon only), 'C-curve' (then the decoupled
     left tendon), 'S-curve' (then the left tendon TWO_CHAIN_S_CURVE_LEFT instead). Each entry:
@@ -535,7 +537,7 @@ def run_two_chain_shapes(scenario: Scenario | None = None, phase_steps: int = 20
     base = replace(base, truss=base.truss.with_tendons((*base.truss.tendons, extra)))
     sim = Simulator(base)
     traj = Trajectory()
-    ok, reason = settle(sim, traj, TWO_CHAIN_SETTLE_STEPS)
+    ok, reason = settle(sim, traj, settle_steps)
     if not ok:
         raise SimulationDiverged(reason)
     rest = sim.q.copy()

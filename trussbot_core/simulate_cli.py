@@ -3,7 +3,7 @@
 ::
 
     trussbot simulate {gripper,two-chain,ring,PATH.yaml} [--cycles K] [--steps S] --out DIR
-                      [--bag DIR] [--no-plots] [--no-progress]
+                      [--bag DIR] [--no-plots] [--no-progress] [--animate FILE.gif|FILE.mp4]
 
 ``DIR`` receives
 
@@ -24,6 +24,8 @@
 - PNG figures like the paper's: ``gripper_paths.png`` (Fig. 6), ``two_chain_lengths.png``
   (Fig. 7), ``ring_twist.png`` (Fig. 9), and ``snapshots.png``.
 
+``--animate FILE`` writes an animation of the run (``animate.py``: GIF, or MP4 where ffmpeg is
+present; ~40 frames spread over the run) after it ends, also after an interrupted run.
 ``--bag DIR`` also streams the run into a rosbag2 (MCAP) at DIR through ``trussbot_ros.offline_bag``.
 Exit codes: 0 completed, 1 stopped early (diverged or interrupted; outputs written), 2 usage
 or configuration errors.
@@ -66,6 +68,7 @@ def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--bag", default=None, metavar="DIR", help="also write a rosbag2 (MCAP) of the run to DIR (must not exist)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--animate", default=None, metavar="FILE", help="also write an animation of the run: FILE.gif, or FILE.mp4 (needs ffmpeg)")
     p.set_defaults(func=run_simulate)
     return p
 
@@ -241,6 +244,14 @@ def run_simulate(args: argparse.Namespace) -> int:
         return _usage_error(f"{bag_path}: exists; choose a new directory for the bag")
     if experiment == "ring" and scenario.gait is None:
         return _usage_error(f"{scenario.source}: the ring experiment needs a gait section")
+    animation = Path(args.animate) if getattr(args, "animate", None) else None
+    if animation is not None:
+        from .animate import FORMATS, ffmpeg_available
+
+        if animation.suffix.lower() not in FORMATS:
+            return _usage_error(f"--animate {animation}: unknown extension {animation.suffix or '(none)'!r}; allowed: {', '.join(FORMATS)}")
+        if animation.suffix.lower() == ".mp4" and not ffmpeg_available():
+            return _usage_error(f"--animate {animation}: MP4 needs ffmpeg on PATH (not found); use a .gif")
 
     planned = scenarios.total_steps(experiment, scenario, args.steps, args.cycles)
     traj = scenarios.Trajectory()
@@ -309,6 +320,14 @@ def run_simulate(args: argparse.Namespace) -> int:
                 figures = record.write_plots()
             except Exception as exc:  # figures are a convenience; never lose the run over them
                 sys.stderr.write(f"trussbot: warning: figures not written: {exc}\n")
+        if animation is not None and len(traj) > 1:
+            try:
+                from .animate import write_animation
+
+                titles = [f"t = {t:.1f} s ({ph})" for t, ph in zip(traj.times, traj.phases, strict=True)]
+                figures.append(str(write_animation(np.asarray(traj.q), scenario.truss.edges(), animation, titles=titles)))
+            except Exception as exc:  # like the figures: never lose the run over it
+                sys.stderr.write(f"trussbot: warning: animation not written: {exc}\n")
     _print_summary(summary, out, figures, bag_path)
     return code
 

@@ -124,9 +124,11 @@ class JointTorsion:
             same_i, cross, same_j = full[:, :3, :3], full[:, :3, 3:], full[:, 3:, 3:]
         else:
             same_i = same_j = same
+        rot = np.zeros((self.n_modules, 3, 3))
+        np.add.at(rot, self.pairs[:, 0], same_i)
+        np.add.at(rot, self.pairs[:, 1], same_j)
         diag = np.zeros((self.n_modules, 6, 6))
-        np.add.at(diag, (self.pairs[:, 0], slice(3, 6), slice(3, 6)), same_i)
-        np.add.at(diag, (self.pairs[:, 1], slice(3, 6), slice(3, 6)), same_j)
+        diag[:, 3:, 3:] = rot
         off = np.zeros((len(self.pairs), 6, 6))
         off[:, 3:, 3:] = cross
         return diag, off
