@@ -232,6 +232,14 @@ def run_simulate(args: argparse.Namespace) -> int:
         return _usage_error(str(exc))
     except ValueError as exc:
         return _usage_error(f"{args.config}: {exc}")
+    animation = Path(args.animate) if getattr(args, "animate", None) else None
+    if animation is not None:
+        from .animate import FORMATS, ffmpeg_available
+
+        if animation.suffix.lower() not in FORMATS:
+            return _usage_error(f"--animate {animation}: unknown extension {animation.suffix or '(none)'!r}; allowed: {', '.join(FORMATS)}")
+        if animation.suffix.lower() == ".mp4" and not ffmpeg_available():
+            return _usage_error(f"--animate {animation}: MP4 needs ffmpeg on PATH (not found); use a .gif")
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -244,14 +252,6 @@ def run_simulate(args: argparse.Namespace) -> int:
         return _usage_error(f"{bag_path}: exists; choose a new directory for the bag")
     if experiment == "ring" and scenario.gait is None:
         return _usage_error(f"{scenario.source}: the ring experiment needs a gait section")
-    animation = Path(args.animate) if getattr(args, "animate", None) else None
-    if animation is not None:
-        from .animate import FORMATS, ffmpeg_available
-
-        if animation.suffix.lower() not in FORMATS:
-            return _usage_error(f"--animate {animation}: unknown extension {animation.suffix or '(none)'!r}; allowed: {', '.join(FORMATS)}")
-        if animation.suffix.lower() == ".mp4" and not ffmpeg_available():
-            return _usage_error(f"--animate {animation}: MP4 needs ffmpeg on PATH (not found); use a .gif")
 
     planned = scenarios.total_steps(experiment, scenario, args.steps, args.cycles)
     traj = scenarios.Trajectory()
