@@ -72,19 +72,21 @@ def write_animation(
         raise ValueError(f"{p}: no samples to animate")
     pts = qs[idx]
     lo, hi = pts.reshape(-1, 3).min(axis=0), pts.reshape(-1, 3).max(axis=0)
-    mid, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max()) * 1.05 + 1e-9
+    # each axis spans its own range (a flat ring leaves no empty cube), drawn to one scale
+    mid = 0.5 * (lo + hi)
+    spans = np.maximum(hi - lo, 0.15 * float((hi - lo).max()) + 1e-9) * 1.05
     dpi = 80
     fig = plt.figure(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
     ax = fig.add_subplot(projection="3d")
     ax.view_init(*view)
-    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid, strict=True):
-        setter(c - half, c + half)
-    ax.set_box_aspect((1.0, 1.0, 1.0))
+    for setter, c, span in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid, spans, strict=True):
+        setter(c - 0.5 * span, c + 0.5 * span)
+    ax.set_box_aspect(tuple(spans.tolist()), zoom=1.35)
     ax.set_axis_off()
     lines = Line3DCollection(pts[0][edges], colors="#335c99", linewidths=0.9)
     ax.add_collection3d(lines)
     title = ax.set_title("", fontsize=8)
-    fig.subplots_adjust(0, 0, 1, 0.94)
+    ax.set_position((0.0, 0.0, 1.0, 0.94))
 
     def draw(k: int) -> list[Any]:
         lines.set_segments(pts[k][edges])
