@@ -177,12 +177,19 @@ def _gripper_af_arcs(r: Mapping[str, dict[str, Any]]) -> Outcome:
         return p["radius_m"] >= 0.05 and p["angle_deg"] >= 15.0 and p["spread_m"] < 1e-3
 
     hits = [row["k_torsion"] for row in rows if row["k_torsion"] > 0 and large_arc(row["A"]) and large_arc(row["F"])]
-    table = "; ".join(
-        f"k={row['k_torsion']:g}: A r={1e3 * row['A']['radius_m']:.0f} mm {row['A']['angle_deg']:.0f}° over {1e3 * row['A']['extent_m']:.0f} mm, "
-        f"F r={1e3 * row['F']['radius_m']:.0f} mm {row['F']['angle_deg']:.0f}° over {1e3 * row['F']['extent_m']:.0f} mm"
-        for row in rows
-    )
-    ours = (f"large arcs from k_torsion = {min(hits):g} N·m/rad. " if hits else "no k_torsion of the sweep gives large arcs. ") + table
+    def describe(row: Mapping[str, Any]) -> str:
+        a, f = row["A"], row["F"]
+        return (f"A r={1e3 * a['radius_m']:.0f} mm, {a['angle_deg']:.0f}° over {1e3 * a['extent_m']:.0f} mm; "
+                f"F r={1e3 * f['radius_m']:.0f} mm, {f['angle_deg']:.0f}° over {1e3 * f['extent_m']:.0f} mm")
+
+    zero = next((row for row in rows if row["k_torsion"] == 0.0), None)
+    base = f" (k=0: {describe(zero)})" if zero is not None else ""
+    if hits:
+        first = next(row for row in rows if row["k_torsion"] == min(hits))
+        ours = f"large arcs from k_torsion = {min(hits):g} N·m/rad: {describe(first)}{base}"
+    else:
+        values = ", ".join(f"{row['k_torsion']:g}" for row in rows)
+        ours = f"no k_torsion of the sweep ({values}) gives large arcs{base}"
     return Outcome(REPRODUCED if hits else NOT_REPRODUCED, ours, {"rows": rows, "large_arc_k": hits})
 
 

@@ -99,6 +99,31 @@ def animation_rows(results: dict[str, Any], out: Path) -> list[tuple[str, str | 
     return rows
 
 
+def sweep_table(rows: list[dict[str, Any]]) -> list[list[str]]:
+    """The gripper's k_torsion sweep as table rows (header first): per k, A and F arc radius,
+    swept angle, travel and straightness; B's travel (the stroke)."""
+    table = [["k_torsion (N·m/rad)", "A: r (mm)", "A: arc (°)", "A: travel (mm)", "A: off line", "F: r (mm)", "F: arc (°)", "F: travel (mm)", "F: off line", "B: travel (mm)"]]
+    for row in rows:
+        cells = [f"{row['k_torsion']:g}"]
+        for key in ("A", "F"):
+            p = row[key]
+            cells += [f"{1e3 * p['radius_m']:.0f}", f"{p['angle_deg']:.0f}", f"{1e3 * p['extent_m']:.1f}", f"{100 * p['straightness']:.1f} %"]
+        cells.append(f"{1e3 * row['B']['extent_m']:.1f}")
+        table.append(cells)
+    return table
+
+
+def _md_table(table: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(table[0]) + " |", "|" + "---|" * len(table[0])] + ["| " + " | ".join(r) + " |" for r in table[1:]]
+
+
+def _html_table(table: list[list[str]]) -> str:
+    e = html.escape
+    head = "".join(f"<th>{e(c)}</th>" for c in table[0])
+    body = "".join("<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in table[1:])
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
 def write_markdown(results: dict[str, Any], out: Path) -> Path:
     lines = ["# trussbot reproduce: the paper's claims against the model", "", *_header(results), "", summary_markdown(results), ""]
     anims = animation_rows(results, out)
@@ -118,6 +143,8 @@ def write_markdown(results: dict[str, Any], out: Path) -> Path:
             f"- wall time: {c['wall_time_s']:.1f} s (computations: {', '.join(c['computations'])}; shared by the claims that read them)",
             "",
         ]
+        if isinstance(c["numbers"].get("rows"), list):
+            lines += [*_md_table(sweep_table(c["numbers"]["rows"])), ""]
         for f in c["figures"]:
             if f["path"].endswith(".mp4"):
                 lines.append(f"[{f['caption']}]({f['path']})")
@@ -185,6 +212,8 @@ def write_html(results: dict[str, Any], out: Path) -> Path:
             f"<li>command: <code>{e(c['command'])}</code></li>",
             f"<li>wall time: {c['wall_time_s']:.1f} s</li></ul>",
         ]
+        if isinstance(c["numbers"].get("rows"), list):
+            parts.append(_html_table(sweep_table(c["numbers"]["rows"])))
         parts += [_media(out / f["path"], f["caption"]) for f in c["figures"]]
         parts.append("</section>")
     parts.append("</body></html>")
