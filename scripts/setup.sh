@@ -123,6 +123,8 @@ if ! stamp_ok msg "$msg_key"; then
 fi
 
 # ---- 4. the root package trussbot_ros, editable, with test extras -------------------------
+# (setup.py's install_requires include Pillow for animate.py's GIFs; MP4 animations need an
+# ffmpeg executable on PATH, which is optional: `trussbot reproduce` and --animate skip MP4 without it.)
 root_key="$( { echo "$deps_key"; cd "$ROOT"; for f in setup.py setup.cfg pyproject.toml package.xml; do
   if [[ -f "$f" ]]; then sha256sum "$f"; fi; done; } | hash_of)"
 if ! stamp_ok root "$root_key"; then
