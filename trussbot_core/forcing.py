@@ -54,15 +54,19 @@ class StepMatrix:
     needs full vertex blocks (then used instead of ``axes``, which it includes);
     ``pair_blocks``: (indices (K,) among the assembler's non-joint vertex pairs, blocks
     (K, 3, 3) N/m), e.g. the taut tendons; ``rank_one``: (module pairs (K, 2), g (K, 12),
-    k (K,)); ``module_blocks`` (N, 6, 6); ``global_rank_one``: (pattern (V, 3), c N/m) for a
-    term c·(ŵ·δq)² over every vertex."""
+    k (K,)); ``module_blocks`` (N, 6, 6); ``joint_blocks`` (M, 6, 6): each joint's off-diagonal
+    block (rows the module of its first vertex); ``global_rank_one``: (pattern (V, 3), c N/m)
+    for a term c·(ŵ·δq)² over every vertex. ``project``: the step asks for PSD parts (the
+    exact matrix was indefinite), which a force with indefinite curvature should give."""
 
     axes: np.ndarray
     blocks: np.ndarray | None = None
     pair_blocks: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     rank_one: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
     module_blocks: list[np.ndarray] = field(default_factory=list)
+    joint_blocks: list[np.ndarray] = field(default_factory=list)
     global_rank_one: list[tuple[np.ndarray, float]] = field(default_factory=list)
+    project: bool = False
 
     def full_blocks(self) -> np.ndarray:
         """(V, 3, 3) vertex blocks, created from ``axes`` on first use."""

@@ -13,7 +13,8 @@ module, δp = δt + δθ × (p − c) to first order, p = c + δt + exp(δθ)(p 
    taut tendons with their tension's geometric term (exact), the ground barrier, the friction
    potential's Hessian S_f, the collision barrier as rank-one terms, and each module's
    rotational geometric stiffness G_i = Σ_v (f_v·r_v)I − ½(f_v r_vᵀ + r_v f_vᵀ)
-   (:func:`geometric_stiffness`).
+   (:func:`geometric_stiffness`); with ``k_torsion`` > 0 the joints' torsion springs
+   (torsion.py: their torques as pure couples, their exact Hessian as module and joint blocks).
 3. ξ = H⁻¹r; where H is not positive definite, a Levenberg–Marquardt shift, then G projected
    to its PSD part (``_definite_factorization``).
 4. The move is capped at ``max_step`` per vertex (trust region) and shortened so that no pair of
@@ -68,6 +69,7 @@ from .forcing import Ground as GroundBarrier
 from .reduced import Factorization, ReducedAssembler, RigidFrame
 from .springs import SpringModel
 from .topology import MODULE_EDGES
+from .torsion import JointTorsion
 
 __all__ = ["STICK_STIFFNESS", "Force", "SimulationDiverged", "Simulator", "StepInfo", "Term", "tendon_blocks"]
 
@@ -347,6 +349,8 @@ class Simulator:
         #: The step's forces in the order their forces are summed (:mod:`trussbot_core.forcing`).
         self.forces: list[Force] = [self._loads, self._joint_springs, self._tendon_force]
         self.forces += [GroundBarrier(p)] if p.ground else []
+        # the joints' torsion springs (torsion.py); none at k_torsion = 0 (the paper's model)
+        self.forces += [JointTorsion(self.truss.connections[:, [0, 2]], scenario.q0, p.k_torsion)] if p.k_torsion > 0 else []
         self.forces += [self._contact] if self._contact is not None else []
         self.forces += [Drag(p.drag, p.dt), self._mode]
         self.forces += [self._friction] if self._friction is not None else []
@@ -488,10 +492,10 @@ class Simulator:
 
     # -- the step -------------------------------------------------------------------------------
 
-    def _step_matrix(self, it: _Iterate, shift: float) -> StepMatrix:
+    def _step_matrix(self, it: _Iterate, shift: float, project: bool) -> StepMatrix:
         """The forces' parts of the reduced Hessian at ``it`` on a diagonal ``shift`` (N/m),
         added in their ``stiffness_rank`` order (:class:`~trussbot_core.forcing.StepMatrix`)."""
-        matrix = StepMatrix(np.full((self.truss.n_vertices, 3), shift))
+        matrix = StepMatrix(np.full((self.truss.n_vertices, 3), shift), project=project)
         for i in self._stiffness_order:
             self.forces[i].add_stiffness(it.terms[i], matrix)
         return matrix
@@ -501,13 +505,16 @@ class Simulator:
         terms + ``shift``·I)J + their rank-one and module terms + G, with the rotational
         geometric stiffness G of every module under the total force (its PSD part if ``project``);
         also the forces' parts it was made of."""
-        matrix = self._step_matrix(it, shift)
+        matrix = self._step_matrix(it, shift, project)
         diag = matrix.vertex_stiffness()
         blocks = geometric_stiffness(it.frame, it.force, project)
         for extra in matrix.module_blocks:
             blocks = blocks + extra
+        joint_blocks = sum(matrix.joint_blocks[1:], matrix.joint_blocks[0]) if matrix.joint_blocks else None
         which, pair_blocks = matrix.joined_pair_blocks()
-        factorization = self._assembler.assemble(it.frame, pair_blocks, diag, matrix.joined_rank_one(), which=which, module_blocks=blocks)
+        factorization = self._assembler.assemble(
+            it.frame, pair_blocks, diag, matrix.joined_rank_one(), which=which, module_blocks=blocks, joint_blocks=joint_blocks
+        )
         return factorization, matrix
 
     def _newton_direction(self, it: _Iterate) -> np.ndarray:
