@@ -24,9 +24,10 @@ from typing import Any
 import numpy as np
 
 from .config import Scenario
+from .experiments.common import module_centroids
+from .experiments.ring import all_edge_angle_series, drive_with_couple, ring_metrics, run_ring_gait
 from .gait import GaitPattern
 from .integrator import Simulator, StepInfo
-from .scenarios import all_edge_angle_series, drive_with_couple, module_centroids, ring_metrics, run_ring_gait
 from .topology import Tendon
 
 PHASES = 5

@@ -9,7 +9,7 @@
 
 - ``summary.json`` — ``experiment``, ``config``, ``steps`` (simulated), ``steps_planned``,
   ``wall_time_s``, ``completed`` and ``reason`` (why it stopped early, else ""), and the
-  experiment's metrics (scenarios.py): ring ``twist_per_cycle_deg`` (list),
+  experiment's metrics (trussbot_core/experiments/): ring ``twist_per_cycle_deg`` (list),
   ``mean_twist_per_cycle_deg``, ``centroid_drift_m``, ``net_rotation_deg``; gripper
   ``B_arc_radius_m``, ``B_arc_spread_m``, ``E_arc_radius_m``, ``E_arc_spread_m`` (closing stroke;
   ``open_stroke`` the same for re-opening), ``B_centre_to_C_m``, ``E_centre_to_D_m``,
@@ -44,8 +44,9 @@ from typing import Any
 
 import numpy as np
 
-from . import scenarios
+from . import experiments
 from .config import ConfigError, Scenario, load_scenario
+from .experiments.common import Trajectory
 from .plugins import RUN_RECORDERS, PluginMissing, load_plugin
 
 #: Seconds between summary/trajectory checkpoints during a run.
@@ -118,7 +119,7 @@ def _finite(obj: Any) -> Any:
 class RunRecord:
     """Writes summary.json / trajectory.npz / figures of one run into ``out``."""
 
-    def __init__(self, out: Path, experiment: str, scenario: Scenario, planned: int, traj: scenarios.Trajectory) -> None:
+    def __init__(self, out: Path, experiment: str, scenario: Scenario, planned: int, traj: Trajectory) -> None:
         self.out = out
         self.experiment = experiment
         self.scenario = scenario
@@ -165,21 +166,15 @@ class RunRecord:
             "params": self.scenario.params.as_dict(),
             "newton": self.newton_summary(),
         }
-        if self.experiment == "ring" and self.scenario.gait is not None:
-            data["steps_per_phase"] = self.scenario.gait.steps_per_phase
-            data["phases_per_cycle"] = len(self.scenario.gait.phases)
+        data.update(experiments.get(self.experiment).summary_extra(self.scenario))
         if with_metrics and len(self.traj) > 0:
             try:
-                metrics = scenarios.metrics_for(self.experiment, self.scenario, self.traj)
+                metrics = experiments.get(self.experiment).metrics(self.scenario, self.traj)
             except Exception as exc:  # a partial record must never lose the summary
                 metrics = {"metrics_error": f"{type(exc).__name__}: {exc}"}
             for key in _SERIES_KEYS:
                 metrics.pop(key, None)
             data.update(metrics)
-            if self.experiment == "ring":
-                data["paper"] = {"twist_per_cycle_deg": 360.0, "centroid_drift_m": 0.0}
-            elif self.experiment == "two-chain":
-                data["paper"] = scenarios.PAPER_TWO_CHAIN
         return data
 
     def write_summary(self, with_metrics: bool = True) -> dict[str, Any]:
@@ -208,16 +203,9 @@ class RunRecord:
         qs = np.asarray(self.traj.q)
         if len(qs) < 2:
             return written
-        metrics = scenarios.metrics_for(self.experiment, self.scenario, self.traj)
-        if self.experiment == "gripper":
-            labels = np.asarray(self.traj.phases)
-            idx = np.flatnonzero((labels == "start") | (labels == "close"))
-            written.append(str(plots.plot_gripper(qs[idx] if len(idx) > 2 else qs, metrics, self.out / "gripper_paths.png")))
-        elif self.experiment == "two-chain":
-            written.append(str(plots.plot_two_chain(np.asarray(self.traj.times), metrics, self.traj.phases, self.out / "two_chain_lengths.png")))
-        elif self.experiment == "ring":
-            spp = self.scenario.gait.steps_per_phase if self.scenario.gait is not None else None
-            written.append(str(plots.plot_ring_twist(metrics, spp, self.out / "ring_twist.png")))
+        experiment = experiments.get(self.experiment)
+        metrics = experiment.metrics(self.scenario, self.traj)
+        written += [str(path) for path in experiment.plots(self.scenario, self.traj, metrics, self.out)]
         picks = sorted(set(np.linspace(0, len(qs) - 1, 5).round().astype(int).tolist()))
         titles = [f"t = {self.traj.times[i]:.1f} s" for i in picks]
         written.append(str(plots.plot_snapshots(qs, self.scenario.truss.edges(), picks, self.out / "snapshots.png", titles)))
@@ -228,7 +216,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     """Run ``trussbot simulate`` for parsed ``args``; returns the exit code."""
     try:
         scenario = load_scenario(args.config)
-        experiment = scenarios.experiment_of(scenario)
+        experiment = experiments.experiment_of(scenario).name
     except ConfigError as exc:
         return _usage_error(str(exc))
     except ValueError as exc:
@@ -260,8 +248,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     if experiment == "ring" and scenario.gait is None:
         return _usage_error(f"{scenario.source}: the ring experiment needs a gait section")
 
-    planned = scenarios.total_steps(experiment, scenario, args.steps, args.cycles)
-    traj = scenarios.Trajectory()
+    planned = experiments.get(experiment).total_steps(scenario, args.steps, args.cycles)
+    traj = Trajectory()
     record = RunRecord(out, experiment, scenario, planned, traj)
     record.write_summary(with_metrics=False)
 
@@ -297,7 +285,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGTERM, on_sigterm)
     code = 1
     try:
-        result = scenarios.run_experiment(experiment, scenario, steps=args.steps, cycles=args.cycles, trajectory=traj, on_step=on_step)
+        result = experiments.get(experiment).run(scenario, args.steps, args.cycles, traj, on_step)
         record.completed = result.completed
         record.reason = result.reason
         code = 0 if result.completed else 1
@@ -340,15 +328,8 @@ def _print_summary(s: dict[str, Any], out: Path, figures: list[str], bag: Path |
     newton = s.get("newton", {})
     if newton.get("iterations_mean") is not None:
         print(f"  Newton: {newton['iterations_mean']:.1f} iterations per step (max {newton['iterations_max']}), {newton['unconverged_steps']} steps at the cap of {newton['max_iterations']}")
-    if s["experiment"] == "ring" and "twist_per_cycle_deg" in s:
-        per = ", ".join(f"{v:.1f}" for v in s["twist_per_cycle_deg"]) or "(no complete cycle)"
-        mean = ", ".join(f"{v:.1f}" for v in s.get("mean_twist_per_cycle_deg", [])) or "-"
-        print(f"  twist per cycle (deg): tracked edge {per}; mean over modules {mean}; centroid drift {1e3 * s.get('centroid_drift_m', float('nan')):.1f} mm; net rotation {s.get('net_rotation_deg', float('nan')):.1f} deg")
-    elif s["experiment"] == "gripper" and "B_arc_radius_m" in s:
-        print(f"  B arc r = {1e3 * s['B_arc_radius_m']:.1f} mm (spread {1e3 * s['B_arc_spread_m']:.2f} mm), E arc r = {1e3 * s['E_arc_radius_m']:.1f} mm (spread {1e3 * s['E_arc_spread_m']:.2f} mm)")
-    elif s["experiment"] == "two-chain" and "right_contraction_pct" in s:
-        for phase in s["right_contraction_pct"]:
-            print(f"  {phase} tendon: right chain {s['right_contraction_pct'][phase]:.1f} %, left chain {s['left_contraction_pct'][phase]:.1f} %")
+    for line in experiments.get(s["experiment"]).summary_lines(s):
+        print(line)
     print(f"  wrote {out / 'summary.json'}, {out / 'trajectory.npz'}" + "".join(f", {f}" for f in figures) + (f"; bag {bag}" if bag else ""))
 
 
