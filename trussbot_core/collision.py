@@ -95,6 +95,7 @@ __all__ = [
     "FEATURE_TOLERANCE",
     "CollisionForces",
     "CollisionResult",
+    "FrameNarrow",
     "SelfCollision",
     "barrier",
     "barrier_derivative",
@@ -635,6 +636,62 @@ NarrowPhase = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, n
 """(modules (N, 4, 3), pairs (K, 2)) -> (signed distances (K,), p_i (K, 3), p_j (K, 3))."""
 
 
+class FrameNarrow:
+    """Open-frame modules (``shape="frame"``): each module is capsules, not a solid tetrahedron.
+
+    The hardware module is six 1/8" steel bars between four printed corner pieces. Here: a
+    capsule of radius ``bar_radius`` along each of the six edges (corner to corner), and per
+    corner three capsules of radius ``corner_radius`` along its edges over ``corner_length``
+    from the corner (the corner piece's sockets; none if either is 0). The distance of two
+    modules is the least over their capsule pairs of the segment–segment distance minus both
+    radii (signed: < 0 overlap), vectorised over all pairs (:func:`segment_closest_points`).
+    The closest points returned are those on the capsules' axes, i.e. on the tetrahedron's
+    edges: their barycentric weights (``direction="contact"``) put the contact force on the
+    edge's two corners, and p_i − p_j is the contact normal, so the barrier stays the gradient
+    of its potential as on the solid path. Faces are open: modules may pass through each
+    other's faces where solid tetrahedra would collide."""
+
+    def __init__(self, bar_radius: float, corner_radius: float = 0.0, corner_length: float = 0.0) -> None:
+        if not bar_radius > 0.0 or corner_radius < 0.0 or corner_length < 0.0:
+            raise ValueError(f"need bar_radius > 0, corner_radius >= 0, corner_length >= 0, got {bar_radius}, {corner_radius}, {corner_length}")
+        ends = [_TET_EDGES]
+        radii = [np.full(6, float(bar_radius))]
+        fractions = [np.ones(6)]
+        self.corner_length = float(corner_length)
+        if corner_radius > 0.0 and corner_length > 0.0:
+            ends.append(np.concatenate([_TET_EDGES, _TET_EDGES[:, ::-1]]))  # from each corner along each of its edges
+            radii.append(np.full(12, float(corner_radius)))
+            fractions.append(np.zeros(12))  # filled from the side length at each call
+        #: (S, 2) corner indices (start, towards) of every capsule's axis, (S,) radii, m
+        self._ends = np.concatenate(ends)
+        self.radii = np.concatenate(radii)
+        self._full = np.concatenate(fractions) > 0.0
+        #: the largest radius: a frame lies within its tetrahedron inflated by this much
+        self.inflation = float(self.radii.max())
+
+    def segments(self, mods: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Axis ends (start (M, S, 3), end (M, S, 3)), m, of the capsules of modules ``mods`` (M, 4, 3)."""
+        start = mods[:, self._ends[:, 0]]
+        towards = mods[:, self._ends[:, 1]] - start
+        length = np.linalg.norm(towards, axis=2, keepdims=True)
+        scale = np.where(self._full[None, :, None], 1.0, np.minimum(self.corner_length / np.maximum(length, 1e-300), 1.0))
+        return start, start + scale * towards
+
+    def __call__(self, mods: np.ndarray, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        k = len(pairs)
+        if not k:
+            return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
+        start, end = self.segments(mods.take(pairs.ravel(), axis=0))  # (2K, S, 3): i, j of each pair in turn
+        s = len(self.radii)
+        a0, a1 = start[0::2, :, None], end[0::2, :, None]
+        b0, b1 = start[1::2, None, :], end[1::2, None, :]
+        c1, c2, dist = segment_closest_points(a0, a1, b0, b1)  # (K, S, S)
+        gap = (dist - self.radii[:, None] - self.radii[None, :]).reshape(k, s * s)
+        best = np.argmin(gap, axis=1)
+        rows = np.arange(k)
+        return gap[rows, best], c1.reshape(k, s * s, 3)[rows, best], c2.reshape(k, s * s, 3)[rows, best]
+
+
 def _near_points(
     narrow: NarrowPhase, mods: np.ndarray, pairs: np.ndarray, within: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -834,6 +891,8 @@ class SelfCollision:
         margin: float = 0.0,
         exact_within: float = np.inf,
         regular_side: float | None = None,
+        shape: str = "solid",
+        frame: tuple[float, float, float] | None = None,
     ) -> None:
         if n_modules < 1:
             raise ValueError(f"n_modules must be >= 1, got {n_modules}")
@@ -877,7 +936,14 @@ class SelfCollision:
             raise ValueError(f"regular_side must be > 0 (m) or None, got {regular_side}")
         #: edge length of the regular modules, m (None: general tetrahedra)
         self.regular_side = None if regular_side is None else float(regular_side)
-        self._narrow: NarrowPhase = _BACKENDS[backend]()
+        if shape not in ("solid", "frame"):
+            raise ValueError(f"shape must be 'solid' or 'frame', got {shape!r}")
+        #: "solid" tetrahedra (``backend``'s GJK) or an open "frame" (:class:`FrameNarrow` of
+        #: ``frame`` = (bar radius, corner radius, corner length), m; its own exact distances)
+        self.shape = shape
+        self._narrow: NarrowPhase = _BACKENDS[backend]() if shape == "solid" else FrameNarrow(*(frame or (1.5875e-3, 0.0, 0.0)))
+        #: how far a module reaches beyond its tetrahedron, m (bounds and cutoff widen by twice this)
+        self._inflation = self._narrow.inflation if isinstance(self._narrow, FrameNarrow) else 0.0
         #: (N, 12) flat indices into the (4N, 3) forces of each module's 12 corner coordinates
         self._corner_coords = 12 * np.arange(self.n_modules)[:, None] + _CORNER_COORDS
         self.result: CollisionResult | None = None
@@ -906,7 +972,7 @@ class SelfCollision:
                 f"regular_side={self.regular_side} m but a module corner is {radius} m from its centroid "
                 f"(regular: {self.regular_side * _CIRCUMRADIUS} m)"
             )
-        return 2.0 * radius + max(self.d_max, 0.0) + self.margin
+        return 2.0 * radius + 2.0 * self._inflation + max(self.d_max, 0.0) + self.margin
 
     def broad_phase(self, q: np.ndarray) -> np.ndarray:
         """Candidate pairs (K, 2), i < j, lexicographically sorted: centroid distance ≤
@@ -963,6 +1029,8 @@ class SelfCollision:
             d, act, points = _near_points(self._narrow, mods, pairs, self.d_max)
             return d, np.ones(k, dtype=bool), act, points
         d = _axis_gaps(mods, pairs, offsets, lengths2)
+        if self._inflation:
+            d -= 2.0 * self._inflation  # a frame lies within its tetrahedron inflated by this
         exact = d < self.exact_within
         idx = exact.nonzero()[0]
         if not len(idx):

@@ -46,6 +46,40 @@ MOTOR_EXTRA_MASS = 0.012
 #: Estimated extra mass of the battery module (small LiPo + mount), kg.
 BATTERY_EXTRA_MASS = 0.020
 
+#: Densities, kg/m³: the bars' steel and the printed corners' PLA.
+STEEL_DENSITY = 7850.0
+PLA_DENSITY = 1240.0
+#: The TGY-1370A's mass, kg: 3.5 g as its vendor's listing gives it (not in the paper; an
+#: unverified datasheet value: docs/ring-weight.md).
+TGY_1370A_MASS = 0.0035
+#: A printed motor mount with its snap-on cap and spool, kg (estimate, ~2.4 cm³ of PLA).
+MOTOR_MOUNT_MASS = 0.003
+#: A Teensy 3.2 board and its printed mount, kg (estimate).
+TEENSY_EXTRA_MASS = 0.005
+
+
+def as_built_masses(side: float = HARDWARE_SIDE, bar_length: float = 1.375 * 25.4e-3, bar_radius: float = 0.0625 * 25.4e-3,
+                    socket_radius: float = 3.5e-3) -> dict[str, float]:  # fmt: skip
+    """Module masses of the hardware estimated from its parts (paper, Section IV), kg.
+
+    Passive: six steel bars (radius ``bar_radius``, length ``bar_length``: 1/8" × 1-3/8") and
+    four PLA corners, each three sockets (tubes of outer radius ``socket_radius`` around the
+    bar, as long as the corner's share of the edge, (side − bar length)/2) and a solid tip (a
+    ball of that radius). Motor: passive + servo + mount; battery: passive +
+    ``BATTERY_EXTRA_MASS``; controller: passive + ``TEENSY_EXTRA_MASS``."""
+    bars = 6 * math.pi * bar_radius**2 * bar_length * STEEL_DENSITY
+    socket = math.pi * (socket_radius**2 - bar_radius**2) * 0.5 * (side - bar_length)
+    corner = (3 * socket + 4.0 / 3.0 * math.pi * socket_radius**3) * PLA_DENSITY
+    passive = bars + 4 * corner
+    return {
+        "bars": bars,
+        "corner": corner,
+        "passive": passive,
+        "motor": passive + TGY_1370A_MASS + MOTOR_MOUNT_MASS,
+        "battery": passive + BATTERY_EXTRA_MASS,
+        "controller": passive + TEENSY_EXTRA_MASS,
+    }
+
 
 
 def config_dir() -> Path:
@@ -70,6 +104,7 @@ NAMED = {
     "ring": "ring31.yaml",
     "ring31": "ring31.yaml",
     "ring-mm-gravity": "ring31_mm_gravity.yaml",
+    "ring-hardware": "ring31_hardware.yaml",
 }
 BUILDERS = ("chain", "ring", "two-chain")
 TOP_LEVEL_KEYS = {"name", "truss", "mass", "tendons", "params", "placement", "gait", "experiment", "description"}

@@ -26,8 +26,46 @@ class TendonForces:
     directions: np.ndarray
 
 
-def tendon_forces(q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gamma_t: float) -> TendonForces:
-    """Eq. 7 as a one-sided spring: tension γ_t·(L − l_k) while L > l_k, else 0.
+#: A torque-limited tendon is linear up to this fraction of its limit, then saturates.
+TENSION_KNEE = 0.9
+
+
+def saturated_tension(stretch: np.ndarray, gamma_t: float, max_tension: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tension (T,) N, its slope dT/de (T,) N/m and energy (T,) J of tendons stretched by
+    ``stretch`` e = max(L − l_k, 0) (T,) m under a servo that holds at most ``max_tension``
+    T_max (N; 0 = unlimited: γ_t·e).
+
+    Linear, γ_t·e, up to the knee T₁ = 0.9·T_max (e₁ = T₁/γ_t), then a smooth saturation
+    T = T_max − c·exp(−γ_t(e − e₁)/c), c = T_max − T₁: C¹, increasing, never above T_max, and
+    the gradient of its energy, so the Newton step's Hessian (the slope) stays consistent."""
+    if max_tension <= 0.0:
+        return gamma_t * stretch, np.full(len(stretch), gamma_t), 0.5 * gamma_t * stretch * stretch
+    knee = TENSION_KNEE * max_tension
+    c = max_tension - knee
+    e1 = knee / gamma_t
+    over = np.maximum(stretch - e1, 0.0)
+    decay = np.exp(-gamma_t * over / c)
+    beyond = stretch > e1
+    tension = np.where(beyond, max_tension - c * decay, gamma_t * stretch)
+    slope = np.where(beyond, gamma_t * decay, gamma_t)
+    low = np.minimum(stretch, e1)
+    energy = 0.5 * gamma_t * low * low + np.where(beyond, max_tension * over - (c * c / gamma_t) * (1.0 - decay), 0.0)
+    return tension, slope, energy
+
+
+def stalled_lengths(lengths: np.ndarray, max_lengths: np.ndarray, gamma_t: float, max_tension: float) -> np.ndarray:
+    """(T,) the servo's wound lengths l_k after a step ending at tendon ``lengths`` L (T,) m:
+    a spool whose tendon pulls at the knee of its limit (``saturated_tension``) stalls, so it
+    has wound in no farther than L − e₁ (back-driven if the load pulled it out beyond). With no
+    limit (``max_tension`` 0) ``max_lengths`` unchanged."""
+    if max_tension <= 0.0:
+        return max_lengths
+    return np.asarray(np.maximum(max_lengths, lengths - TENSION_KNEE * max_tension / gamma_t))
+
+
+def tendon_forces(q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gamma_t: float, max_tension: float = 0.0) -> TendonForces:
+    """Eq. 7 as a one-sided spring: tension γ_t·(L − l_k) while L > l_k, else 0; with
+    ``max_tension`` > 0 (N) the servo's torque limit saturates it (:func:`saturated_tension`).
 
     ``pairs`` (T, 2) vertex indices, ``max_lengths`` (T,) m, ``gamma_t`` N/m. The printed eq. 7
     applies a constant γ_t along the tendon; with γ_t = 50 N/mm (kg-N-mm reading) a constant
@@ -42,7 +80,10 @@ def tendon_forces(q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gam
     d = at_ends[len(pairs):] - at_ends[: len(pairs)]
     lengths = np.sqrt(np.add.reduce(d * d, axis=1))  # np.linalg.norm(d, axis=1), same bits
     directions = d / np.maximum(lengths, 1e-15)[:, None]
-    tensions = gamma_t * np.maximum(lengths - max_lengths, 0.0)
+    if max_tension > 0.0:
+        tensions = saturated_tension(np.maximum(lengths - max_lengths, 0.0), gamma_t, max_tension)[0]
+    else:
+        tensions = gamma_t * np.maximum(lengths - max_lengths, 0.0)
     f = tensions[:, None] * directions  # zero for slack tendons: adding it changes no sum
     forces = np.zeros(q.shape)
     np.add.at(forces, ends, np.concatenate([f, -f]))

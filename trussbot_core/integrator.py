@@ -50,7 +50,18 @@ from threadpoolctl import ThreadpoolController
 
 from .collision import CollisionResult, SelfCollision, barrier_potential
 from .config import Scenario
-from .forces import AnchoredFriction, TendonForces, anchored_friction, gravity_forces, ground_contact, slid_anchors, tendon_forces
+from .forces import (
+    AnchoredFriction,
+    TendonForces,
+    anchored_friction,
+    gravity_forces,
+    ground_contact,
+    saturated_tension,
+    slid_anchors,
+    stalled_lengths,
+    tendon_forces,
+)
+from .joints import band_preload
 from .reduced import Factorization, ReducedAssembler, RigidFrame, cross
 from .springs import SpringModel
 from .topology import MODULE_EDGES
@@ -107,6 +118,7 @@ class _Iterate:
     friction: AnchoredFriction | None
     spring_energy: float
     collision_forces: np.ndarray | None  # (V, 3) N, None if no pair is in range
+    joint_blocks: np.ndarray | None = None  # (M, 3, 3) N/m, the joints' preload Hessian (joint_preload > 0)
 
 
 def _energy_change(old: _Iterate, new: _Iterate) -> float:
@@ -271,12 +283,19 @@ def move_and_project(
     return np.asarray(placed.reshape(-1, 3))
 
 
-def _tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float) -> tuple[np.ndarray, np.ndarray]:
+def _tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float, max_tension: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Stiffness of the taut tendons: (indices (K,), Hessian blocks (K, 3, 3) N/m)
-    γ_t·ûûᵀ + γ_t·max(1 − l_k/L, 0)·(I − ûûᵀ) (the tension's geometric term); slack ones add nothing."""
+    γ_t·ûûᵀ + γ_t·max(1 − l_k/L, 0)·(I − ûûᵀ) (the tension's geometric term); slack ones add
+    nothing. Torque-limited (``max_tension`` > 0): dT/dL·ûûᵀ + (T/L)(I − ûûᵀ)."""
     taut = (tendons.tensions > 0).nonzero()[0]
     u = tendons.directions.take(taut, axis=0)
     outer = u[:, :, None] * u[:, None, :]
+    if max_tension > 0.0:
+        lengths = tendons.lengths.take(taut)
+        tension = tendons.tensions.take(taut)
+        slope = saturated_tension(np.maximum(lengths - max_lengths.take(taut), 0.0), gamma_t, max_tension)[1]
+        geo_t = tension / np.maximum(lengths, 1e-15)
+        return taut, slope[:, None, None] * outer + geo_t[:, None, None] * (_EYE3 - outer)
     geo = gamma_t * np.maximum(1.0 - max_lengths.take(taut) / np.maximum(tendons.lengths.take(taut), 1e-15), 0.0)
     return taut, gamma_t * outer + geo[:, None, None] * (_EYE3 - outer)
 
@@ -326,7 +345,9 @@ class Simulator:
         self._springs = SpringModel(self.truss, self.params.k_edge, self.params.k_joint)
         self._conns = self.truss.connection_pairs()
         self._tendons = self.truss.tendon_pairs()
-        pairs = np.concatenate([self._conns, self._tendons]).astype(np.int64)
+        # joints with a preload get a pair block of their own after the tendons' (joints.band_preload)
+        banded_joints = self._conns if self.params.joint_preload > 0.0 else np.zeros((0, 2), np.int64)
+        pairs = np.concatenate([self._conns, self._tendons, banded_joints]).astype(np.int64)
         self._assembler = ReducedAssembler(pairs, self.truss.n_modules, joints=len(self._conns), k_joint=self.params.k_joint)
         self._limits = np.array([[t.min_length, t.max_length] for t in self.truss.tendons]).reshape(-1, 2)
         self._limit_pairs = [(float(lo), float(hi)) for lo, hi in self._limits]
@@ -349,11 +370,19 @@ class Simulator:
                 exact_within=self.params.collision_d_max,  # farther pairs: a bound, resolved when they limit a step
                 regular_side=self.truss.side,
                 direction=self.params.collision_direction,
+                **self._collision_shape(),
             )
             if self.params.self_collision
             else None
         )
         self.reset()
+
+    def _collision_shape(self) -> dict[str, Any]:
+        """The SelfCollision keywords of the configured module shape (solid or open frame)."""
+        p = self.params
+        if p.collision_shape == "solid":
+            return {}
+        return {"shape": p.collision_shape, "frame": (p.frame_bar_radius, p.frame_corner_radius, p.frame_corner_length)}
 
     def collision_exclusions(self) -> np.ndarray:
         """(P, 2) module pairs never tested for collision: those sharing a joint, and those that
@@ -361,7 +390,7 @@ class Simulator:
         whose removed joint leaves their free corners coincident). Touching by construction is
         not a collision; a barrier there would blow them apart."""
         joined = self.truss.connected_module_pairs()
-        probe = SelfCollision(self.truss.n_modules, joined, d_min=0.0, d_max=self.params.collision_d_max, backend="numpy")
+        probe = SelfCollision(self.truss.n_modules, joined, d_min=0.0, d_max=self.params.collision_d_max, backend="numpy", **self._collision_shape())
         res = probe.detect(self.scenario.q0)
         tol = 1e-9 * self.truss.side
         if len(res.pairs) and np.any(res.distances < -tol):
@@ -447,7 +476,7 @@ class Simulator:
 
     def tendon_tensions(self) -> np.ndarray:
         """(T,) tendon tensions, N."""
-        return tendon_forces(self.q, self._tendons, self._max_lengths, self.params.gamma_t).tensions
+        return tendon_forces(self.q, self._tendons, self._max_lengths, self.params.gamma_t, self.params.tendon_max_tension).tensions
 
     # -- the step -------------------------------------------------------------------------------
 
@@ -456,7 +485,10 @@ class Simulator:
         Jᵀ(K_joint + H_t + H_n + S + (b/dt + ``shift``)·I)J + H_c + G, with the rotational
         geometric stiffness G of every module (its PSD part if ``project``)."""
         p = self.params
-        taut, t_blocks = _tendon_blocks(it.tendons, self._max_lengths, p.gamma_t)
+        taut, t_blocks = _tendon_blocks(it.tendons, self._max_lengths, p.gamma_t, p.tendon_max_tension)
+        if it.joint_blocks is not None:
+            taut = np.concatenate([taut, len(self._tendons) + np.arange(len(it.joint_blocks))])
+            t_blocks = np.concatenate([t_blocks, it.joint_blocks])
         axes = np.full((self.truss.n_vertices, 3), p.drag / p.dt + shift)
         axes[:, 2] += it.ground_k
         diag: np.ndarray = axes
@@ -587,12 +619,24 @@ class Simulator:
         (b/dt)(q − q₀) and the anchored friction."""
         p = self.params
         spring_energy, grad = self._springs.energy_gradient(q, edge_forces=False)  # Jᵀ∇E_edge = 0: rigid modules
-        tendons = tendon_forces(q, self._tendons, self._max_lengths, p.gamma_t)
+        tendons = tendon_forces(q, self._tendons, self._max_lengths, p.gamma_t, p.tendon_max_tension)
         loads = self._gravity + self.external_forces
         force = loads - grad
         force += tendons.forces
         stretch = np.maximum(tendons.lengths - self._max_lengths, 0.0)
-        energy = spring_energy + 0.5 * p.gamma_t * float(stretch @ stretch) - float(np.einsum("vk,vk->", loads, q))
+        if p.tendon_max_tension > 0.0:
+            tendon_energy = float(saturated_tension(stretch, p.gamma_t, p.tendon_max_tension)[2].sum())
+        else:
+            tendon_energy = 0.5 * p.gamma_t * float(stretch @ stretch)
+        energy = spring_energy + tendon_energy - float(np.einsum("vk,vk->", loads, q))
+        joint_blocks = None
+        if p.joint_preload > 0.0 and len(self._conns):
+            band = band_preload(q.take(self._conns[:, 0], axis=0) - q.take(self._conns[:, 1], axis=0), p.joint_preload, p.joint_closure)
+            np.add.at(force, self._conns[:, 0], band.forces)
+            np.add.at(force, self._conns[:, 1], -band.forces)
+            energy += band.energy
+            spring_energy += band.energy
+            joint_blocks = band.blocks
         if p.ground:
             ground = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height)
             force[:, 2] += ground.normal
@@ -620,7 +664,7 @@ class Simulator:
             force[start.at, :2] += friction.forces
             energy += friction.energy
         result = self._collision.result if self._collision is not None else None
-        return _Iterate(q, frame, energy, force, tendons, ground_k, coll_terms, result, n_pairs, dmin, friction, spring_energy, f_coll)
+        return _Iterate(q, frame, energy, force, tendons, ground_k, coll_terms, result, n_pairs, dmin, friction, spring_energy, f_coll, joint_blocks)
 
     def _step(self) -> StepInfo:
         p = self.params
@@ -647,6 +691,7 @@ class Simulator:
         q_new = it.q
         max_gap = self._check(q_new)
         self._settle_anchors(start, q_new)
+        self._max_lengths = stalled_lengths(it.tendons.lengths, self._max_lengths, p.gamma_t, p.tendon_max_tension)
         self._q = q_new
         self.steps += 1
         self.time = self.steps * p.dt

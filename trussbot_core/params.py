@@ -22,6 +22,12 @@ SPOOL_RADIUS = 0.5 * 6.3e-3
 TGY_1370A_SPEED = math.radians(60.0) / 0.08
 #: Fastest tendon winding of the hardware: servo speed × spool radius ≈ 0.041 m/s (m/s).
 TGY_1370A_TENDON_SPEED = TGY_1370A_SPEED * SPOOL_RADIUS
+#: The TGY-1370A's stall torque as its vendor lists it (0.8 kg·cm at 4.8 V; the paper gives none), N·m.
+TGY_1370A_STALL_TORQUE = 0.8 * 9.80665 * 1e-2
+#: Largest tendon tension the servo holds: stall torque / spool radius ≈ 24.9 N.
+TGY_1370A_MAX_TENSION = TGY_1370A_STALL_TORQUE / SPOOL_RADIUS
+#: Radius of the hardware's 1/8" steel bars, m.
+BAR_RADIUS = 0.5 * 0.125 * 25.4e-3
 
 
 @dataclass(frozen=True)
@@ -37,6 +43,14 @@ class ModelParams:
     collision_d_min/d_max and ground_d_min/d_max (m, barrier ranges); ground_height (m);
     collision_direction ("contact": the contact normal at the closest points, the gradient of
     the gap; "centroid": the paper's eq. 8 along the centroid axis; see collision).
+
+    Hardware options (issue 16, docs/ring-weight.md; each off by default): joint_preload (N,
+    the rubber band's tension when the joint is closed, 0 = the plain joint spring) and
+    joint_closure (m, the length over which the closed joint's contact gives: its stiffness is
+    joint_preload / joint_closure; see ``joints``); tendon_max_tension (N, the servo's stall
+    torque / spool radius, 0 = unlimited; see ``forces.tendon_forces``); collision_shape
+    ("solid" tetrahedra, or "frame": capsules of frame_bar_radius along the six edges and of
+    frame_corner_radius along frame_corner_length of each edge from every corner, m).
     """
 
     k_edge: float = 100.0 * N_PER_MM
@@ -58,6 +72,13 @@ class ModelParams:
     ground_d_max: float = 2e-3
     ground_height: float = 0.0
     collision_direction: str = "contact"
+    joint_preload: float = 0.0
+    joint_closure: float = 1e-4
+    tendon_max_tension: float = 0.0
+    collision_shape: str = "solid"
+    frame_bar_radius: float = BAR_RADIUS
+    frame_corner_radius: float = 3.5e-3
+    frame_corner_length: float = 11.3e-3
     ground: bool = True
     self_collision: bool = True
     friction: bool = True
@@ -89,10 +110,16 @@ PARAM_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "ground_d_min": (0.0, 1.0, True),
     "ground_d_max": (0.0, 1.0, False),
     "ground_height": (None, None, True),
+    "joint_preload": (0.0, 1e3, True),
+    "joint_closure": (1e-7, 1e-2, True),
+    "tendon_max_tension": (0.0, 1e4, True),
+    "frame_bar_radius": (0.0, 0.05, False),
+    "frame_corner_radius": (0.0, 0.05, True),
+    "frame_corner_length": (0.0, 0.5, True),
 }
 
 PARAM_NAMES = tuple(f.name for f in fields(ModelParams))
 BOOL_PARAMS = tuple(f.name for f in fields(ModelParams) if f.type in ("bool", bool))
 INT_PARAMS = tuple(f.name for f in fields(ModelParams) if f.type in ("int", int))
 #: name → allowed values of the string parameters.
-CHOICE_PARAMS: dict[str, tuple[str, ...]] = {"collision_direction": ("contact", "centroid", "witness")}
+CHOICE_PARAMS: dict[str, tuple[str, ...]] = {"collision_direction": ("contact", "centroid", "witness"), "collision_shape": ("solid", "frame")}
