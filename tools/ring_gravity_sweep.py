@@ -24,7 +24,9 @@ from typing import Any
 
 import numpy as np
 
+from trussbot_core.collision import SelfCollision
 from trussbot_core.config import Scenario, as_built_masses, load_scenario
+from trussbot_core.integrator import Simulator
 from trussbot_core.params import BOOL_PARAMS, CHOICE_PARAMS, INT_PARAMS
 from trussbot_core.scenarios import run_ring_gait
 
@@ -64,10 +66,17 @@ def run(config: str, cycles: int, max_iter: int, settings: dict[str, Any] | None
         scenario = with_as_built_masses(scenario)
     infos: list[Any] = []
     tensions: list[float] = []
+    solid_gaps: list[float] = []
+    # with open frames: how close the solid tetrahedra come (< 0: a frame passed through a face)
+    solid = None
+    if scenario.params.collision_shape == "frame":
+        solid = SelfCollision(scenario.truss.n_modules, Simulator(scenario).collision_exclusions(), d_max=1e-9)
 
     def record(sim: Any, *_: Any) -> None:
         infos.append(sim.last_info)
         tensions.append(float(sim.tendon_tensions().max(initial=0.0)))
+        if solid is not None:
+            solid_gaps.append(solid.detect(sim.q).min_distance)
 
     started = time.perf_counter()
     result = run_ring_gait(scenario, cycles=cycles, on_step=record)
@@ -83,6 +92,7 @@ def run(config: str, cycles: int, max_iter: int, settings: dict[str, Any] | None
         "largest_tension_N": round(max(tensions), 2) if tensions else None,
         "steps_at_iteration_cap": sum(i.iterations >= max_iter and not i.converged for i in infos),
         "iterations_mean": round(float(np.mean([i.iterations for i in infos])), 1) if infos else None,
+        **({"solid_min_distance_mm": round(1e3 * min(solid_gaps), 2), "steps_solids_overlap": sum(g < 0 for g in solid_gaps)} if solid_gaps else {}),
         "completed": result.completed,
         "wall_s": round(time.perf_counter() - started, 1),
     }
