@@ -11,7 +11,14 @@
 # cap is 0.1 m/s, not the servo's 0.041 m/s: the simulated phase lasts 2.4 s, the hardware's
 # 34 s (170 s per cycle); at 0.041 m/s a servo pays out 99 mm in 2.4 s, less than the longest
 # change here (~150 mm), and a tendon still paying out holds the ring back.
-# Real gravity (the default): the ring sags and the gait stalls (docs/ring-weight.md).
+# Real gravity (the default) and the hardware as built where it matters (issue 16,
+# docs/ring-weight.md): rubber-band joints with a 2 N preload (closed-joint contact
+# 2 N / 0.1 mm), the servo's stall torque as a tension limit (TGY-1370A 0.8 kg cm / 3.15 mm
+# spool = 24.9 N), module masses estimated from the parts (config.as_built_masses: passive
+# 19.0 g; motor modules + servo and mount 25.5 g; battery module 24 39.0 g, controller module 28
+# 24.0 g: their places are not in the paper); solid-tetrahedron collision (open frames,
+# ring-hardware, are measured there: they do not change the outcome and cost 7x). With plain
+# joints (joint_preload 0) the ring sags and the gait stalls at real gravity.
 name: ring31
 description: 31-module prestressed ring with five tendon pairs taken from its eversion path (trussbot derive-gait)
 experiment: ring
@@ -20,10 +27,15 @@ truss:
   modules: 31
   side: 0.0575
 mass:
-  module: 0.025
+  module: 0.0190          # passive, as built
+  overrides: {8: 0.0255, 19: 0.0255, 3: 0.0255, 12: 0.0255, 7: 0.0255, 16: 0.0255, 0: 0.0255, 11: 0.0255, 4: 0.0255, 15: 0.0255, 24: 0.0390, 28: 0.0240}
 params:
   gravity: 9.81            # m/s^2
   tendon_speed: 0.1       # m/s: see the header
+  joint_preload: 2.0       # N: the band's tension with the joint closed (estimate)
+  joint_closure: 1.0e-4    # m
+  tendon_max_tension: 24.9 # N: TGY-1370A stall torque / spool radius
+  newton_max_iter: 60      # the 1 g gait: 47 of 240 steps still end at this cap
 tendons:
   - {name: pair1_a, a: [8, 3], b: [19, 3], min_length: 0.005, max_length: 0.3}
   - {name: pair1_b, a: [19, 3], b: [30, 3], min_length: 0.005, max_length: 0.3}

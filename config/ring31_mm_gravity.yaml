@@ -11,9 +11,11 @@
 # cap is 0.1 m/s, not the servo's 0.041 m/s: the simulated phase lasts 2.4 s, the hardware's
 # 34 s (170 s per cycle); at 0.041 m/s a servo pays out 99 mm in 2.4 s, less than the longest
 # change here (~150 mm), and a tendon still paying out holds the ring back.
-# This variant: gravity 9.81 mm/s^2, the paper's g = 9.81 read in its own length unit (mm),
-# i.e. 1/1000 of real gravity: the reading under which the paper's 360 deg per cycle is
-# reproduced (docs/ring-weight.md). Named configuration: ring-mm-gravity.
+# This variant: the paper's own model (plain joint springs, no servo torque limit, 25 g modules)
+# at gravity 9.81 mm/s^2, the paper's g = 9.81 read in its own length unit (mm), i.e. 1/1000 of
+# real gravity: the reading under which the paper's 360 deg per cycle is reproduced
+# (docs/ring-weight.md). Named configuration: ring-mm-gravity. The default ring (ring31.yaml)
+# is real gravity with the hardware's preloaded joints, servo torque and masses.
 name: ring31-mm-gravity
 description: 31-module prestressed ring with five tendon pairs taken from its eversion path (trussbot derive-gait)
 experiment: ring

@@ -238,7 +238,7 @@ def test_a_wrong_configuration_name_lists_the_valid_ones() -> None:
     with pytest.raises(ConfigError) as info:
         load_scenario("ringg")
     assert str(info.value) == ("ringg: field '<file>': no such file; a configuration is one of chain, ring, "
-                               "gripper, ring-mm-gravity, ring31, two-chain or the path to a YAML file")
+                               "gripper, ring-hardware, ring-mm-gravity, ring31, two-chain or the path to a YAML file")
 
 
 def test_invalid_yaml_syntax(tmp_path: Path) -> None:

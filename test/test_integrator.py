@@ -361,7 +361,8 @@ def test_largest_norm_and_collision_step_limit_against_explicit_norms() -> None:
     assert _largest_norm(np.zeros((0, 3))) == 0.0
     v[7, 1] = np.nan
     assert np.isnan(_largest_norm(v))
-    sim = Simulator(load_scenario("ring"))
+    plain = load_scenario("ring-mm-gravity")  # the plain model's ring at real gravity: it sags
+    sim = Simulator(replace(plain, params=plain.params.with_overrides(gravity=9.81)))
     for _ in range(11):  # the first candidate pair appears at step 11
         sim.step()
     res = sim._collision.result if sim._collision is not None else None
