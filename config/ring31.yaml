@@ -16,8 +16,8 @@
 # 2 N / 0.1 mm), the servo's stall torque as a tension limit (TGY-1370A 0.8 kg cm / 3.15 mm
 # spool = 24.9 N), module masses estimated from the parts (config.as_built_masses: passive
 # 19.0 g; motor modules + servo and mount 25.5 g; battery module 24 39.0 g, controller module 28
-# 24.0 g: their places are not in the paper); solid-tetrahedron collision (open frames,
-# ring-hardware, are measured there: they do not change the outcome and cost 7x). With plain
+# 24.0 g: their places are not in the paper); solid-tetrahedron collision (open frames:
+# ring-hardware, which everts the same). It everts every cycle; with a preload of 1 N or plain
 # joints (joint_preload 0) the ring sags and the gait stalls at real gravity.
 name: ring31
 description: 31-module prestressed ring with five tendon pairs taken from its eversion path (trussbot derive-gait)
