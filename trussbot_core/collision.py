@@ -873,7 +873,9 @@ class SelfCollision:
     lower bound is already ≥ this skip the narrow phase (inf: every candidate is resolved);
     ``regular_side`` (m or None): every module is a regular tetrahedron of this edge length (up
     to round-off), so the closest features come from the closed-form
-    :func:`regular_barycentric_weights` instead of a Cramer solve per point (None: any shape).
+    :func:`regular_barycentric_weights` instead of a Cramer solve per point (None: any shape);
+    ``shape`` "solid" (tetrahedra, ``backend``'s GJK) or "frame" (open frames of capsules,
+    :class:`FrameNarrow` with ``frame`` = (bar radius, corner radius, corner length), m).
     """
 
     def __init__(
