@@ -22,7 +22,16 @@ import numpy as np
 
 from .barrier import barrier_potential
 from .collision import CollisionResult, SelfCollision
-from .forces import AnchoredFriction, TendonForces, anchored_friction, ground_contact, slid_anchors, tendon_forces
+from .forces import (
+    AnchoredFriction,
+    TendonForces,
+    anchored_friction,
+    ground_contact,
+    saturated_tension,
+    slid_anchors,
+    stalled_lengths,
+    tendon_forces,
+)
 from .params import ModelParams
 from .reduced import RigidFrame, cross
 from .springs import SpringModel
@@ -153,29 +162,47 @@ class JointSprings(Force):
 
 class Tendons(Force):
     """Length-controlled tendons (eq. 7): one-sided springs γ_t·max(L − l_k, 0) between vertex
-    ``pairs`` (T, 2); ``max_lengths`` (T,) m is set by the simulator as the servos wind."""
+    ``pairs`` (T, 2); ``max_lengths`` (T,) m is set by the simulator as the servos wind. With
+    ``max_tension`` > 0 (N, the servo's stall torque / spool radius) the tension saturates
+    below it (``forces.saturated_tension``) and a stalled spool stops winding after the step
+    (``forces.stalled_lengths``)."""
 
-    def __init__(self, pairs: np.ndarray, gamma_t: float, max_lengths: np.ndarray) -> None:
+    def __init__(self, pairs: np.ndarray, gamma_t: float, max_lengths: np.ndarray, max_tension: float = 0.0) -> None:
         self.pairs = pairs
         self.gamma_t = gamma_t
         self.max_lengths = max_lengths
+        self.max_tension = max_tension
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
-        tendons = tendon_forces(q, self.pairs, self.max_lengths, self.gamma_t)
+        tendons = tendon_forces(q, self.pairs, self.max_lengths, self.gamma_t, self.max_tension)
         total += tendons.forces
         stretch = np.maximum(tendons.lengths - self.max_lengths, 0.0)
+        if self.max_tension > 0.0:
+            return Term(float(saturated_tension(stretch, self.gamma_t, self.max_tension)[2].sum()), tendons)
         return Term(0.5 * self.gamma_t * float(stretch @ stretch), tendons)
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
-        matrix.pair_blocks.append(tendon_blocks(term.data, self.max_lengths, self.gamma_t))
+        matrix.pair_blocks.append(tendon_blocks(term.data, self.max_lengths, self.gamma_t, self.max_tension))
+
+    def end_step(self, q: np.ndarray) -> None:
+        if self.max_tension > 0.0:
+            lengths = tendon_forces(q, self.pairs, self.max_lengths, self.gamma_t, self.max_tension).lengths
+            self.max_lengths = stalled_lengths(lengths, self.max_lengths, self.gamma_t, self.max_tension)
 
 
-def tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float) -> tuple[np.ndarray, np.ndarray]:
+def tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float, max_tension: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Stiffness of the taut tendons: (indices (K,), Hessian blocks (K, 3, 3) N/m)
-    γ_t·ûûᵀ + γ_t·max(1 − l_k/L, 0)·(I − ûûᵀ) (the tension's geometric term); slack ones add nothing."""
+    γ_t·ûûᵀ + γ_t·max(1 − l_k/L, 0)·(I − ûûᵀ) (the tension's geometric term); slack ones add
+    nothing. Torque-limited (``max_tension`` > 0): dT/dL·ûûᵀ + (T/L)(I − ûûᵀ)."""
     taut = (tendons.tensions > 0).nonzero()[0]
     u = tendons.directions.take(taut, axis=0)
     outer = u[:, :, None] * u[:, None, :]
+    if max_tension > 0.0:
+        lengths = tendons.lengths.take(taut)
+        tension = tendons.tensions.take(taut)
+        slope = saturated_tension(np.maximum(lengths - max_lengths.take(taut), 0.0), gamma_t, max_tension)[1]
+        geo_t = tension / np.maximum(lengths, 1e-15)
+        return taut, slope[:, None, None] * outer + geo_t[:, None, None] * (_EYE3 - outer)
     geo = gamma_t * np.maximum(1.0 - max_lengths.take(taut) / np.maximum(tendons.lengths.take(taut), 1e-15), 0.0)
     return taut, gamma_t * outer + geo[:, None, None] * (_EYE3 - outer)
 

@@ -66,6 +66,7 @@ from .forcing import (
     tendon_blocks,
 )
 from .forcing import Ground as GroundBarrier
+from .joints import JointPreload
 from .reduced import Factorization, ReducedAssembler, RigidFrame
 from .springs import SpringModel
 from .topology import MODULE_EDGES
@@ -312,7 +313,9 @@ class Simulator:
         self._springs = SpringModel(self.truss, self.params.k_edge, self.params.k_joint)
         self._conns = self.truss.connection_pairs()
         self._tendons = self.truss.tendon_pairs()
-        pairs = np.concatenate([self._conns, self._tendons]).astype(np.int64)
+        # joints with a preload get a pair block of their own after the tendons' (joints.band_preload)
+        banded_joints = self._conns if self.params.joint_preload > 0.0 else np.zeros((0, 2), np.int64)
+        pairs = np.concatenate([self._conns, self._tendons, banded_joints]).astype(np.int64)
         self._assembler = ReducedAssembler(pairs, self.truss.n_modules, joints=len(self._conns), k_joint=self.params.k_joint)
         self._limits = np.array([[t.min_length, t.max_length] for t in self.truss.tendons]).reshape(-1, 2)
         self._limit_pairs = [(float(lo), float(hi)) for lo, hi in self._limits]
@@ -335,6 +338,7 @@ class Simulator:
                 exact_within=p.collision_d_max,  # farther pairs: a bound, resolved when they limit a step
                 regular_side=self.truss.side,
                 direction=p.collision_direction,
+                **self._collision_shape(),
             )
             if p.self_collision
             else None
@@ -342,12 +346,14 @@ class Simulator:
         initial = np.array([t.length for t in self.truss.tendons], dtype=float)
         self._loads = Loads(gravity_forces(self.truss.module_mass, p.gravity))
         self._joint_springs = JointSprings(self._springs)
-        self._tendon_force = Tendons(self._tendons, p.gamma_t, initial)
+        self._tendon_force = Tendons(self._tendons, p.gamma_t, initial, p.tendon_max_tension)
         self._contact = None if self._collision is None else SelfContact(self._collision, p.gamma_beta)
         self._mode = ModeDrag(p.dt)
         self._friction = GroundFriction(p, self.truss.n_vertices) if (p.ground and p.friction and p.mu > 0) else None
         #: The step's forces in the order their forces are summed (:mod:`trussbot_core.forcing`).
         self.forces: list[Force] = [self._loads, self._joint_springs, self._tendon_force]
+        self._preload = JointPreload(self._conns, p.joint_preload, p.joint_closure, len(self._tendons)) if p.joint_preload > 0.0 and len(self._conns) else None
+        self.forces += [self._preload] if self._preload is not None else []
         self.forces += [GroundBarrier(p)] if p.ground else []
         # the joints' torsion springs (torsion.py); none at k_torsion = 0 (the paper's model)
         self.forces += [JointTorsion(self.truss.connections[:, [0, 2]], scenario.q0, p.k_torsion)] if p.k_torsion > 0 else []
@@ -357,13 +363,20 @@ class Simulator:
         self._stiffness_order = _stiffness_order(self.forces)
         self.reset()
 
+    def _collision_shape(self) -> dict[str, Any]:
+        """The SelfCollision keywords of the configured module shape (solid or open frame)."""
+        p = self.params
+        if p.collision_shape == "solid":
+            return {}
+        return {"shape": p.collision_shape, "frame": (p.frame_bar_radius, p.frame_corner_radius, p.frame_corner_length)}
+
     def collision_exclusions(self) -> np.ndarray:
         """(P, 2) module pairs never tested for collision: those sharing a joint, and those that
         touch in the assembled start configuration (e.g. the 2-DoF truss's modules 4 and 5,
         whose removed joint leaves their free corners coincident). Touching by construction is
         not a collision; a barrier there would blow them apart."""
         joined = self.truss.connected_module_pairs()
-        probe = SelfCollision(self.truss.n_modules, joined, d_min=0.0, d_max=self.params.collision_d_max, backend="numpy")
+        probe = SelfCollision(self.truss.n_modules, joined, d_min=0.0, d_max=self.params.collision_d_max, backend="numpy", **self._collision_shape())
         res = probe.detect(self.scenario.q0)
         tol = 1e-9 * self.truss.side
         if len(res.pairs) and np.any(res.distances < -tol):
@@ -488,7 +501,7 @@ class Simulator:
 
     def tendon_tensions(self) -> np.ndarray:
         """(T,) tendon tensions, N."""
-        return tendon_forces(self.q, self._tendons, self._max_lengths, self.params.gamma_t).tensions
+        return tendon_forces(self.q, self._tendons, self._max_lengths, self.params.gamma_t, self.params.tendon_max_tension).tensions
 
     # -- the step -------------------------------------------------------------------------------
 
@@ -656,7 +669,7 @@ class Simulator:
             step=self.steps,
             time=self.time,
             max_displacement=_largest_norm(it.q - q0),
-            spring_energy=it.terms[self.forces.index(self._joint_springs)].data,
+            spring_energy=self._spring_energy(it),
             max_joint_gap=max_gap,
             contacts=0 if self._friction is None else len(self._friction.start.at),
             slipping=0 if friction is None else int(np.count_nonzero(friction.slipping)),
@@ -666,6 +679,13 @@ class Simulator:
             residual=update,
             converged=converged,
         )
+
+    def _spring_energy(self, it: _Iterate) -> float:
+        """The joints' energy at ``it``, J: their springs and, where set, the bands' preload."""
+        energy: float = it.terms[self.forces.index(self._joint_springs)].data
+        if self._preload is not None:
+            energy += it.terms[self.forces.index(self._preload)].energy
+        return energy
 
     def _line_search(self, it: _Iterate, xi: np.ndarray, scale: float) -> _Iterate:
         """The iterate along the Newton direction ``xi`` from ``it``: the first of the lengths
