@@ -339,7 +339,7 @@ CLAIMS: tuple[Claim, ...] = (
           "ring-mm-gravity: centroid drift ≤ one module side (57.5 mm) and net rotation ≤ 10° per cycle", ("ring-mm",), _ring_drift),
     Claim("ring-everts-1g", "The ring everts at real gravity (the hardware does)", "V-C", "Fig. 8",
           "the hardware replicates the twisting motion (at real gravity)",
-          "config ring (9.81 m/s²): mean module turn within 360 ± 18° per cycle", ("ring-1g",), _ring_everts("ring-1g", "ring (1 g)"), ("ring_1g_twist.png", "ring_1g_cycle.png")),
+          "config ring (9.81 m/s², the hardware's band preload, servo torque limit and masses): mean module turn within 360 ± 18° per cycle", ("ring-1g",), _ring_everts("ring-1g", "ring (1 g, hardware model)"), ("ring_1g_twist.png", "ring_1g_cycle.png")),
     Claim("ring-time", "Ring run time", "V-C", "-", f"{PAPER_RING_STEPS} steps in {PAPER_RING_S:g} s (MATLAB, i7-6700)",
           "reproduced if ours is no slower; differs otherwise (the number is shown)", ("ring-mm",), _ring_time),
 )

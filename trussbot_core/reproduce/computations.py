@@ -364,7 +364,8 @@ def ring_mm(budget: Budget, figdir: Path) -> dict[str, Any]:
 
 
 def ring_1g(budget: Budget, figdir: Path) -> dict[str, Any]:
-    """The same gait at real gravity (config ring31): it does not evert (docs/ring-weight.md)."""
+    """The same gait at real gravity (config ring31: the hardware's preloaded band joints, servo
+    torque limit and masses as built; docs/ring-weight.md)."""
     return _ring("ring", budget.ring_1g_steps, budget, figdir, "ring_1g", animate=False)
 
 
