@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from trussbot_core.config import config_names
 from trussbot_ros.node_common import Param, ParameterError, Throttle, check_params_files
 from trussbot_ros.text import short_list, short_name, shorten
 
@@ -125,8 +126,8 @@ def test_params_file_checks(tmp_path: Path) -> None:
     ("sim_node:\n  ros__parameters:\n    start_paused: [1\n",
      "sim_node: {file}: not valid YAML (line 4, column 1): expected ',' or ']', but got '<stream end>'"),
     ("sim_node:\n  ros__parameters:\n    config: ringg\n",
-     "sim_node: ringg: field '<file>': no such file; a configuration is one of chain, ring, gripper, ring-mm-gravity, ring31, "
-     "two-chain or the path to a YAML file"),
+     "sim_node: ringg: field '<file>': no such file; a configuration is one of " + ", ".join(config_names())
+     + " or the path to a YAML file"),
 ])
 def test_start_up_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str,
                                       expected: str) -> None:
