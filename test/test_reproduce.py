@@ -124,6 +124,10 @@ def test_animation_formats(tmp_path: Path) -> None:
     if not ffmpeg_available():
         with pytest.raises(AnimationUnavailable, match="ffmpeg"):
             write_animation(sc.q0[None], sc.truss.edges(), tmp_path / "a.mp4")
+        return
+    frames = np.stack([sc.q0, sc.q0 + 0.01])  # two frames, the second shifted 1 cm
+    data = Path(write_animation(frames, sc.truss.edges(), tmp_path / "a.mp4")).read_bytes()
+    assert data[4:8] == b"ftyp" and len(data) > 1000  # an ISO base-media (MP4) file with content
 
 
 def test_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:
