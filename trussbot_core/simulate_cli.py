@@ -86,9 +86,15 @@ def positive_int(text: str) -> int:
     return value
 
 
-def _usage_error(message: str) -> int:
-    sys.stderr.write(f"trussbot: error: simulate: {' '.join(str(message).split())}\n")
+def usage_error(command: str, message: object) -> int:
+    """Print ``trussbot: error: COMMAND: MESSAGE`` on one line to stderr; returns exit code 2
+    (shared by every ``trussbot`` subcommand)."""
+    sys.stderr.write(f"trussbot: error: {command}: {' '.join(str(message).split())}\n")
     return 2
+
+
+def _usage_error(message: str) -> int:
+    return usage_error("simulate", message)
 
 
 def _json_default(obj: Any) -> Any:

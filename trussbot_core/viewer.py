@@ -478,10 +478,9 @@ def add_view_parser(subparsers: Any) -> Any:
 
 
 def _error(message: str) -> int:
-    import sys
+    from .simulate_cli import usage_error
 
-    sys.stderr.write(f"trussbot: error: view: {' '.join(str(message).split())}\n")
-    return 2
+    return usage_error("view", message)
 
 
 def run_view(args: Any) -> int:

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigError
-from ..simulate_cli import positive_int
+from ..simulate_cli import positive_int, usage_error
 from .objectives import OBJECTIVES, EvalSettings
 from .search import CHECKPOINT, SearchError, SearchSettings, run_search
 
@@ -104,8 +104,7 @@ def add_optimize_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _error(message: str) -> int:
-    sys.stderr.write(f"trussbot: error: optimize: {' '.join(str(message).split())}\n")
-    return 2
+    return usage_error("optimize", message)
 
 
 def run_optimize(args: argparse.Namespace) -> int:

@@ -15,6 +15,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..simulate_cli import usage_error
+
 
 def add_reproduce_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser("reproduce", help="run every claim of the paper; write results.json, report.md, report.html")
@@ -28,8 +30,7 @@ def add_reproduce_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _error(message: str) -> int:
-    sys.stderr.write(f"trussbot: error: reproduce: {message}\n")
-    return 2
+    return usage_error("reproduce", message)
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
