@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..simulate_cli import usage_error
+from ..simulate_cli import positive_int, usage_error
 
 
 def add_reproduce_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -23,7 +23,7 @@ def add_reproduce_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--quick", action="store_true", help="shorter runs (fewer cycles and steps), the same claims")
     p.add_argument("--only", default=None, metavar="ID[,ID...]", help="only these claims (ids as in results.json)")
-    p.add_argument("--jobs", type=int, default=2, metavar="N", help="worker processes (default 2)")
+    p.add_argument("--jobs", type=positive_int, default=2, metavar="N", help="worker processes (default 2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_reproduce)
     return p
