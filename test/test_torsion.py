@@ -123,14 +123,22 @@ def test_config_accepts_and_checks_k_torsion(tmp_path: Path) -> None:
 
 
 def test_zero_torsion_changes_nothing() -> None:
-    """k_torsion = 0: the same trajectory as the simulator before torsion existed (reference
-    states written by the code before this change, on this machine: test/data/k0_reference.npz)."""
-    ref = np.load(DATA / "k0_reference.npz")
+    """k_torsion = 0 (no torsion force in the step) runs the same trajectory, to the bit, as the
+    step with a torsion force of zero stiffness added: every term it adds is an exact zero."""
     for name, steps in (("gripper", 30), ("ring-mm-gravity", 12)):
         sc = load_scenario(name)
         assert sc.params.k_torsion == 0.0
-        res = scenarios.run_experiment(scenarios.experiment_of(sc), sc, steps=steps)
-        assert np.abs(np.asarray(res.trajectory.q)[-1] - ref[name.replace("-", "_")]).max() <= 1e-12
+        plain, with_zero = Simulator(sc), Simulator(sc)
+        assert not any(isinstance(f, JointTorsion) for f in plain.forces)
+        with_zero.add_force(JointTorsion(sc.truss.connections[:, [0, 2]], sc.q0, 0.0))
+        pull = {t.name: 0.8 * t.length for t in sc.truss.tendons[:2]}
+        plain.set_tendon_lengths(pull)
+        with_zero.set_tendon_lengths(pull)
+        for _ in range(steps):
+            plain.step()
+            with_zero.step()
+        np.testing.assert_array_equal(with_zero.q, plain.q)
+        assert np.abs(plain.q - sc.q0).max() > 1e-4  # the runs moved
 
 
 def test_torsion_holds_the_relative_orientation_in_a_step() -> None:

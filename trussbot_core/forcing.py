@@ -10,7 +10,9 @@ force — a torsion spring at the joints, a pipe to climb — is one subclass ad
 Stiffness forms (all in N/m or N·m, what ``reduced.ReducedAssembler`` takes): per-vertex
 diagonal or (3, 3) blocks, the tendons' vertex-pair blocks, rank-one couplings k·g gᵀ of two
 modules' 12 rigid-motion unknowns, (6, 6) blocks per module, and global rank-one terms over
-all unknowns (solved by Sherman–Morrison/Woodbury on the same factors).
+all unknowns (solved by Sherman–Morrison/Woodbury on the same factors). A one-sided force
+(the tendons) also reports the terms a Newton move would switch on (:class:`Activation`), so
+the step can take their stiffness into the move before it overshoots past their kink.
 """
 
 from __future__ import annotations
@@ -107,6 +109,22 @@ class StepMatrix:
         return np.concatenate(pairs), np.concatenate(grads), np.concatenate(stiff)
 
 
+@dataclass(frozen=True)
+class Activation:
+    """Stiff branches of piecewise forces that a Newton move would enter from the soft side of
+    their kink: a slack tendon it would stretch, a sliding ground contact it would bring back
+    to stick. The step adds each to its quadratic model as a spring ½c(e + gᵀξ)² (semi-smooth
+    Newton), exact on the stiff side of the kink, so the move stops where the term takes up
+    load instead of overshooting along the softness the iterate's Hessian shows there.
+    ``rows`` (6N, m): g = Jᵀw, the reduced gradient of each term's coordinate along w (m);
+    ``stiffness`` c (m,) N/m; ``offset`` e (m,) m: where along g the added spring's force is
+    zero (a tendon's stretch, ≤ 0; a contact's slip beyond its stick range, ≥ 0)."""
+
+    rows: np.ndarray
+    stiffness: np.ndarray
+    offset: np.ndarray
+
+
 class Force:
     """A term of the step's potential (the module docstring). Subclasses implement
     :meth:`evaluate`; the other hooks default to nothing. Forces are summed in the simulator's
@@ -128,6 +146,11 @@ class Force:
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
         """Add the Hessian of this force's energy at ``term``'s iterate into ``matrix``."""
+
+    def activations(self, term: Term, frame: RigidFrame, dq: np.ndarray) -> Activation | None:
+        """The terms inactive at ``term``'s iterate that the linearised move ``dq`` (V, 3) m
+        would switch on, or None (forces without a one-sided kink)."""
+        return None
 
     def end_step(self, q: np.ndarray) -> None:
         """The step ended at ``q`` (V, 3), m: update the lagged state."""
@@ -184,10 +207,36 @@ class Tendons(Force):
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
         matrix.pair_blocks.append(tendon_blocks(term.data, self.max_lengths, self.gamma_t, self.max_tension))
 
+    def activations(self, term: Term, frame: RigidFrame, dq: np.ndarray) -> Activation | None:
+        """The slack tendons that the move ``dq`` would stretch (its linearised change of their
+        length, û·(δp_b − δp_a), exceeds their slack), at their stiffness as they go taut."""
+        tendons: TendonForces = term.data
+        slack = (tendons.tensions <= 0.0).nonzero()[0]
+        if not len(slack):
+            return None
+        a, b = self.pairs.take(slack, axis=0).T
+        u = tendons.directions.take(slack, axis=0)
+        stretch = tendons.lengths.take(slack) - self.max_lengths.take(slack)
+        taken = stretch + np.einsum("kc,kc->k", u, dq.take(b, axis=0) - dq.take(a, axis=0)) > 0.0
+        if not taken.any():
+            return None
+        a, b, u = a[taken], b[taken], u[taken]
+        rows = _reduced_rows(frame, b, u) - _reduced_rows(frame, a, u)
+        stiffness = saturated_tension(np.zeros(len(u)), self.gamma_t, self.max_tension)[1]
+        return Activation(rows, stiffness, stretch[taken])
+
     def end_step(self, q: np.ndarray) -> None:
         if self.max_tension > 0.0:
             lengths = tendon_forces(q, self.pairs, self.max_lengths, self.gamma_t, self.max_tension).lengths
             self.max_lengths = stalled_lengths(lengths, self.max_lengths, self.gamma_t, self.max_tension)
+
+
+def _reduced_rows(frame: RigidFrame, vertices: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """(6N, K): column k is J_vᵀd for vertex v = ``vertices[k]`` and unit ``directions[k]``
+    (K, 3): a unit force along d at v as its module's net force and torque."""
+    rows = np.zeros((6 * frame.n_modules, len(vertices)))
+    rows[6 * (vertices // 4)[:, None] + np.arange(6), np.arange(len(vertices))[:, None]] = np.einsum("kcj,kc->kj", frame.jac.take(vertices, axis=0), directions)
+    return rows
 
 
 def tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float, max_tension: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -367,6 +416,30 @@ class GroundFriction(Force):
         friction: AnchoredFriction | None = term.data
         if friction is not None:  # full vertex blocks: the sliding contacts' tangent is anisotropic
             matrix.full_blocks()[self.start.at, :2, :2] += friction.stiffness
+
+    def activations(self, term: Term, frame: RigidFrame, dq: np.ndarray) -> Activation | None:
+        """The sliding contacts that the move ``dq`` would take back along their slip û to
+        within the stick range u₀ = μ|N|/k_f of the anchor, or through it: there the friction
+        potential's curvature along û jumps from 0 to k_f, and the stick spring ½k_f(û·u)² is
+        the exact model from the iterate's slip s = |u| down through the range (its zero offset
+        s − u₀ makes its force μ|N| at the range's edge)."""
+        friction: AnchoredFriction | None = term.data
+        if friction is None or not friction.slipping.any():
+            return None
+        s = self.start
+        sliding = friction.slipping.nonzero()[0]
+        at = s.at.take(sliding)
+        planar = (frame.centre.take(at // 4, axis=0) + frame.r.take(at, axis=0))[:, :2]
+        slip = planar - s.anchors.take(sliding, axis=0)
+        size = np.sqrt(np.einsum("ck,ck->c", slip, slip))
+        hat = slip / size[:, None]
+        reach = s.caps.take(sliding) / STICK_STIFFNESS
+        back = size + np.einsum("ck,ck->c", hat, dq.take(at, axis=0)[:, :2]) < reach
+        if not back.any():
+            return None
+        directions = np.zeros((int(back.sum()), 3))
+        directions[:, :2] = hat[back]
+        return Activation(_reduced_rows(frame, at[back], directions), np.full(len(directions), STICK_STIFFNESS), size[back] - reach[back])
 
     def end_step(self, q: np.ndarray) -> None:
         """Contacts that slid drag their anchors along (to the stick range), vertices off the

@@ -20,7 +20,8 @@ module, δp = δt + δθ × (p − c) to first order, p = c + δt + exp(δθ)(p 
 4. The move is capped at ``max_step`` per vertex (trust region) and shortened so that no pair of
    modules closes more than half its gap (``_collision_step_limit``), then accepted by an
    Armijo line search on E (``_line_search``; the collision forces enter as their work).
-5. Stop when an update moves no vertex more than ``newton_tol`` at full length, or after
+5. Stop when an update would move no vertex more than ``newton_tol`` at full length (the
+   iterate is kept: it is within the tolerance of the next), or after
    ``newton_max_iter`` iterations (``StepInfo.iterations``, ``.residual``, ``.converged``).
 
 The terms of E are forces of :mod:`trussbot_core.forcing`, one class each (``Simulator.forces``;
@@ -38,7 +39,7 @@ than a side, runaway motion, a Hessian indefinite under every shift) raises
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -52,6 +53,7 @@ from .config import Scenario
 from .forces import gravity_forces, tendon_forces
 from .forcing import (
     STICK_STIFFNESS,
+    Activation,
     ContactState,
     Drag,
     Force,
@@ -98,6 +100,14 @@ class _Iterate:
     energy: float
     force: np.ndarray
     terms: tuple[Term, ...]
+
+
+def _low_rank_solve(factorization: Factorization, rhs: np.ndarray, u: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(A + U diag(c) Uᵀ)⁻¹ rhs by the Woodbury identity on A's ``factorization``: ``rhs`` (n,),
+    ``u`` (n, m), ``c`` (m,) > 0: A⁻¹rhs − A⁻¹U (C⁻¹ + UᵀA⁻¹U)⁻¹ UᵀA⁻¹rhs."""
+    x = np.asarray(factorization.solve(rhs))
+    a_inv_u = np.asarray(factorization.solve(u)).reshape(u.shape)
+    return np.asarray(x - a_inv_u @ np.linalg.solve(np.diag(1.0 / c) + u.T @ a_inv_u, u.T @ x))
 
 
 def _stiffness_order(forces: list[Force]) -> list[int]:
@@ -268,6 +278,20 @@ def move_and_project(
     return np.asarray(placed.reshape(-1, 3))
 
 
+def _extrapolated(before: np.ndarray, now: np.ndarray, templates: np.ndarray) -> np.ndarray:
+    """(4N, 3): the modules of ``now`` (4N, 3) moved on once more by the rigid motion that took
+    them from ``before``: centroid c + (c − c_before), rotation R·R_beforeᵀ applied again about
+    c (each module's placement rotation recovered from its ``templates`` (N, 4, 3), TᵀT = σI),
+    then projected onto the templates (rigid to round-off)."""
+    m0, m1 = before.reshape(-1, 4, 3), now.reshape(-1, 4, 3)
+    c0, c1 = m0.mean(axis=1, keepdims=True), m1.mean(axis=1, keepdims=True)
+    t_t = np.swapaxes(templates, 1, 2)
+    scales = template_scales(templates)
+    rot0, rot1 = (t_t @ (m0 - c0)) / scales, (t_t @ (m1 - c1)) / scales  # row form: arms = T @ rot
+    step = np.swapaxes(rot0, 1, 2) @ rot1
+    return project_modules(((m1 - c1) @ step + (2.0 * c1 - c0)).reshape(-1, 3), templates)
+
+
 def geometric_stiffness(frame: RigidFrame, force: np.ndarray, project: bool) -> np.ndarray:
     """(N, 6, 6) rotational geometric stiffness of every module under vertex forces ``force``
     (V, 3) N, in the rotation block: G_i = Σ_v (f_v·r_v) I − ½(f_v r_vᵀ + r_v f_vᵀ), N·m (r_v
@@ -408,6 +432,7 @@ class Simulator:
         if not np.isfinite(value).all():
             raise ValueError("q must be finite")
         self._q = project_modules(value, self._templates)
+        self._previous_q: np.ndarray | None = None  # no motion to extrapolate from a placed state
 
     def reset(self) -> None:
         """Back to the scenario's initial vertices and tendon lengths, time 0; no user loads,
@@ -505,20 +530,21 @@ class Simulator:
 
     # -- the step -------------------------------------------------------------------------------
 
-    def _step_matrix(self, it: _Iterate, shift: float, project: bool) -> StepMatrix:
-        """The forces' parts of the reduced Hessian at ``it`` on a diagonal ``shift`` (N/m),
-        added in their ``stiffness_rank`` order (:class:`~trussbot_core.forcing.StepMatrix`)."""
-        matrix = StepMatrix(np.full((self.truss.n_vertices, 3), shift), project=project)
+    def _step_matrix(self, it: _Iterate, project: bool) -> StepMatrix:
+        """The forces' parts of the reduced Hessian at ``it``, added in their ``stiffness_rank``
+        order (:class:`~trussbot_core.forcing.StepMatrix`)."""
+        matrix = StepMatrix(np.zeros((self.truss.n_vertices, 3)), project=project)
         for i in self._stiffness_order:
             self.forces[i].add_stiffness(it.terms[i], matrix)
         return matrix
 
-    def _factorize(self, it: _Iterate, shift: float = 0.0, project: bool = False) -> tuple[Factorization, StepMatrix]:
+    def _factorize(self, it: _Iterate, shifts: Sequence[float] = (0.0,), project: bool = False) -> tuple[Factorization, StepMatrix]:
         """Factorization of the reduced Hessian at ``it``: Jᵀ(K_joint + the forces' vertex
-        terms + ``shift``·I)J + their rank-one and module terms + G, with the rotational
-        geometric stiffness G of every module under the total force (its PSD part if ``project``);
-        also the forces' parts it was made of."""
-        matrix = self._step_matrix(it, shift, project)
+        terms + σ·I)J + their rank-one and module terms + G, with the rotational geometric
+        stiffness G of every module under the total force (its PSD part if ``project``), for the
+        first shift σ of ``shifts`` (N/m) that makes it positive definite (LinAlgError if
+        none); also the forces' parts it was made of."""
+        matrix = self._step_matrix(it, project)
         diag = matrix.vertex_stiffness()
         blocks = geometric_stiffness(it.frame, it.force, project)
         for extra in matrix.module_blocks:
@@ -526,7 +552,7 @@ class Simulator:
         joint_blocks = sum(matrix.joint_blocks[1:], matrix.joint_blocks[0]) if matrix.joint_blocks else None
         which, pair_blocks = matrix.joined_pair_blocks()
         factorization = self._assembler.assemble(
-            it.frame, pair_blocks, diag, matrix.joined_rank_one(), which=which, module_blocks=blocks, joint_blocks=joint_blocks
+            it.frame, pair_blocks, diag, matrix.joined_rank_one(), which=which, module_blocks=blocks, joint_blocks=joint_blocks, shifts=shifts
         )
         return factorization, matrix
 
@@ -536,30 +562,55 @@ class Simulator:
         PSD-projected module by module, plus a Levenberg–Marquardt shift σ if that is not
         enough (σ = ``SHIFTS`` × k_joint per vertex coordinate, the first that factorizes):
         a descent direction either way. Global rank-one terms (the mode drag) by
-        Sherman–Morrison (one) or Woodbury (several) on the same factors."""
+        Sherman–Morrison (one) or Woodbury (several) on the same factors. If that move would
+        switch on one-sided terms (slack tendons it would stretch: ``Force.activations``), it
+        is solved again with them in the model (:func:`_low_rank_solve`), and that move taken
+        if it descends from the iterate."""
         rhs = it.frame.reduce_forces(it.force)
         factorization, matrix = self._definite_factorization(it)
         x = np.asarray(factorization.solve(rhs))
-        if not matrix.global_rank_one:
-            return x
         if len(matrix.global_rank_one) == 1:
             pattern, c = matrix.global_rank_one[0]
             g = it.frame.reduce_forces(pattern)
             a_inv_g = np.asarray(factorization.solve(g))
-            return x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
-        u = np.stack([it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one], axis=1)  # (6N, m)
-        c_inv = np.diag([1.0 / c for _, c in matrix.global_rank_one])
-        a_inv_u = np.stack([np.asarray(factorization.solve(col)) for col in u.T], axis=1)
-        return x - a_inv_u @ np.linalg.solve(c_inv + u.T @ a_inv_u, u.T @ x)
+            x = x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
+        elif matrix.global_rank_one:
+            u = np.stack([it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one], axis=1)  # (6N, m)
+            x = _low_rank_solve(factorization, rhs, u, np.array([c for _, c in matrix.global_rank_one]))
+        activations = self._activations(it, x)
+        if activations is None:
+            return x
+        rows = [activations.rows]
+        stiffness = [activations.stiffness]
+        if matrix.global_rank_one:
+            rows.insert(0, np.stack([it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one], axis=1))
+            stiffness.insert(0, np.array([c for _, c in matrix.global_rank_one]))
+        # the switched-on terms' model ½c(e + gᵀξ)²: stiffness c g gᵀ and the force −c·e·g
+        switched = _low_rank_solve(factorization, rhs - activations.rows @ (activations.stiffness * activations.offset), np.hstack(rows), np.concatenate(stiffness))
+        # across a kink that move need not descend from the iterate; the line search needs one that does
+        return switched if float(rhs @ switched) > 0.0 else x
+
+    def _activations(self, it: _Iterate, xi: np.ndarray) -> Activation | None:
+        """Every force's terms that the move ``xi`` from ``it``, capped at ``max_step`` as the
+        step will take it, would switch on, joined (or None)."""
+        dq = it.frame.expand(xi)
+        update = _largest_norm(dq)
+        if update > self.params.max_step:
+            dq *= self.params.max_step / update
+        found = [a for force, term in zip(self.forces, it.terms, strict=True) if (a := force.activations(term, it.frame, dq)) is not None]
+        if not found:
+            return None
+        if len(found) == 1:
+            return found[0]
+        return Activation(np.hstack([a.rows for a in found]), np.concatenate([a.stiffness for a in found]), np.concatenate([a.offset for a in found]))
 
     def _definite_factorization(self, it: _Iterate) -> tuple[Factorization, StepMatrix]:
-        """The factorization of :meth:`_newton_direction`'s matrix: exact, else shifted or
-        with the geometric stiffness projected (the first of those that is positive definite)."""
-        attempts = [(0.0, False)] + [(s * self.params.k_joint, False) for s in SHIFTS[:3]] + [(0.0, True)]
-        attempts += [(s * self.params.k_joint, True) for s in SHIFTS]
-        for shift, project in attempts:
+        """The factorization of :meth:`_newton_direction`'s matrix: exact, else shifted, else with
+        the geometric stiffness projected, then shifted too (the first that is positive definite)."""
+        k = self.params.k_joint
+        for shifts, project in (([0.0] + [s * k for s in SHIFTS[:3]], False), ([0.0] + [s * k for s in SHIFTS], True)):
             try:
-                return self._factorize(it, shift, project)
+                return self._factorize(it, shifts, project)
             except np.linalg.LinAlgError:
                 continue
         raise SimulationDiverged(f"step {self.steps + 1}: the reduced Hessian stays indefinite under every shift")
@@ -635,7 +686,7 @@ class Simulator:
         self._advance_tendons()
         for force in self.forces:
             force.begin_step(q0)
-        it = self._evaluate(q0)
+        it = self._predicted_start(self._evaluate(q0))
         iterations, update, converged = 0, math.inf, False
         while iterations < p.newton_max_iter:
             iterations += 1
@@ -647,19 +698,33 @@ class Simulator:
             scale = min(1.0, p.max_step / update) if update > 0 else 1.0
             contact = self._contact_state(it)
             scale *= self._collision_step_limit(it.q, dq if scale == 1.0 else scale * dq, None if contact is None else contact.result)
-            it = self._line_search(it, xi, scale)
             if update <= p.newton_tol and scale == 1.0:
-                converged = True
+                converged = True  # the iterate is within newton_tol of where Newton goes next: keep it
                 break
+            it = self._line_search(it, xi, scale)
         q_new = it.q
         max_gap = self._check(q_new)
         for force in self.forces:
             force.end_step(q_new)
-        self._q = q_new
+        self._previous_q, self._q = q0, q_new
         self.steps += 1
         self.time = self.steps * p.dt
         self.last_info = self._step_info(it, q0, max_gap, iterations, update, converged)
         return self.last_info
+
+    def _predicted_start(self, start: _Iterate) -> _Iterate:
+        """The step's first iterate: the start ``start`` moved on by the last step's rigid motion
+        of every module (a quasi-static path moves smoothly, so the extrapolation begins the
+        Newton loop nearer its solution), if that lowers the energy and closes no collision gap
+        by more than half; else ``start`` itself."""
+        if self._previous_q is None:
+            return start
+        guess = _extrapolated(self._previous_q, start.q, self._templates)
+        contact = self._contact_state(start)
+        if self._collision_step_limit(start.q, guess - start.q, None if contact is None else contact.result) < 1.0:
+            return start
+        trial = self._evaluate(guess)
+        return trial if _energy_change(start, trial) < 0.0 else start
 
     def _step_info(self, it: _Iterate, q0: np.ndarray, max_gap: float, iterations: int, update: float, converged: bool) -> StepInfo:
         """The diagnostics of a step from ``q0`` that ended at the iterate ``it``."""

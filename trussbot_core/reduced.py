@@ -18,7 +18,8 @@ ordering).
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+from collections.abc import Callable, Sequence
+from typing import NamedTuple, Protocol, TypeVar
 
 import numpy as np
 import scipy.linalg as sla
@@ -160,7 +161,12 @@ class BandedCholesky:
         self._k: np.ndarray | None = None  # (r, r) (I + C VᵀV)⁻¹ C
         if u.shape[1]:
             self._v = self._triangular(u, "N")
-            _, _, self._k, info = _gesv(np.eye(u.shape[1]) + c @ (self._v.T @ self._v), c)
+            capacitance = np.eye(u.shape[1]) + c @ (self._v.T @ self._v)
+            # A = L(I + VCVᵀ)Lᵀ is positive definite iff every eigenvalue of I + C VᵀV (real:
+            # C symmetric, VᵀV PSD) is: B's definiteness alone does not tell (C may be negative)
+            if np.linalg.eigvals(capacitance).real.min() <= 0.0:
+                raise np.linalg.LinAlgError("reduced matrix not positive definite (its low-rank part makes it indefinite)")
+            _, _, self._k, info = _gesv(capacitance, c)
             if info != 0:
                 raise np.linalg.LinAlgError(f"singular Woodbury capacitance (gesv info {info})")
 
@@ -325,6 +331,7 @@ class ReducedAssembler:
         which: np.ndarray | None = None,
         module_blocks: np.ndarray | None = None,
         joint_blocks: np.ndarray | None = None,
+        shifts: Sequence[float] = (0.0,),
     ) -> Factorization:
         """Factorization of JᵀHJ (``reuse``: may be a stale LU + CG, see ``StaleFactorization``;
         pass False for one-off matrices so they do not displace the step's cached LU).
@@ -336,10 +343,13 @@ class ReducedAssembler:
         ``module_blocks`` (N, 6, 6), if given, is added to each module's diagonal block as it is
         (terms that live in rigid-motion coordinates, e.g. the rotational geometric stiffness);
         ``joint_blocks`` (M, 6, 6), if given, to each joint's off-diagonal block (rows the module of
-        its first vertex, columns that of its second; e.g. the joints' torsion springs)."""
+        its first vertex, columns that of its second; e.g. the joints' torsion springs).
+        ``shifts`` (N/m): Levenberg–Marquardt shifts σ tried in turn, JᵀHJ + σJᵀJ (σ on every
+        vertex coordinate), until one is positive definite (np.linalg.LinAlgError if none):
+        the matrix is assembled once and only its module diagonal blocks change per shift."""
         which = np.arange(len(self.pairs) - self.joints) if which is None else which
         if self.banded:
-            banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which, module_blocks, joint_blocks)
+            banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which, module_blocks, joint_blocks, shifts)
             if banded is not None:
                 return banded
         vals, slots = self._values(frame, pair_blocks, which, diag_blocks, self._slots, module_blocks, joint_blocks)
@@ -347,8 +357,8 @@ class ReducedAssembler:
             mat = np.bincount(slots, weights=vals, minlength=self.n * self.n).reshape(self.n, self.n)
             if rank_one is not None:
                 _add_rank_one(mat, *rank_one)
-            return DenseCholesky(mat)
-        data = np.bincount(slots, weights=vals, minlength=self._size)
+            return _first_definite(shifts, lambda shift: DenseCholesky(self._shifted(mat.ravel(), frame, shift, self._dense_slots).reshape(mat.shape)))
+        data = self._shifted(np.bincount(slots, weights=vals, minlength=self._size), frame, shifts[0], self._slots)
         sparse = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
         if rank_one is not None:
             sparse = (sparse + _rank_one_sparse(self.n, *rank_one)).tocsc()
@@ -370,6 +380,7 @@ class ReducedAssembler:
         which: np.ndarray,
         module_blocks: np.ndarray | None = None,
         joint_blocks: np.ndarray | None = None,
+        shifts: Sequence[float] = (0.0,),
     ) -> BandedCholesky | None:
         """Banded part + low-rank far terms; None if there are too many of those to pay off."""
         is_far = self._far[which]
@@ -414,7 +425,18 @@ class ReducedAssembler:
             single = 3 * len(far) + np.arange(len(k))
             ut[single[:, None], self._pair_dofs(pairs)] = np.concatenate([grads[:, :6], -grads[:, 6:]], axis=1)
             c[single, single] = -k
-        return BandedCholesky(band, self.kd, self._dofs, ut.T, c, self._dof_position)
+        band_slots = self._band
+        return _first_definite(shifts, lambda shift: BandedCholesky(self._shifted(band, frame, shift, band_slots), self.kd, self._dofs, ut.T, c, self._dof_position))
+
+    def _shifted(self, values: np.ndarray, frame: RigidFrame, shift: float, slots: _Slots) -> np.ndarray:
+        """``values`` (a matrix, band or sparse data in ``slots``' layout) plus σJᵀJ: σ =
+        ``shift`` N/m on every vertex coordinate, Σ_v J_vᵀJ_v in each module's diagonal block
+        (``values`` itself at σ = 0)."""
+        if shift == 0.0:
+            return values
+        module_jac = frame.jac.reshape(-1, 12, 6)
+        change = shift * (np.swapaxes(module_jac, 1, 2) @ module_jac)
+        return values + np.bincount(slots.module_diagonals(self.n // 6).ravel(), weights=change.ravel(), minlength=len(values))
 
     def _pair_dofs(self, module_pairs: np.ndarray) -> np.ndarray:
         """(K, 12) permuted unknowns of module pairs (K, 2): the 6 of the first, then the second."""
@@ -522,6 +544,19 @@ class StaleFactorization:
         self.failed = True
         self.lu, self.age = factorize_sparse(self.mat), 0
         return np.asarray(self.lu.solve(rhs))
+
+
+_F = TypeVar("_F", bound="DenseCholesky | BandedCholesky")
+
+
+def _first_definite(shifts: Sequence[float], factorize: Callable[[float], _F]) -> _F:
+    """``factorize(σ)`` for the first shift σ of ``shifts`` whose matrix is positive definite."""
+    for shift in shifts[:-1]:
+        try:
+            return factorize(shift)
+        except np.linalg.LinAlgError:
+            continue
+    return factorize(shifts[-1])
 
 
 def _rank_one_dofs(pairs: np.ndarray) -> np.ndarray:
