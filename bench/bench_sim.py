@@ -28,7 +28,8 @@ from threadpoolctl import threadpool_limits
 
 from trussbot_core.config import Scenario, load_scenario, scenario_from_dict
 from trussbot_core.forces import gravity_forces, ground_contact, tendon_forces
-from trussbot_core.integrator import Simulator, project_modules
+from trussbot_core.integrator import Simulator
+from trussbot_core.rigid import project_modules
 from trussbot_core.springs import spring_energy, spring_hessian
 
 PAPER_SECONDS = {"gripper": (2311, 25.0), "ring": (1200, 196.7)}

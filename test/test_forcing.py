@@ -11,8 +11,9 @@ from scipy.optimize import minimize
 
 from trussbot_core.config import Scenario, load_scenario
 from trussbot_core.forcing import Force, StepMatrix, Term
-from trussbot_core.integrator import Simulator, move_modules
+from trussbot_core.integrator import Simulator
 from trussbot_core.reduced import RigidFrame
+from trussbot_core.rigid import move_modules
 from trussbot_core.springs import spring_energy
 
 

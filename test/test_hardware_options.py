@@ -15,9 +15,10 @@ from trussbot_core.collision import FrameNarrow, SelfCollision
 from trussbot_core.config import as_built_masses, load_scenario
 from trussbot_core.forces import TENSION_KNEE, saturated_tension, stalled_lengths, tendon_forces
 from trussbot_core.forcing import tendon_blocks as _tendon_blocks
-from trussbot_core.integrator import Simulator, regular_template
+from trussbot_core.integrator import Simulator
 from trussbot_core.joints import band_preload
 from trussbot_core.params import BAR_RADIUS, TGY_1370A_MAX_TENSION
+from trussbot_core.rigid import regular_template
 from trussbot_core.topology import HARDWARE_SIDE
 
 RNG = np.random.default_rng(16)

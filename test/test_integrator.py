@@ -12,18 +12,11 @@ from trussbot_core.collision import tetra_distance_reference
 from trussbot_core.config import Scenario, load_scenario, scenario_from_dict
 from trussbot_core.forces import ground_contact
 from trussbot_core.geometry import edge_lengths
-from trussbot_core.integrator import (
-    SimulationDiverged,
-    Simulator,
-    module_orientations,
-    move_and_project,
-    move_modules,
-    project_modules,
-    regular_template,
-)
+from trussbot_core.integrator import SimulationDiverged, Simulator
 from trussbot_core.params import ModelParams
 from trussbot_core.reduced import RigidFrame
 from trussbot_core.reduced import factorize_sparse as factorize
+from trussbot_core.rigid import module_orientations, move_and_project, move_modules, project_modules, regular_template
 from trussbot_core.topology import HARDWARE_SIDE, Truss
 
 SIDE = HARDWARE_SIDE
@@ -282,7 +275,7 @@ def test_rodrigues_of_the_negated_vector_is_the_exact_transpose() -> None:
     public scipy call also gives."""
     from scipy.spatial.transform import Rotation
 
-    from trussbot_core.integrator import rodrigues
+    from trussbot_core.rigid import rodrigues
 
     rng = np.random.default_rng(7)
     for scale in (0.0, 1e-12, 1e-6, 1e-3, 0.3, 3.0):
@@ -294,7 +287,7 @@ def test_rodrigues_of_the_negated_vector_is_the_exact_transpose() -> None:
 
 
 def test_small_determinants_match_numpy() -> None:
-    from trussbot_core.integrator import _determinants
+    from trussbot_core.rigid import _determinants
 
     a = np.random.default_rng(8).normal(size=(40, 3, 3))
     np.testing.assert_allclose(_determinants(a), np.linalg.det(a), rtol=1e-13, atol=1e-14)
@@ -304,7 +297,7 @@ def test_move_and_project_with_precomputed_templates_and_mirrored_modules() -> N
     """The precomputed scales and transposes give the same bits; a module mirrored relative to
     its template (orthogonal X with det −1) takes the SVD path (the Kabsch placement of its
     template, not a reflection)."""
-    from trussbot_core.integrator import template_scales
+    from trussbot_core.rigid import template_scales
 
     q0 = load_scenario("chain", modules=6).q0
     orient = module_orientations(q0)
@@ -325,9 +318,9 @@ def test_move_and_project_with_precomputed_templates_and_mirrored_modules() -> N
 
 
 def test_step_limits_blas_threads_and_restores_them() -> None:
-    from trussbot_core.integrator import _blas_libraries, _limit_blas_threads
+    from trussbot_core.blas import blas_libraries, limit_blas_threads
 
-    libs = _blas_libraries()
+    libs = blas_libraries()
     before = [lib.num_threads for lib in libs]
     sim = Simulator(load_scenario("gripper"))
     seen: list[list[int]] = []
@@ -346,7 +339,7 @@ def test_step_limits_blas_threads_and_restores_them() -> None:
     with pytest.raises(SimulationDiverged):
         sim.step()
     assert [lib.num_threads for lib in libs] == before  # restored on errors too
-    changed = _limit_blas_threads(before[0] if libs else 1)
+    changed = limit_blas_threads(before[0] if libs else 1)
     assert all(count != (before[0] if libs else 1) for _, count in changed)
     for lib, count in changed:
         lib.set_num_threads(count)

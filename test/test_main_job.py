@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trussbot_core.integrator import regular_template
+from trussbot_core.rigid import regular_template
 from trussbot_ros import main_job as mj
 
 

@@ -11,9 +11,10 @@ import pytest
 
 from trussbot_core import scenarios
 from trussbot_core.config import CONFIG_DIR, ConfigError, load_scenario
-from trussbot_core.integrator import Simulator, geometric_stiffness, move_modules
+from trussbot_core.integrator import Simulator
 from trussbot_core.params import ModelParams
 from trussbot_core.reduced import RigidFrame
+from trussbot_core.rigid import geometric_stiffness, move_modules
 from trussbot_core.torsion import JointTorsion
 
 DATA = Path(__file__).parent / "data"

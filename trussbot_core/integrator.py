@@ -8,6 +8,8 @@ module, δp = δt + δθ × (p − c) to first order, p = c + δt + exp(δθ)(p 
     E(q) = E_joint + ½γ_t Σ max(L − l, 0)² − (F_gravity + F_external)·q + γ_n Σ Φ(z)
            + ½(b/dt)|q − q₀|² + Σ_contacts D(u)      (+ the self-collision barrier)
 
+0. The first iterate extrapolates the last step's rigid motion when that lowers E
+   (``_predicted_start``), else it is q₀.
 1. At the iterate q: the total force F = −∇E (V, 3) and the residual r = JᵀF (6N,).
 2. Hessian H = Jᵀ(K_joint + H_t + H_n + S_f + (b/dt)·I)J + H_c + G: joint springs (exact),
    taut tendons with their tension's geometric term (exact), the ground barrier, the friction
@@ -16,7 +18,10 @@ module, δp = δt + δθ × (p − c) to first order, p = c + δt + exp(δθ)(p 
    (:func:`geometric_stiffness`); with ``k_torsion`` > 0 the joints' torsion springs
    (torsion.py: their torques as pure couples, their exact Hessian as module and joint blocks).
 3. ξ = H⁻¹r; where H is not positive definite, a Levenberg–Marquardt shift, then G projected
-   to its PSD part (``_definite_factorization``).
+   to its PSD part (``_definite_factorization``). Where the move would take a one-sided term
+   across its kink to the stiff side (a slack tendon stretched, a sliding contact brought back
+   to stick: ``Force.activations``), ξ is solved again with that side's spring in the model
+   (semi-smooth Newton, by Woodbury on the same factors).
 4. The move is capped at ``max_step`` per vertex (trust region) and shortened so that no pair of
    modules closes more than half its gap (``_collision_step_limit``), then accepted by an
    Armijo line search on E (``_line_search``; the collision forces enter as their work).
@@ -27,8 +32,7 @@ module, δp = δt + δθ × (p − c) to first order, p = c + δt + exp(δθ)(p 
 The terms of E are forces of :mod:`trussbot_core.forcing`, one class each (``Simulator.forces``;
 ``Simulator.add_force`` adds one): the step loops over them for energy, forces and stiffness
 and knows none of them by name. Each iterate is the exact rigid motion of every module
-(Rodrigues via scipy's ``Rotation``) projected onto its regular tetrahedron
-(``move_and_project``): edge lengths hold to machine precision. Commanded tendon lengths move
+projected onto its regular tetrahedron (``rigid.move_and_project``): edge lengths hold to machine precision. Commanded tendon lengths move
 towards their targets at ``tendon_speed`` (``_advance_tendons``). The reduced matrix is factorized
 banded (``reduced.BandedCholesky``; far couplings as a low-rank term, split so that the band
 stays definite), else dense or sparse. Divergence (non-finite state, a joint torn open by more
@@ -41,13 +45,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
-from threadpoolctl import ThreadpoolController
 
+from .blas import limit_blas_threads
 from .collision import CollisionResult, SelfCollision
 from .config import Scenario
 from .forces import gravity_forces, tendon_forces
@@ -69,7 +71,16 @@ from .forcing import (
 )
 from .forcing import Ground as GroundBarrier
 from .joints import JointPreload
-from .reduced import Factorization, ReducedAssembler, RigidFrame
+from .reduced import Factorization, ReducedAssembler, RigidFrame, low_rank_solve
+from .rigid import (
+    extrapolate_motion,
+    geometric_stiffness,
+    module_orientations,
+    move_and_project,
+    project_modules,
+    regular_template,
+    template_scales,
+)
 from .springs import SpringModel
 from .topology import MODULE_EDGES
 from .torsion import JointTorsion
@@ -100,14 +111,6 @@ class _Iterate:
     energy: float
     force: np.ndarray
     terms: tuple[Term, ...]
-
-
-def _low_rank_solve(factorization: Factorization, rhs: np.ndarray, u: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """(A + U diag(c) Uᵀ)⁻¹ rhs by the Woodbury identity on A's ``factorization``: ``rhs`` (n,),
-    ``u`` (n, m), ``c`` (m,) > 0: A⁻¹rhs − A⁻¹U (C⁻¹ + UᵀA⁻¹U)⁻¹ UᵀA⁻¹rhs."""
-    x = np.asarray(factorization.solve(rhs))
-    a_inv_u = np.asarray(factorization.solve(u)).reshape(u.shape)
-    return np.asarray(x - a_inv_u @ np.linalg.solve(np.diag(1.0 / c) + u.T @ a_inv_u, u.T @ x))
 
 
 def _stiffness_order(forces: list[Force]) -> list[int]:
@@ -147,168 +150,6 @@ class StepInfo:
     iterations: int = 0
     residual: float = 0.0
     converged: bool = True
-
-
-@lru_cache(maxsize=1)
-def _blas_libraries() -> tuple[Any, ...]:
-    """threadpoolctl's controllers of the loaded BLAS libraries (found once)."""
-    return tuple(lib for lib in ThreadpoolController().lib_controllers if lib.user_api == "blas")
-
-
-def _limit_blas_threads(n: int) -> list[tuple[Any, int]]:
-    """Set every BLAS library not at ``n`` threads to ``n``; returns (library, previous count)
-    of those changed, for the caller to restore: threadpoolctl's ``limit`` without its per-call
-    library lookup and context manager, which cost more than a small step's solve."""
-    changed = []
-    for lib in _blas_libraries():
-        count = lib.num_threads
-        if count != n:
-            lib.set_num_threads(n)
-            changed.append((lib, count))
-    return changed
-
-
-def regular_template(side: float) -> np.ndarray:
-    """(4, 3) regular tetrahedron of side ``side`` centred at the origin, positive orientation."""
-    t = np.array([[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]])
-    t *= side / (2.0 * np.sqrt(2.0))
-    if np.linalg.det(t[1:] - t[0]) < 0:
-        t = t[[1, 0, 2, 3]]
-    return t
-
-
-def module_orientations(q: np.ndarray) -> np.ndarray:
-    """(N,) ±1: sign of det(v1−v0, v2−v0, v3−v0) of every module of ``q`` (4N, 3)."""
-    m = q.reshape(-1, 4, 3)
-    return np.sign(np.linalg.det(m[:, 1:] - m[:, :1]))
-
-
-def project_modules(q: np.ndarray, templates: np.ndarray) -> np.ndarray:
-    """Closest rigid placement of each module's template, batched Kabsch.
-
-    ``q`` (4N, 3) m; ``templates`` (N, 4, 3) centred regular tetrahedra (with each module's
-    orientation). Returns (4N, 3): every edge exactly the template's.
-    """
-    m = q.reshape(-1, 4, 3)
-    centre = m.mean(axis=1, keepdims=True)
-    h = np.einsum("nki,nkj->nij", templates, m - centre)
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(np.einsum("nij,njk->nik", u, vt)))
-    u[:, :, 2] *= d[:, None]
-    rot = np.einsum("nij,njk->nik", u, vt)  # maps template rows: x_template @ rot
-    return np.asarray((np.einsum("nki,nij->nkj", templates, rot) + centre).reshape(-1, 3))
-
-
-#: Largest |XᵀX − I| (X = Tᵀ(m − c)/σ, see ``move_and_project``) for which one Newton–Schulz
-#: iteration gives the polar factor to machine precision (its error is ~¾·err²).
-POLAR_TOLERANCE = 1e-8
-
-
-def rodrigues(theta: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation matrices by the angle |θ| about θ/|θ| for rotation vectors ``theta`` (N, 3)
-    (the exponential map, by scipy's ``Rotation.from_rotvec``: one compiled call). Its formulas
-    are odd in θ's quaternion vector part, so ``rodrigues(-θ)`` is ``rodrigues(θ)`` transposed
-    bit for bit (``move_and_project`` takes Rᵀ that way, contiguous)."""
-    return np.asarray(Rotation.from_rotvec(theta).as_matrix()).reshape(-1, 3, 3)
-
-
-def move_modules(q: np.ndarray, xi: np.ndarray) -> np.ndarray:
-    """Apply per-module rigid motions ``xi`` (6N,) = (δt, δθ) exactly: rotate each module about
-    its centroid by |δθ| (Rodrigues) and translate it by δt. Returns (4N, 3)."""
-    m = q.reshape(-1, 4, 3)
-    centre = m.sum(axis=1, keepdims=True) * 0.25
-    x = xi.reshape(-1, 6)
-    moved = (m - centre) @ np.swapaxes(rodrigues(x[:, 3:]), 1, 2) + (centre + x[:, None, :3])
-    return np.asarray(moved.reshape(-1, 3))
-
-
-def template_scales(templates: np.ndarray) -> np.ndarray:
-    """(N, 1, 1) σ = |T|²/3 of centred regular tetrahedra ``templates`` (N, 4, 3): TᵀT = σI."""
-    return np.asarray((np.einsum("nkj,nkj->n", templates, templates) / 3.0)[:, None, None])
-
-
-_EYE3 = np.eye(3)
-_EYE3.flags.writeable = False
-_EYE3_15 = 1.5 * _EYE3  # the Newton–Schulz step's 3I/2
-_EYE3_15.flags.writeable = False
-
-# det of (N, 3, 3) matrices flattened to (N, 9): Σ over the 6 permutations p of sign(p)·a₀ₚ₀a₁ₚ₁a₂ₚ₂
-_DET_ROW0 = np.array([0, 0, 1, 1, 2, 2])
-_DET_ROW1 = 3 + np.array([1, 2, 0, 2, 0, 1])
-_DET_ROW2 = 6 + np.array([2, 1, 2, 0, 1, 0])
-_DET_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
-
-
-def _determinants(a: np.ndarray) -> np.ndarray:
-    """(N,) determinants of ``a`` (N, 3, 3) by the Leibniz formula (np.linalg.det's LU costs
-    twice as much on small stacks; the two agree to round-off)."""
-    flat = a.reshape(-1, 9)
-    return np.asarray((flat.take(_DET_ROW0, axis=1) * flat.take(_DET_ROW1, axis=1) * flat.take(_DET_ROW2, axis=1)) @ _DET_SIGN)
-
-
-def move_and_project(
-    frame: RigidFrame,
-    xi: np.ndarray,
-    templates: np.ndarray,
-    scales: np.ndarray | None = None,
-    transposed: np.ndarray | None = None,
-) -> np.ndarray:
-    """``project_modules(move_modules(q, xi), templates)`` up to round-off for the configuration
-    q of ``frame``, without an SVD when its modules are rigid placements of their ``templates``
-    (N, 4, 3) up to round-off (every state the step produces). Returns (4N, 3).
-
-    For a regular tetrahedron T (rows centred) TᵀT = σI, σ = |T|²/3, so for a placement
-    m = TR₀ + c moved by the rotation R, Tᵀ(m − c)Rᵀ = σR₀Rᵀ, and Kabsch's rotation is the polar
-    factor of X = Tᵀ(m − c)Rᵀ/σ: one Newton–Schulz step X(3I − XᵀX)/2 when |XᵀX − I| ≤
-    ``POLAR_TOLERANCE`` and det X > 0; the centroid moves to c + δt. Any other input (a module
-    deformed by more than that, or mirrored) takes the SVD of ``project_modules``. ``scales``
-    (N, 1, 1) m² and ``transposed`` (N, 3, 4) m: the templates' :func:`template_scales` and
-    C-contiguous transposes Tᵀ, if precomputed (the simulator builds them once).
-    """
-    x = xi.reshape(-1, 6)
-    rot_t = rodrigues(-x[:, 3:])  # (N, 3, 3) Rᵀ, contiguous
-    arms = frame.r.reshape(-1, 4, 3)
-    t_t = np.swapaxes(templates, 1, 2) if transposed is None else transposed
-    h = (t_t @ arms) @ rot_t / (template_scales(templates) if scales is None else scales)
-    hth = np.ascontiguousarray(np.swapaxes(h, 1, 2)) @ h  # a contiguous Xᵀ halves the matmul
-    moved_centre = frame.centre[:, None, :] + x[:, None, :3]
-    if np.abs(hth - _EYE3).max() > POLAR_TOLERANCE or (_determinants(h) <= 0.0).any():
-        return project_modules((arms @ rot_t + moved_centre).reshape(-1, 3), templates)
-    placed = templates @ (h @ (_EYE3_15 - 0.5 * hth)) + moved_centre
-    return np.asarray(placed.reshape(-1, 3))
-
-
-def _extrapolated(before: np.ndarray, now: np.ndarray, templates: np.ndarray) -> np.ndarray:
-    """(4N, 3): the modules of ``now`` (4N, 3) moved on once more by the rigid motion that took
-    them from ``before``: centroid c + (c − c_before), rotation R·R_beforeᵀ applied again about
-    c (each module's placement rotation recovered from its ``templates`` (N, 4, 3), TᵀT = σI),
-    then projected onto the templates (rigid to round-off)."""
-    m0, m1 = before.reshape(-1, 4, 3), now.reshape(-1, 4, 3)
-    c0, c1 = m0.mean(axis=1, keepdims=True), m1.mean(axis=1, keepdims=True)
-    t_t = np.swapaxes(templates, 1, 2)
-    scales = template_scales(templates)
-    rot0, rot1 = (t_t @ (m0 - c0)) / scales, (t_t @ (m1 - c1)) / scales  # row form: arms = T @ rot
-    step = np.swapaxes(rot0, 1, 2) @ rot1
-    return project_modules(((m1 - c1) @ step + (2.0 * c1 - c0)).reshape(-1, 3), templates)
-
-
-def geometric_stiffness(frame: RigidFrame, force: np.ndarray, project: bool) -> np.ndarray:
-    """(N, 6, 6) rotational geometric stiffness of every module under vertex forces ``force``
-    (V, 3) N, in the rotation block: G_i = Σ_v (f_v·r_v) I − ½(f_v r_vᵀ + r_v f_vᵀ), N·m (r_v
-    the arm from the centroid). It is the energy's curvature from the rotations themselves
-    (p_v = c + exp(θ) r_v: −f·∂²p/∂θ²), which a Hessian of the vertex-space terms alone misses;
-    without it Newton's method cycles on a prestressed truss. ``project``: its PSD part
-    (negative eigenvalues set to 0)."""
-    f = force.reshape(-1, 4, 3)
-    r = frame.r.reshape(-1, 4, 3)
-    outer = np.swapaxes(f, 1, 2) @ r  # (N, 3, 3) Σ f rᵀ
-    g = np.einsum("nvk,nvk->n", f, r)[:, None, None] * _EYE3 - 0.5 * (outer + np.swapaxes(outer, 1, 2))
-    if project:
-        w, v = np.linalg.eigh(g)
-        g = (v * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(v, 1, 2)
-    blocks = np.zeros((len(g), 6, 6))
-    blocks[:, 3:, 3:] = g
-    return blocks
 
 
 def _largest_norm(v: np.ndarray) -> float:
@@ -564,7 +405,7 @@ class Simulator:
         a descent direction either way. Global rank-one terms (the mode drag) by
         Sherman–Morrison (one) or Woodbury (several) on the same factors. If that move would
         switch on one-sided terms (slack tendons it would stretch: ``Force.activations``), it
-        is solved again with them in the model (:func:`_low_rank_solve`), and that move taken
+        is solved again with them in the model (:func:`~trussbot_core.reduced.low_rank_solve`), and that move taken
         if it descends from the iterate."""
         rhs = it.frame.reduce_forces(it.force)
         factorization, matrix = self._definite_factorization(it)
@@ -576,7 +417,7 @@ class Simulator:
             x = x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
         elif matrix.global_rank_one:
             u = np.stack([it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one], axis=1)  # (6N, m)
-            x = _low_rank_solve(factorization, rhs, u, np.array([c for _, c in matrix.global_rank_one]))
+            x = low_rank_solve(factorization, rhs, u, np.array([c for _, c in matrix.global_rank_one]))
         activations = self._activations(it, x)
         if activations is None:
             return x
@@ -586,7 +427,7 @@ class Simulator:
             rows.insert(0, np.stack([it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one], axis=1))
             stiffness.insert(0, np.array([c for _, c in matrix.global_rank_one]))
         # the switched-on terms' model ½c(e + gᵀξ)²: stiffness c g gᵀ and the force −c·e·g
-        switched = _low_rank_solve(factorization, rhs - activations.rows @ (activations.stiffness * activations.offset), np.hstack(rows), np.concatenate(stiffness))
+        switched = low_rank_solve(factorization, rhs - activations.rows @ (activations.stiffness * activations.offset), np.hstack(rows), np.concatenate(stiffness))
         # across a kink that move need not descend from the iterate; the line search needs one that does
         return switched if float(rhs @ switched) > 0.0 else x
 
@@ -647,7 +488,7 @@ class Simulator:
         and BLAS threads only contend with each other there (docs/performance.md)."""
         if self.blas_threads is None:
             return self._step()
-        changed = _limit_blas_threads(self.blas_threads)  # try/finally: cheaper than a context manager
+        changed = limit_blas_threads(self.blas_threads)  # try/finally: cheaper than a context manager
         try:
             return self._step()
         finally:
@@ -719,7 +560,7 @@ class Simulator:
         by more than half; else ``start`` itself."""
         if self._previous_q is None:
             return start
-        guess = _extrapolated(self._previous_q, start.q, self._templates)
+        guess = extrapolate_motion(self._previous_q, start.q, self._templates)
         contact = self._contact_state(start)
         if self._collision_step_limit(start.q, guess - start.q, None if contact is None else contact.result) < 1.0:
             return start

@@ -576,3 +576,11 @@ def _rank_one_sparse(n: int, pairs: np.ndarray, g: np.ndarray, k: np.ndarray) ->
     rows = np.broadcast_to(dofs[:, :, None], vals.shape).ravel()
     cols = np.broadcast_to(dofs[:, None, :], vals.shape).ravel()
     return sp.csc_matrix((vals.ravel(), (rows, cols)), shape=(n, n))
+
+
+def low_rank_solve(factorization: Factorization, rhs: np.ndarray, u: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(A + U diag(c) Uᵀ)⁻¹ rhs by the Woodbury identity on A's ``factorization``: ``rhs`` (n,),
+    ``u`` (n, m), ``c`` (m,) > 0: A⁻¹rhs − A⁻¹U (C⁻¹ + UᵀA⁻¹U)⁻¹ UᵀA⁻¹rhs."""
+    x = np.asarray(factorization.solve(rhs))
+    a_inv_u = np.asarray(factorization.solve(u)).reshape(u.shape)
+    return np.asarray(x - a_inv_u @ np.linalg.solve(np.diag(1.0 / c) + u.T @ a_inv_u, u.T @ x))

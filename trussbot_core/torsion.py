@@ -12,7 +12,7 @@ modules' relative orientation since assembly (|θ_c| is the same whichever modul
 measured in). k_torsion in N·m/rad, per connection; 0 is the paper's model.
 
 Derivatives are in the simulator's reduced coordinates, where a module's rotation is
-perturbed on the left in the world frame, R ← exp(δθ) R (``integrator.move_modules``). With
+perturbed on the left in the world frame, R ← exp(δθ) R (``rigid.move_modules``). With
 a = δθ_i, b = δθ_j, ΔR_j ΔR_iᵀ ← exp(b) D exp(−a), and (J_l the left Jacobian of SO(3))
 
     ∂E/∂a = −kθ,  ∂E/∂b = +kθ         (torques kθ on i, −kθ on j: equal and opposite)

@@ -1,0 +1,172 @@
+"""Rigid-module kinematics: each module is a regular tetrahedron moved rigidly.
+
+The step's unknowns are a translation and a rotation per module (``integrator``); this module
+turns them into vertices and back: templates of the regular tetrahedron, the closest rigid
+placement of corners (batched Kabsch), the exponential map, the exact rigid move projected onto
+the templates without an SVD, the extrapolation of the last step's motion, and the rotational
+geometric stiffness that the rotations add to the step's Hessian. Arrays: vertices (4N, 3) m,
+module motions ξ (6N,) = (δt m, δθ rad) per module.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .reduced import RigidFrame
+
+__all__ = [
+    "POLAR_TOLERANCE",
+    "extrapolate_motion",
+    "geometric_stiffness",
+    "module_orientations",
+    "move_and_project",
+    "move_modules",
+    "project_modules",
+    "regular_template",
+    "rodrigues",
+    "template_scales",
+]
+
+
+def regular_template(side: float) -> np.ndarray:
+    """(4, 3) regular tetrahedron of side ``side`` centred at the origin, positive orientation."""
+    t = np.array([[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]])
+    t *= side / (2.0 * np.sqrt(2.0))
+    if np.linalg.det(t[1:] - t[0]) < 0:
+        t = t[[1, 0, 2, 3]]
+    return t
+
+
+def module_orientations(q: np.ndarray) -> np.ndarray:
+    """(N,) ±1: sign of det(v1−v0, v2−v0, v3−v0) of every module of ``q`` (4N, 3)."""
+    m = q.reshape(-1, 4, 3)
+    return np.sign(np.linalg.det(m[:, 1:] - m[:, :1]))
+
+
+def project_modules(q: np.ndarray, templates: np.ndarray) -> np.ndarray:
+    """Closest rigid placement of each module's template, batched Kabsch.
+
+    ``q`` (4N, 3) m; ``templates`` (N, 4, 3) centred regular tetrahedra (with each module's
+    orientation). Returns (4N, 3): every edge exactly the template's.
+    """
+    m = q.reshape(-1, 4, 3)
+    centre = m.mean(axis=1, keepdims=True)
+    h = np.einsum("nki,nkj->nij", templates, m - centre)
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.einsum("nij,njk->nik", u, vt)))
+    u[:, :, 2] *= d[:, None]
+    rot = np.einsum("nij,njk->nik", u, vt)  # maps template rows: x_template @ rot
+    return np.asarray((np.einsum("nki,nij->nkj", templates, rot) + centre).reshape(-1, 3))
+
+
+#: Largest |XᵀX − I| (X = Tᵀ(m − c)/σ, see ``move_and_project``) for which one Newton–Schulz
+#: iteration gives the polar factor to machine precision (its error is ~¾·err²).
+POLAR_TOLERANCE = 1e-8
+
+
+def rodrigues(theta: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotation matrices by the angle |θ| about θ/|θ| for rotation vectors ``theta`` (N, 3)
+    (the exponential map, by scipy's ``Rotation.from_rotvec``: one compiled call). Its formulas
+    are odd in θ's quaternion vector part, so ``rodrigues(-θ)`` is ``rodrigues(θ)`` transposed
+    bit for bit (``move_and_project`` takes Rᵀ that way, contiguous)."""
+    return np.asarray(Rotation.from_rotvec(theta).as_matrix()).reshape(-1, 3, 3)
+
+
+def move_modules(q: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """Apply per-module rigid motions ``xi`` (6N,) = (δt, δθ) exactly: rotate each module about
+    its centroid by |δθ| (Rodrigues) and translate it by δt. Returns (4N, 3)."""
+    m = q.reshape(-1, 4, 3)
+    centre = m.sum(axis=1, keepdims=True) * 0.25
+    x = xi.reshape(-1, 6)
+    moved = (m - centre) @ np.swapaxes(rodrigues(x[:, 3:]), 1, 2) + (centre + x[:, None, :3])
+    return np.asarray(moved.reshape(-1, 3))
+
+
+def template_scales(templates: np.ndarray) -> np.ndarray:
+    """(N, 1, 1) σ = |T|²/3 of centred regular tetrahedra ``templates`` (N, 4, 3): TᵀT = σI."""
+    return np.asarray((np.einsum("nkj,nkj->n", templates, templates) / 3.0)[:, None, None])
+
+
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
+_EYE3_15 = 1.5 * _EYE3  # the Newton–Schulz step's 3I/2
+_EYE3_15.flags.writeable = False
+
+# det of (N, 3, 3) matrices flattened to (N, 9): Σ over the 6 permutations p of sign(p)·a₀ₚ₀a₁ₚ₁a₂ₚ₂
+_DET_ROW0 = np.array([0, 0, 1, 1, 2, 2])
+_DET_ROW1 = 3 + np.array([1, 2, 0, 2, 0, 1])
+_DET_ROW2 = 6 + np.array([2, 1, 2, 0, 1, 0])
+_DET_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
+
+
+def _determinants(a: np.ndarray) -> np.ndarray:
+    """(N,) determinants of ``a`` (N, 3, 3) by the Leibniz formula (np.linalg.det's LU costs
+    twice as much on small stacks; the two agree to round-off)."""
+    flat = a.reshape(-1, 9)
+    return np.asarray((flat.take(_DET_ROW0, axis=1) * flat.take(_DET_ROW1, axis=1) * flat.take(_DET_ROW2, axis=1)) @ _DET_SIGN)
+
+
+def move_and_project(
+    frame: RigidFrame,
+    xi: np.ndarray,
+    templates: np.ndarray,
+    scales: np.ndarray | None = None,
+    transposed: np.ndarray | None = None,
+) -> np.ndarray:
+    """``project_modules(move_modules(q, xi), templates)`` up to round-off for the configuration
+    q of ``frame``, without an SVD when its modules are rigid placements of their ``templates``
+    (N, 4, 3) up to round-off (every state the step produces). Returns (4N, 3).
+
+    For a regular tetrahedron T (rows centred) TᵀT = σI, σ = |T|²/3, so for a placement
+    m = TR₀ + c moved by the rotation R, Tᵀ(m − c)Rᵀ = σR₀Rᵀ, and Kabsch's rotation is the polar
+    factor of X = Tᵀ(m − c)Rᵀ/σ: one Newton–Schulz step X(3I − XᵀX)/2 when |XᵀX − I| ≤
+    ``POLAR_TOLERANCE`` and det X > 0; the centroid moves to c + δt. Any other input (a module
+    deformed by more than that, or mirrored) takes the SVD of ``project_modules``. ``scales``
+    (N, 1, 1) m² and ``transposed`` (N, 3, 4) m: the templates' :func:`template_scales` and
+    C-contiguous transposes Tᵀ, if precomputed (the simulator builds them once).
+    """
+    x = xi.reshape(-1, 6)
+    rot_t = rodrigues(-x[:, 3:])  # (N, 3, 3) Rᵀ, contiguous
+    arms = frame.r.reshape(-1, 4, 3)
+    t_t = np.swapaxes(templates, 1, 2) if transposed is None else transposed
+    h = (t_t @ arms) @ rot_t / (template_scales(templates) if scales is None else scales)
+    hth = np.ascontiguousarray(np.swapaxes(h, 1, 2)) @ h  # a contiguous Xᵀ halves the matmul
+    moved_centre = frame.centre[:, None, :] + x[:, None, :3]
+    if np.abs(hth - _EYE3).max() > POLAR_TOLERANCE or (_determinants(h) <= 0.0).any():
+        return project_modules((arms @ rot_t + moved_centre).reshape(-1, 3), templates)
+    placed = templates @ (h @ (_EYE3_15 - 0.5 * hth)) + moved_centre
+    return np.asarray(placed.reshape(-1, 3))
+
+
+def extrapolate_motion(before: np.ndarray, now: np.ndarray, templates: np.ndarray) -> np.ndarray:
+    """(4N, 3): the modules of ``now`` (4N, 3) moved on once more by the rigid motion that took
+    them from ``before``: centroid c + (c − c_before), rotation R·R_beforeᵀ applied again about
+    c (each module's placement rotation recovered from its ``templates`` (N, 4, 3), TᵀT = σI),
+    then projected onto the templates (rigid to round-off)."""
+    m0, m1 = before.reshape(-1, 4, 3), now.reshape(-1, 4, 3)
+    c0, c1 = m0.mean(axis=1, keepdims=True), m1.mean(axis=1, keepdims=True)
+    t_t = np.swapaxes(templates, 1, 2)
+    scales = template_scales(templates)
+    rot0, rot1 = (t_t @ (m0 - c0)) / scales, (t_t @ (m1 - c1)) / scales  # row form: arms = T @ rot
+    step = np.swapaxes(rot0, 1, 2) @ rot1
+    return project_modules(((m1 - c1) @ step + (2.0 * c1 - c0)).reshape(-1, 3), templates)
+
+
+def geometric_stiffness(frame: RigidFrame, force: np.ndarray, project: bool) -> np.ndarray:
+    """(N, 6, 6) rotational geometric stiffness of every module under vertex forces ``force``
+    (V, 3) N, in the rotation block: G_i = Σ_v (f_v·r_v) I − ½(f_v r_vᵀ + r_v f_vᵀ), N·m (r_v
+    the arm from the centroid). It is the energy's curvature from the rotations themselves
+    (p_v = c + exp(θ) r_v: −f·∂²p/∂θ²), which a Hessian of the vertex-space terms alone misses;
+    without it Newton's method cycles on a prestressed truss. ``project``: its PSD part
+    (negative eigenvalues set to 0)."""
+    f = force.reshape(-1, 4, 3)
+    r = frame.r.reshape(-1, 4, 3)
+    outer = np.swapaxes(f, 1, 2) @ r  # (N, 3, 3) Σ f rᵀ
+    g = np.einsum("nvk,nvk->n", f, r)[:, None, None] * _EYE3 - 0.5 * (outer + np.swapaxes(outer, 1, 2))
+    if project:
+        w, v = np.linalg.eigh(g)
+        g = (v * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(v, 1, 2)
+    blocks = np.zeros((len(g), 6, 6))
+    blocks[:, 3:, 3:] = g
+    return blocks
