@@ -30,7 +30,7 @@ if [[ "$LINT" != "off" ]]; then
   echo "== ruff check"
   "$PY" -m ruff check --no-cache . || lint_failed=1
   if [[ -d trussbot_core ]]; then
-    echo "== mypy trussbot_core trussbot_ros (pyproject.toml: trussbot_ros strict)"
+    echo "== mypy trussbot_core trussbot_ros (strict: pyproject.toml)"
     "$PY" -m mypy trussbot_core trussbot_ros || lint_failed=1
   fi
   if [[ "$lint_failed" == 1 ]]; then

@@ -196,4 +196,4 @@ def layout_yaml(base: dict[str, Any], scenario: Scenario, header: str) -> str:
         "released": {k: round(v, 5) for k, v in gait.released.items()},
     }
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
-    return comment + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=140)
+    return comment + str(yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=140))

@@ -78,7 +78,7 @@ def chain_points(n_modules: int, side: float, theta: float) -> np.ndarray:
     pts[:5] = _seed(side, theta)
 
     def a(k: int) -> np.ndarray:
-        return pts[k + _OFFSET]
+        return np.asarray(pts[k + _OFFSET])
 
     sign_even = np.sign(_orientation(a(-3), a(-2), a(-1), a(0)))
     sign_odd = np.sign(_orientation(a(-3), a(-2), a(0), a(1)))
@@ -98,12 +98,12 @@ def chain_points(n_modules: int, side: float, theta: float) -> np.ndarray:
 def module_point_indices(n_modules: int) -> np.ndarray:
     """(N, 4) rows of ``chain_points`` holding module i's corners v0..v3."""
     i = np.arange(n_modules)[:, None]
-    return 2 * i + np.array([-3, -2, 0, 1])[None, :] + _OFFSET
+    return np.asarray(2 * i + np.array([-3, -2, 0, 1])[None, :] + _OFFSET)
 
 
 def vertices_from_points(points: np.ndarray, n_modules: int) -> np.ndarray:
     """(4N, 3) vertex array from the joint points (coincident copies at each joint)."""
-    return points[module_point_indices(n_modules)].reshape(-1, 3)
+    return np.asarray(points[module_point_indices(n_modules)].reshape(-1, 3))
 
 
 def _psi_odd(points: np.ndarray) -> float:

@@ -23,6 +23,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.lines import Line2D
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from . import analysis
@@ -77,7 +78,7 @@ def relative_to_module(vector: np.ndarray, q: np.ndarray, module: int) -> np.nda
     rigid = sol[:3] + np.cross(sol[3:], q - centre)
     out = (v - rigid).reshape(-1)
     norm = float(np.linalg.norm(out))
-    return out / norm if norm > 0 else out
+    return np.asarray(out / norm if norm > 0 else out)
 
 
 def select_modes(modes: analysis.ModeAnalysis, q: np.ndarray, count: int) -> list[ModeShape]:
@@ -181,8 +182,8 @@ def plot_modes(
         for k, shape in enumerate(shapes):
             ax = fig.add_subplot(nrows, ncols, k + 1, projection="3d")
             draw_mode(ax, truss, qw, shape)
-        handles = [plt.Line2D([], [], color="black", label="undeformed")]
-        handles += [plt.Line2D([], [], color=c, label=n) for n, c in COLOURS.items()]
+        handles = [Line2D([], [], color="black", label="undeformed")]
+        handles += [Line2D([], [], color=c, label=n) for n, c in COLOURS.items()]
         fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False)
         fig.suptitle(title or f"{truss.name}: lowest non-rigid modes", fontsize=11)
         fig.tight_layout(rect=(0, 0.04, 1, 0.95))

@@ -41,7 +41,7 @@ def regular_template(side: float) -> np.ndarray:
 def module_orientations(q: np.ndarray) -> np.ndarray:
     """(N,) ±1: sign of det(v1−v0, v2−v0, v3−v0) of every module of ``q`` (4N, 3)."""
     m = q.reshape(-1, 4, 3)
-    return np.sign(np.linalg.det(m[:, 1:] - m[:, :1]))
+    return np.asarray(np.sign(np.linalg.det(m[:, 1:] - m[:, :1])))
 
 
 def project_modules(q: np.ndarray, templates: np.ndarray) -> np.ndarray:

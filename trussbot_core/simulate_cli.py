@@ -62,7 +62,7 @@ class Interrupted(Exception):
 
 def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Declare ``simulate`` on an argparse ``subparsers`` object; sets ``func=run_simulate``."""
-    p = subparsers.add_parser("simulate", help="run the gripper, 2-DoF truss or ring experiment; write summary, trajectory, figures")
+    p: argparse.ArgumentParser = subparsers.add_parser("simulate", help="run the gripper, 2-DoF truss or ring experiment; write summary, trajectory, figures")
     p.add_argument("config", metavar="CONFIG", help="gripper | two-chain | ring | PATH.yaml (with 'experiment:' or a gait)")
     p.add_argument("--cycles", type=positive_int, default=None, metavar="K", help="actuation cycles (ring default 5, gripper 1)")
     p.add_argument("--steps", type=positive_int, default=None, metavar="S", help="total simulation steps (overrides --cycles)")
@@ -184,7 +184,7 @@ class RunRecord:
         return data
 
     def write_summary(self, with_metrics: bool = True) -> dict[str, Any]:
-        data = _finite(self.summary(with_metrics))
+        data: dict[str, Any] = _finite(self.summary(with_metrics))
         _write_atomic(self.out / "summary.json", lambda p: p.write_text(json.dumps(data, indent=1, default=_json_default) + "\n"))
         return data
 

@@ -352,12 +352,13 @@ class Player:
         self._shown = -1
         self._lock = threading.Lock()
 
-        @self.play_button.on_click
+        # viser's handler decorators are unannotated (they return their argument)
+        @self.play_button.on_click  # type: ignore[untyped-decorator]
         def _(_event: Any) -> None:
             self.playing = not self.playing
             self.play_button.label = "Pause" if self.playing else "Play"
 
-        @self.slider.on_update
+        @self.slider.on_update  # type: ignore[untyped-decorator]
         def _(_event: Any) -> None:
             k = int(self.slider.value)
             if k != self.frame_at(self.sim_time):  # moved by the user: continue from there

@@ -83,7 +83,7 @@ def _sigma0(text: str) -> float:
 
 def add_optimize_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Declare ``optimize`` on an argparse ``subparsers`` object; sets ``func=run_optimize``."""
-    p = subparsers.add_parser("optimize", help="CMA-ES over gait / model parameters on a Dask cluster (docs/optimize.md)")
+    p: argparse.ArgumentParser = subparsers.add_parser("optimize", help="CMA-ES over gait / model parameters on a Dask cluster (docs/optimize.md)")
     p.add_argument("config", metavar="CONFIG", help="gripper | two-chain | ring | ring-mm-gravity | PATH.yaml")
     p.add_argument("--objective", required=True, choices=sorted(OBJECTIVES), help="what to optimise (docs/optimize.md)")
     p.add_argument("--budget", required=True, type=positive_int, metavar="EVALS", help="evaluations in total (a resumed run counts those done)")

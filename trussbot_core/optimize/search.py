@@ -174,7 +174,7 @@ def best_yaml(problem: Problem, state: SearchState, best: Record) -> str:
         f"As evaluated: {run}",
     ]
     header = "".join(f"# {line}\n" for line in lines)
-    return header + yaml.safe_dump(_plain(data), sort_keys=False, default_flow_style=None, width=140)
+    return header + str(yaml.safe_dump(_plain(data), sort_keys=False, default_flow_style=None, width=140))
 
 
 def _plain(x: Any) -> Any:

@@ -19,7 +19,7 @@ from ..simulate_cli import positive_int, usage_error
 
 
 def add_reproduce_parser(subparsers: Any) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("reproduce", help="run every claim of the paper; write results.json, report.md, report.html")
+    p: argparse.ArgumentParser = subparsers.add_parser("reproduce", help="run every claim of the paper; write results.json, report.md, report.html")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--quick", action="store_true", help="shorter runs (fewer cycles and steps), the same claims")
     p.add_argument("--only", default=None, metavar="ID[,ID...]", help="only these claims (ids as in results.json)")
