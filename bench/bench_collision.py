@@ -1,4 +1,5 @@
-"""Benchmark: time per ``SelfCollision.forces()`` call vs number of modules, coal vs fcl.
+"""Benchmark: time per ``SelfCollision.forces()`` call vs number of modules, coal vs fcl
+(python-fcl: the narrow phase of test/collision_backends.py, injected as ``backend=``).
 
 Run: ``python bench/bench_collision.py [--sizes 31 100 300 1000] [--repeat 5]``.
 
@@ -26,6 +27,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))  # the python-fcl narrow phase
+
+from collision_backends import narrow
 
 from trussbot_core.barrier import barrier
 from trussbot_core.collision import SelfCollision, tetra_distance_reference
@@ -143,7 +147,7 @@ def main() -> None:
                 continue
             ex = chain_exclusions(n)
             sc = {
-                b: SelfCollision(n, ex, D_MIN, D_MAX, 1.0, backend=b)
+                b: SelfCollision(n, ex, D_MIN, D_MAX, 1.0, backend=narrow(b))
                 for b in ("coal", "fcl", "numpy")
             }
             sc["coal-reg"] = SelfCollision(n, ex, D_MIN, D_MAX, 1.0, backend="coal", regular_side=SIDE)

@@ -6,9 +6,11 @@ import copy
 import dataclasses
 import pickle
 from collections.abc import Callable
+from typing import Any, cast
 
 import numpy as np
 import pytest
+from collision_backends import HAVE_FCL, narrow
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
@@ -27,12 +29,6 @@ from trussbot_core.reduced import RigidFrame
 
 S = 0.0575  # module side, m
 D_MIN, D_MAX = 0.0, 2.0e-3
-try:
-    import fcl  # noqa: F401
-
-    HAVE_FCL = True
-except ImportError:  # python-fcl is a test extra: compare only against coal without it
-    HAVE_FCL = False
 BACKENDS = [
     "coal",
     pytest.param("fcl", marks=pytest.mark.skipif(not HAVE_FCL, reason="python-fcl missing")),
@@ -84,7 +80,7 @@ def run_backend(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Distances and closest points of pairs (a[k], b[k]) through a SelfCollision backend."""
     k = a.shape[0]
-    sc = SelfCollision(2 * k, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=name)
+    sc = SelfCollision(2 * k, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=narrow(name))
     q = np.concatenate([a, b]).reshape(-1, 3)
     pairs = np.stack([np.arange(k), np.arange(k, 2 * k)], axis=1)
     return sc.narrow_phase(q, pairs)
@@ -244,7 +240,7 @@ def test_pair_forces_equal_and_opposite(backend: str, direction: str) -> None:
     for make in (edge_edge, vertex_face, face_face):
         a, b = make(0.7e-3)
         sc = SelfCollision(
-            2, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=backend, direction=direction
+            2, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=narrow(backend), direction=direction
         )
         f = sc.forces(two_module_q(a, b))
         fa, fb = f[:4].sum(axis=0), f[4:].sum(axis=0)
@@ -293,7 +289,7 @@ def test_witness_direction_is_contact_normal() -> None:
 def test_no_force_beyond_dmax(backend: str) -> None:
     for gap in (D_MAX, D_MAX + 1e-6, 0.01):
         a, b = edge_edge(gap)
-        sc = SelfCollision(2, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=backend)
+        sc = SelfCollision(2, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=narrow(backend))
         np.testing.assert_array_equal(sc.forces(two_module_q(a, b)), 0.0)
         assert sc.min_distance == pytest.approx(gap, abs=1e-9) or sc.min_distance == np.inf
 
@@ -328,7 +324,7 @@ def test_overlap_inside_negative_dmin_stays_repulsive(backend: str, direction: s
     for make in (edge_edge, vertex_face):
         a, b = make(-5e-4)
         sc = SelfCollision(
-            2, np.zeros((0, 2)), -1e-3, D_MAX, 1.0, backend=backend, direction=direction
+            2, np.zeros((0, 2)), -1e-3, D_MAX, 1.0, backend=narrow(backend), direction=direction
         )
         f = sc.forces(two_module_q(a, b))
         assert sc.result is not None and sc.result.n_penetrating == 0
@@ -383,7 +379,7 @@ def test_many_modules_backends_agree_and_conserve_momentum(direction: str) -> No
     ex = chain_excl(n)
     out = {}
     for backend in ("coal", "fcl", "numpy") if HAVE_FCL else ("coal", "numpy"):
-        sc = SelfCollision(n, ex, D_MIN, 5e-3, 1.0, backend=backend, direction=direction)
+        sc = SelfCollision(n, ex, D_MIN, 5e-3, 1.0, backend=narrow(backend), direction=direction)
         out[backend] = sc.forces(q)
         assert np.all(np.isfinite(out[backend]))
         np.testing.assert_allclose(out[backend].sum(axis=0), 0.0, atol=1e-9)
@@ -503,7 +499,7 @@ def test_contact_forces_equal_the_straightforward_pair_formula(backend: str, exa
     q = random_cloud(n, seed, box=0.2)
     ex = chain_excl(n)
     for regular_side in (None, S):
-        sc = SelfCollision(n, ex, D_MIN, 6e-3, 1.0, backend=backend, exact_within=exact_within, regular_side=regular_side)
+        sc = SelfCollision(n, ex, D_MIN, 6e-3, 1.0, backend=narrow(backend), exact_within=exact_within, regular_side=regular_side)
         contact = sc.contact_forces(q)
         r = sc.result
         assert r is not None and 0 < r.n_penetrating < len(contact.pairs) < r.exact.sum()
@@ -517,7 +513,7 @@ def test_deferred_result_fields_equal_eager_ones(backend: str) -> None:
     first read (the exact pairs beyond d_max by the narrow phase again): the eager values."""
     n = 20
     q = random_cloud(n, 0, box=0.2)
-    sc = SelfCollision(n, chain_excl(n), D_MIN, 6e-3, 1.0, backend=backend, exact_within=8e-3, beta_max=50.0)
+    sc = SelfCollision(n, chain_excl(n), D_MIN, 6e-3, 1.0, backend=narrow(backend), exact_within=8e-3, beta_max=50.0)
     contact = sc.contact_forces(q)
     r = sc.result
     assert r is not None
@@ -586,6 +582,10 @@ def test_input_validation() -> None:
         SelfCollision(2, np.zeros((0, 2)), 2e-3, 1e-3, 1.0)
     with pytest.raises(ValueError):
         SelfCollision(2, np.zeros((0, 2)), backend="bullet")
+    with pytest.raises(ValueError, match="narrow-phase callable"):  # python-fcl: injected, never by name
+        SelfCollision(2, np.zeros((0, 2)), backend="fcl")
+    with pytest.raises(ValueError, match="narrow-phase callable"):
+        SelfCollision(2, np.zeros((0, 2)), backend=cast(Any, 3))
     with pytest.raises(ValueError):
         SelfCollision(2, np.array([[0, 5]]))
     sc = SelfCollision(2, np.zeros((0, 2)))
@@ -607,7 +607,7 @@ def test_push_together_never_interpenetrates(backend: str, push: float, mobility
     b = T0 @ rot(12).T + np.array([0.08, 0.01, -0.005])
     towards = a.mean(0) - b.mean(0)
     towards /= np.linalg.norm(towards)
-    sc = SelfCollision(2, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=backend)
+    sc = SelfCollision(2, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, backend=narrow(backend))
     q = two_module_q(a, b)
     dists = []
     for _ in range(1500):

@@ -38,8 +38,8 @@ class SelfCollision:
     """Barrier forces between solid tetrahedral modules that do not share a joint.
 
     Parameters: ``n_modules`` N; ``excluded_pairs`` (P, 2) module pairs that share a joint (any
-    order); ``d_min`` < ``d_max`` distances, m; ``gamma_beta`` γ_β, N; ``backend`` "coal" |
-    "fcl" | "numpy"; ``direction`` "centroid" (paper) | "witness" | "contact" (the witness
+    order); ``d_min`` < ``d_max`` distances, m; ``gamma_beta`` γ_β, N; ``backend`` "coal" (GJK)
+    | "numpy" (exact, slower) or any :data:`~.narrow.NarrowPhase` callable; ``direction`` "centroid" (paper) | "witness" | "contact" (the witness
     normal applied at the closest points through their barycentric weights: the exact gradient
     of the gap, so the barrier is the force of the potential γ_β·Φ(d)); ``beta_max`` barrier cap;
     ``feature_tol`` barycentric threshold of the closest-feature corners; ``margin`` (m) extra
@@ -48,7 +48,7 @@ class SelfCollision:
     ``regular_side`` (m or None): every module is a regular tetrahedron of this edge length (up
     to round-off), so the closest features come from the closed-form
     :func:`regular_barycentric_weights` instead of a Cramer solve per point (None: any shape);
-    ``shape`` "solid" (tetrahedra, ``backend``'s GJK) or "frame" (open frames of capsules,
+    ``shape`` "solid" (tetrahedra, ``backend``'s narrow phase) or "frame" (open frames of capsules,
     :class:`FrameNarrow` with ``frame`` = (bar radius, corner radius, corner length), m).
     """
 
@@ -59,7 +59,7 @@ class SelfCollision:
         d_min: float = DEFAULT_D_MIN,
         d_max: float = DEFAULT_D_MAX,
         gamma_beta: float = DEFAULT_GAMMA_BETA,
-        backend: str = "coal",
+        backend: str | NarrowPhase = "coal",
         *,
         direction: str = "centroid",
         beta_max: float = DEFAULT_BETA_MAX,
@@ -75,8 +75,8 @@ class SelfCollision:
         check_range(d_min, d_max)
         if gamma_beta < 0.0 or beta_max <= 0.0:
             raise ValueError(f"need gamma_beta >= 0 and beta_max > 0, got {gamma_beta}, {beta_max}")
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {sorted(BACKENDS)}, got {backend!r}")
+        if not (backend in BACKENDS if isinstance(backend, str) else callable(backend)):
+            raise ValueError(f"backend must be one of {sorted(BACKENDS)} or a narrow-phase callable, got {backend!r}")
         if direction not in ("centroid", "witness", "contact"):
             raise ValueError(f"direction must be 'centroid', 'witness' or 'contact', got {direction!r}")
         ex = np.asarray(excluded_pairs, dtype=np.int64).reshape(-1, 2)
@@ -87,7 +87,8 @@ class SelfCollision:
         self.d_max = float(d_max)
         self.gamma_beta = float(gamma_beta)
         self.beta_max = float(beta_max)
-        self.backend = backend
+        #: the narrow phase's name (that of its class when one was passed)
+        self.backend = backend if isinstance(backend, str) else type(backend).__name__
         self.direction = cast(Direction, direction)
         self.feature_tol = float(feature_tol)
         if margin < 0.0:
@@ -106,10 +107,13 @@ class SelfCollision:
         self.regular_side = None if regular_side is None else float(regular_side)
         if shape not in ("solid", "frame"):
             raise ValueError(f"shape must be 'solid' or 'frame', got {shape!r}")
-        #: "solid" tetrahedra (``backend``'s GJK) or an open "frame" (:class:`FrameNarrow` of
+        #: "solid" tetrahedra (``backend``'s narrow phase) or an open "frame" (:class:`FrameNarrow` of
         #: ``frame`` = (bar radius, corner radius, corner length), m; its own exact distances)
         self.shape = shape
-        self._narrow: NarrowPhase = BACKENDS[backend]() if shape == "solid" else FrameNarrow(*(frame or (1.5875e-3, 0.0, 0.0)))
+        if shape == "frame":
+            self._narrow: NarrowPhase = FrameNarrow(*(frame or (1.5875e-3, 0.0, 0.0)))
+        else:
+            self._narrow = BACKENDS[backend]() if isinstance(backend, str) else backend
         #: how far a module reaches beyond its tetrahedron, m (bounds and cutoff widen by twice this)
         self._inflation = self._narrow.inflation if isinstance(self._narrow, FrameNarrow) else 0.0
         #: (N, 12) flat indices into the (4N, 3) forces of each module's 12 corner coordinates

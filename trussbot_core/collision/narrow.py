@@ -1,9 +1,9 @@
 """Narrow phase: signed distances and closest points of module pairs.
 
-Backends: ``coal`` (GJK on two reusable convex tetrahedra), ``fcl`` (python-fcl), ``numpy``
-(:class:`~.exact.ExactNarrow`) and the open-frame :class:`FrameNarrow` (capsules); before
-them, a separating-axis lower bound along the centroid axis (:func:`separation_lower_bounds`)
-that lets most distant candidates skip GJK.
+Backends: ``coal`` (GJK on two reusable convex tetrahedra: nothing is rebuilt per call),
+``numpy`` (:class:`~.exact.ExactNarrow`, exact and slower) and the open-frame
+:class:`FrameNarrow` (capsules). Before them, a separating-axis lower bound along the centroid
+axis (:func:`separation_lower_bounds`) proves most distant candidates beyond reach without GJK.
 """
 
 from __future__ import annotations
@@ -97,40 +97,6 @@ class CoalNarrow:
         return np.array(d, dtype=float), np.array(near, dtype=np.int64), points
 
 
-class FclNarrow:
-    """python-fcl: one ``fcl.Convex`` + ``CollisionObject`` per involved module and call."""
-
-    _FACES = np.array([3, 1, 2, 3, 3, 0, 3, 2, 3, 0, 1, 3, 3, 0, 2, 1])
-
-    def __init__(self) -> None:
-        import fcl
-
-        self._fcl = fcl
-        self._req = fcl.DistanceRequest(
-            enable_nearest_points=True,
-            enable_signed_distance=True,
-            gjk_solver_type=fcl.GJKSolverType.GST_INDEP,
-        )
-
-    def __call__(
-        self, mods: np.ndarray, pairs: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        fcl = self._fcl
-        used = np.unique(pairs)
-        objs: dict[int, Any] = {
-            int(m): fcl.CollisionObject(fcl.Convex(mods[m], 4, self._FACES)) for m in used
-        }
-        k = pairs.shape[0]
-        d = np.empty(k)
-        pa = np.empty((k, 3))
-        pb = np.empty((k, 3))
-        for n, (i, j) in enumerate(pairs.tolist()):
-            res = fcl.DistanceResult()
-            d[n] = fcl.distance(objs[i], objs[j], self._req, res)
-            pa[n], pb[n] = res.nearest_points
-        return d, pa, pb
-
-
 NarrowPhase = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 """(modules (N, 4, 3), pairs (K, 2)) -> (signed distances (K,), p_i (K, 3), p_j (K, 3))."""
 
@@ -208,6 +174,8 @@ def near_points(
 
 BACKENDS: dict[str, Callable[[], NarrowPhase]] = {
     "coal": CoalNarrow,
-    "fcl": FclNarrow,
     "numpy": ExactNarrow,
 }
+"""The narrow phases :class:`~.contact.SelfCollision` builds by name; any other object with a
+:data:`NarrowPhase` call can be passed to it instead (the tests and bench compare python-fcl)."""
+
