@@ -508,9 +508,9 @@ def test_contact_forces_equal_the_straightforward_pair_formula(backend: str, exa
 
 
 @pytest.mark.parametrize("backend", [*BACKENDS, "numpy"])
-def test_deferred_result_fields_equal_eager_ones(backend: str) -> None:
-    """Closest points, feature corners and n_capped of a SelfCollision result are computed on
-    first read (the exact pairs beyond d_max by the narrow phase again): the eager values."""
+def test_result_fields_of_the_pairs_in_range(backend: str) -> None:
+    """Closest points, feature corners and n_capped of a SelfCollision result, derived on first
+    read from its contacts: those of the pairs within d_max (NaN / all corners for the others)."""
     n = 20
     q = random_cloud(n, 0, box=0.2)
     sc = SelfCollision(n, chain_excl(n), D_MIN, 6e-3, 1.0, backend=narrow(backend), exact_within=8e-3, beta_max=50.0)
@@ -519,30 +519,34 @@ def test_deferred_result_fields_equal_eager_ones(backend: str) -> None:
     assert r is not None
     exact, active = r.exact, r.active
     assert 0 < active.sum() < exact.sum() < len(r.pairs)
-    _, pi, pj = sc.narrow_phase(q, r.pairs[exact])
-    np.testing.assert_array_equal(r.points_i[exact], pi)
-    np.testing.assert_array_equal(r.points_j[exact], pj)
-    assert np.isnan(r.points_i[~exact]).all() and np.isnan(r.points_j[~exact]).all()
+    _, pi, pj = sc.narrow_phase(q, r.pairs[active])
+    np.testing.assert_array_equal(r.points_i[active], pi)
+    np.testing.assert_array_equal(r.points_j[active], pj)
+    assert np.isnan(r.points_i[~active]).all() and np.isnan(r.points_j[~active]).all()
     mods = q.reshape(n, 4, 3)
     featured = active & (r.distances > D_MIN)
     np.testing.assert_array_equal(r.vertices_i[featured], closest_vertex_sets(mods[r.pairs[featured, 0]], r.points_i[featured]))
     np.testing.assert_array_equal(r.vertices_j[featured], closest_vertex_sets(mods[r.pairs[featured, 1]], r.points_j[featured]))
     assert r.vertices_i[~featured].all() and r.vertices_j[~featured].all()
     assert r.n_capped == np.count_nonzero(barrier(r.distances[active], D_MIN, 6e-3, 50.0) >= 50.0) > 0
+    assert r.n_penetrating == np.count_nonzero(r.distances[active] <= D_MIN)
     np.testing.assert_array_equal(contact.shares_i > 0, r.vertices_i[active])
-    # a resolved result is an ordinary one: copies, pickles and dataclasses.replace keep every field
-    for other in (copy.deepcopy(r), pickle.loads(pickle.dumps(r)), dataclasses.replace(r)):
-        for f in dataclasses.fields(r):
-            np.testing.assert_array_equal(getattr(other, f.name), getattr(r, f.name))
+    # copies, pickles and dataclasses.replace keep every value, read before the copy or not
+    names = ("pairs", "distances", "exact", "points_i", "points_j", "vertices_i", "vertices_j", "n_penetrating", "n_capped", "d_max")
+    unread = sc.detect(q)
+    for original in (r, unread):
+        for other in (copy.deepcopy(original), pickle.loads(pickle.dumps(original)), dataclasses.replace(original)):
+            for name in names:
+                np.testing.assert_array_equal(getattr(other, name), getattr(r, name))
     with pytest.raises(AttributeError):
         _ = r.no_such_field
-    # unread deferred fields do not see later changes of the caller's q
+    # a result does not see later changes of the caller's q
     sc.contact_forces(q)
     fresh = sc.result
     assert fresh is not None
     q += 1.0
-    np.testing.assert_array_equal(fresh.points_i[exact], pi)
-    np.testing.assert_array_equal(fresh.points_j[exact], pj)
+    np.testing.assert_array_equal(fresh.points_i[active], pi)
+    np.testing.assert_array_equal(fresh.points_j[active], pj)
 
 
 @pytest.mark.parametrize("regular_side", [None, S])

@@ -8,7 +8,6 @@ docs/collision.md.
 from __future__ import annotations
 
 import math
-from functools import partial
 from typing import Literal, cast
 
 import numpy as np
@@ -17,7 +16,7 @@ from ..barrier import DEFAULT_BETA_MAX, barrier_open, barrier_with_derivative, c
 from .broad import BroadPhase
 from .features import FEATURE_TOLERANCE, barycentric_weights, feature_mask, regular_barycentric_weights
 from .narrow import BACKENDS, FrameNarrow, NarrowPhase, axis_gaps, near_points
-from .result import CollisionForces, CollisionResult, _Active, _deferred_fields, _no_active
+from .result import NO_CONTACTS, CollisionForces, CollisionResult, Contacts
 
 __all__ = ["DEFAULT_D_MAX", "DEFAULT_D_MIN", "DEFAULT_GAMMA_BETA", "SelfCollision"]
 
@@ -170,7 +169,7 @@ class SelfCollision:
 
     def detect(self, q: np.ndarray) -> CollisionResult:
         """Broad + narrow phase for vertices ``q`` (4N, 3), m; also stored in :attr:`result`."""
-        return self._detect(self._modules(q))[0]
+        return self._detect(self._modules(q))
 
     def _distances(
         self, mods: np.ndarray, pairs: np.ndarray, offsets: np.ndarray, lengths2: np.ndarray
@@ -197,32 +196,26 @@ class SelfCollision:
 
     def _detect(
         self, mods: np.ndarray, cent: np.ndarray | None = None, rel: np.ndarray | None = None
-    ) -> tuple[CollisionResult, _Active]:
+    ) -> CollisionResult:
         """:class:`CollisionResult` of modules ``mods`` (N, 4, 3), m (stored in :attr:`result`),
-        and what the forces of its pairs within d_max need (:class:`_Active`); ``cent`` (N, 3)
-        their centroids and ``rel`` (N, 4, 3) the corners relative to them, m (default: computed)."""
+        with what the forces of its pairs within d_max need (its :class:`Contacts`); ``cent``
+        (N, 3) their centroids and ``rel`` (N, 4, 3) the corners relative to them, m (default:
+        computed)."""
         if cent is None:
             cent = mods.sum(axis=1) * 0.25
         if rel is None:
             rel = mods - cent[:, None]
         pairs, offsets, lengths2 = self._broad(rel, cent)
         d, exact, act, points = self._distances(mods, pairs, offsets, lengths2)
-        active = self._active(mods, rel, cent, pairs, offsets, d, act, points) if len(act) else _no_active()
-        self.result = CollisionResult._deferred(
-            partial(_deferred_fields, self._narrow, mods.copy(), pairs, exact, active, self.beta_max),
-            pairs=pairs,
-            distances=d,
-            n_penetrating=active.n_penetrating,
-            d_max=self.d_max,
-            exact=exact,
-        )
-        return self.result, active
+        contacts = self._contacts(mods, rel, cent, pairs, offsets, d, act, points) if len(act) else NO_CONTACTS
+        self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, contacts)
+        return self.result
 
-    def _active(
+    def _contacts(
         self, mods: np.ndarray, rel: np.ndarray, cent: np.ndarray, pairs: np.ndarray, offsets: np.ndarray,
         d: np.ndarray, act: np.ndarray, points: np.ndarray,
-    ) -> _Active:  # fmt: skip
-        """:class:`_Active` of the candidate ``pairs`` (K, 2) at rows ``act`` (A ≥ 1,), d < d_max,
+    ) -> Contacts:  # fmt: skip
+        """:class:`Contacts` of the candidate ``pairs`` (K, 2) at rows ``act`` (A ≥ 1,), d < d_max,
         with closest points ``points`` (2A, 3), m (of modules ``mods``, corners ``rel`` relative
         to centroids ``cent``; centroid ``offsets`` (K, 3) and distances ``d`` (K,) of all K)."""
         pairs_act = pairs.take(act, axis=0)
@@ -243,7 +236,7 @@ class SelfCollision:
                 masks[:, feature] = found.reshape(2, -1, 4)
             masks = masks.reshape(2 * a, 4)
             n_penetrating = a - len(feature)
-        return _Active(act, pairs_act, sides, d_act, offsets.take(act, axis=0), beta, slope, masks, points, n_penetrating)
+        return Contacts(act, pairs_act, sides, d_act, offsets.take(act, axis=0), beta, slope, masks, points, n_penetrating)
 
     def _feature_sets(
         self, mods: np.ndarray, rel: np.ndarray, cent: np.ndarray, sides: np.ndarray, points: np.ndarray
@@ -274,15 +267,15 @@ class SelfCollision:
         points = np.concatenate([result.points_i[act], result.points_j[act]])
         offsets = cent[pairs[:, 0]] - cent[pairs[:, 1]]
         n_penetrating = int(np.count_nonzero(~(d_act > self.d_min)))
-        return self._forces(_Active(act, pairs, pairs.T.ravel(), d_act, offsets, beta, slope, masks, points, n_penetrating))
+        return self._forces(Contacts(act, pairs, pairs.T.ravel(), d_act, offsets, beta, slope, masks, points, n_penetrating))
 
-    def _forces(self, active: _Active) -> CollisionForces:
-        """Barrier forces of the pairs ``active`` (:class:`CollisionForces`)."""
-        a = len(active.rows)
+    def _forces(self, contacts: Contacts) -> CollisionForces:
+        """Barrier forces of the pairs ``contacts`` (:class:`CollisionForces`)."""
+        a = len(contacts.rows)
         if not a:
             none = np.zeros((0, 4))
             return CollisionForces(np.zeros((self.n_modules * 4, 3)), np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, 3)), none, none)
-        axis = active.offsets
+        axis = contacts.offsets
         un = np.sqrt((axis * axis).sum(axis=1))  # np.linalg.norm's bits without its overhead
         if un.min() < 1e-15:
             axis = axis.copy()
@@ -291,18 +284,18 @@ class SelfCollision:
         u = axis / un[:, None]
         if self.direction in ("witness", "contact"):
             # only for separated pairs: for overlaps, p_i − p_j points *into* the other body
-            w = active.points[:a] - active.points[a:]
+            w = contacts.points[:a] - contacts.points[a:]
             wn = np.linalg.norm(w, axis=1)
-            use = (active.distances > max(self.d_min, 0.0)) & (wn > 1e-12)
+            use = (contacts.distances > max(self.d_min, 0.0)) & (wn > 1e-12)
             u[use] = w[use] / wn[use, None]
-        f = (self.gamma_beta * active.beta)[:, None] * u
+        f = (self.gamma_beta * contacts.beta)[:, None] * u
         # f_ij on the feature of module i, −f_ij on that of j, both sides at once: rows i then j
-        mask = active.masks
+        mask = contacts.masks
         share = mask / mask.sum(axis=1, keepdims=True)  # (2A, 4): 1/|V_p| on the feature (weights: as they are)
-        coords = self._corner_coords.take(active.sides, axis=0).ravel()  # (2A·12,) flat x, y, z of the 4 corners
+        coords = self._corner_coords.take(contacts.sides, axis=0).ravel()  # (2A·12,) flat x, y, z of the 4 corners
         values = share[..., None] * np.concatenate([f, -f])[:, None, :]  # (2A, 4, 3)
         out = np.bincount(coords, weights=values.ravel(), minlength=12 * self.n_modules)
-        return CollisionForces(out.reshape(-1, 3), active.pairs, active.slope, u, share[:a], share[a:])
+        return CollisionForces(out.reshape(-1, 3), contacts.pairs, contacts.slope, u, share[:a], share[a:])
 
     def forces(self, q: np.ndarray) -> np.ndarray:
         """Self-collision forces (4N, 3), N, on vertices ``q`` (4N, 3), m; see :attr:`result`."""
@@ -323,7 +316,7 @@ class SelfCollision:
             raise ValueError(f"centroids must have shape ({self.n_modules}, 3), got {centroids.shape}")
         if arms is not None and arms.shape != (4 * self.n_modules, 3):
             raise ValueError(f"arms must have shape ({4 * self.n_modules}, 3), got {arms.shape}")
-        return self._forces(self._detect(mods, centroids, None if arms is None else arms.reshape(self.n_modules, 4, 3))[1])
+        return self._forces(self._detect(mods, centroids, None if arms is None else arms.reshape(self.n_modules, 4, 3)).contacts)
 
     @property
     def min_distance(self) -> float:
