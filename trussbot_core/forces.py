@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .barrier import clamped_barrier_with_derivative
+from .kernels import norms
 
 
 @dataclass(frozen=True)
@@ -77,7 +78,7 @@ def tendon_forces(q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gam
     ends = pairs.T.ravel()  # (2T,) the a ends, then the b ends
     at_ends = q.take(ends, axis=0)
     d = at_ends[len(pairs):] - at_ends[: len(pairs)]
-    lengths = np.sqrt(np.add.reduce(d * d, axis=1))  # np.linalg.norm(d, axis=1), same bits
+    lengths = norms(d)
     directions = d / np.maximum(lengths, 1e-15)[:, None]
     if max_tension > 0.0:
         tensions = saturated_tension(np.maximum(lengths - max_lengths, 0.0), gamma_t, max_tension)[0]

@@ -32,8 +32,9 @@ from .forces import (
     stalled_lengths,
     tendon_forces,
 )
+from .kernels import cross
 from .params import ModelParams
-from .reduced import RigidFrame, cross
+from .reduced import RigidFrame
 from .springs import SpringModel
 
 #: Tangential stiffness of a sticking ground contact, N/m (its elastic give: force / k_f).

@@ -37,13 +37,6 @@ DENSE_MAX = 240
 BANDED_RATIO = 4
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (..., 3) arrays (np.cross without its axis bookkeeping)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
 # entries (row, 3 + col) of −[r]× in J_v = [I, −[r]×]: r component and sign of each
 _SKEW_ROWS = np.array([0, 0, 1, 1, 2, 2])
 _SKEW_COLS = np.array([4, 5, 3, 5, 3, 4])

@@ -13,6 +13,7 @@ from typing import Literal, cast
 import numpy as np
 
 from ..barrier import DEFAULT_BETA_MAX, barrier_open, barrier_with_derivative, check_range
+from ..kernels import norms
 from .broad import BroadPhase
 from .features import FEATURE_TOLERANCE, barycentric_weights, feature_mask, regular_barycentric_weights
 from .narrow import BACKENDS, FrameNarrow, NarrowPhase, axis_gaps, near_points
@@ -276,16 +277,16 @@ class SelfCollision:
             none = np.zeros((0, 4))
             return CollisionForces(np.zeros((self.n_modules * 4, 3)), np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, 3)), none, none)
         axis = contacts.offsets
-        un = np.sqrt((axis * axis).sum(axis=1))  # np.linalg.norm's bits without its overhead
+        un = norms(axis)
         if un.min() < 1e-15:
             axis = axis.copy()
             axis[un < 1e-15] = (1.0, 0.0, 0.0)  # coincident centroids (deep overlap): any fixed axis
-            un = np.sqrt((axis * axis).sum(axis=1))
+            un = norms(axis)
         u = axis / un[:, None]
         if self.direction in ("witness", "contact"):
             # only for separated pairs: for overlaps, p_i − p_j points *into* the other body
             w = contacts.points[:a] - contacts.points[a:]
-            wn = np.linalg.norm(w, axis=1)
+            wn = norms(w)
             use = (contacts.distances > max(self.d_min, 0.0)) & (wn > 1e-12)
             u[use] = w[use] / wn[use, None]
         f = (self.gamma_beta * contacts.beta)[:, None] * u

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kernels import cross, norms
+
 __all__ = ["ExactNarrow", "segment_closest_points", "tetra_distance_reference"]
 
 # face k of a tetrahedron is the one opposite corner k
@@ -73,8 +75,8 @@ def _vertex_face_interior(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndar
     t0 = tri[:, None, :, 0]  # (K, 1, 4, 3)
     e1 = tri[:, None, :, 1] - t0
     e2 = tri[:, None, :, 2] - t0
-    n = np.cross(e1, e2)
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    n = cross(e1, e2)
+    n /= norms(n)[..., None]
     w = points[:, :, None, :] - t0  # (K, 4, 4, 3)
     h = np.einsum("...i,...i->...", w, n)
     proj = points[:, :, None, :] - h[..., None] * n
@@ -100,11 +102,11 @@ def _sat_separation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
     ea = a[:, TET_EDGES[:, 1]] - a[:, TET_EDGES[:, 0]]  # (K, 6, 3)
     eb = b[:, TET_EDGES[:, 1]] - b[:, TET_EDGES[:, 0]]
-    na = np.cross(ea[:, [0, 0, 1, 3]], ea[:, [1, 2, 2, 4]])  # 4 face normals (any sign)
-    nb = np.cross(eb[:, [0, 0, 1, 3]], eb[:, [1, 2, 2, 4]])
-    edge_axes = np.cross(ea[:, :, None, :], eb[:, None, :, :]).reshape(-1, 36, 3)
+    na = cross(ea[:, [0, 0, 1, 3]], ea[:, [1, 2, 2, 4]])  # 4 face normals (any sign)
+    nb = cross(eb[:, [0, 0, 1, 3]], eb[:, [1, 2, 2, 4]])
+    edge_axes = cross(ea[:, :, None, :], eb[:, None, :, :]).reshape(-1, 36, 3)
     axes = np.concatenate([na, nb, edge_axes], axis=1)  # (K, 44, 3)
-    norm = np.linalg.norm(axes, axis=-1)
+    norm = norms(axes)
     scale = np.max(np.einsum("kei,kei->ke", ea, ea), axis=1)[:, None]
     valid = norm > 1e-9 * scale
     axes = axes / np.where(valid, norm, 1.0)[..., None]

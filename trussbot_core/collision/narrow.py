@@ -13,6 +13,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from ..kernels import norms
 from .exact import TET_EDGES, ExactNarrow, segment_closest_points
 
 __all__ = ["FrameNarrow", "NarrowPhase", "separation_lower_bounds"]
@@ -138,7 +139,7 @@ class FrameNarrow:
         """Axis ends (start (M, S, 3), end (M, S, 3)), m, of the capsules of modules ``mods`` (M, 4, 3)."""
         start = mods[:, self._ends[:, 0]]
         towards = mods[:, self._ends[:, 1]] - start
-        length = np.linalg.norm(towards, axis=2, keepdims=True)
+        length = norms(towards)[..., None]
         scale = np.where(self._full[None, :, None], 1.0, np.minimum(self.corner_length / np.maximum(length, 1e-300), 1.0))
         return start, start + scale * towards
 
