@@ -61,7 +61,7 @@ class BroadPhase:
         (N, 3) at most ``cutoff`` apart, m, with their centroid offsets c_i − c_j (K, 3), m, and
         squared lengths (K,), m²."""
         if self._all_pairs is not None:
-            # take(axis=0), not fancy indexing: the same rows, 3-5x less call overhead
+            # take(axis=0), not fancy indexing: the same rows for less call overhead (docs/performance.md)
             offsets = cent.take(self._all_i, axis=0) - cent.take(self._all_j, axis=0)
             lengths2 = np.einsum("kc,kc->k", offsets, offsets)
             keep = (lengths2 <= cutoff * cutoff).nonzero()[0]

@@ -23,10 +23,8 @@ def separation_lower_bounds(mods: np.ndarray, centroids: np.ndarray, pairs: np.n
     """Lower bounds (K,) of the distance between the tetrahedra of module ``pairs`` (K, 2), m:
     the gap between their corners' projections onto the axis through their ``centroids``
     (N, 3) (separation along any unit axis is ≤ the distance; ≤ 0 says nothing). ``mods``
-    (N, 4, 3) corners, m. One axis only: a numpy call costs as much as hundreds of corner
-    projections, and on the 31-ring gait the centroid axis alone proves 18 of the ~35
-    broad-phase candidates farther than 8 mm (the eight face normals added four more for
-    twice the cost)."""
+    (N, 4, 3) corners, m. One axis only: more axes prove few more pairs far for their cost
+    (docs/performance.md)."""
     offsets = centroids.take(pairs[:, 0], axis=0) - centroids.take(pairs[:, 1], axis=0)
     return axis_gaps(mods, pairs, offsets, np.einsum("kc,kc->k", offsets, offsets))
 
