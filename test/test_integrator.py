@@ -286,13 +286,6 @@ def test_rodrigues_of_the_negated_vector_is_the_exact_transpose() -> None:
         np.testing.assert_array_equal(rodrigues(-theta), np.swapaxes(rot, 1, 2))
 
 
-def test_small_determinants_match_numpy() -> None:
-    from trussbot_core.rigid import _determinants
-
-    a = np.random.default_rng(8).normal(size=(40, 3, 3))
-    np.testing.assert_allclose(_determinants(a), np.linalg.det(a), rtol=1e-13, atol=1e-14)
-
-
 def test_move_and_project_with_precomputed_templates_and_mirrored_modules() -> None:
     """The precomputed scales and transposes give the same bits; a module mirrored relative to
     its template (orthogonal X with det −1) takes the SVD path (the Kabsch placement of its

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .kernels import determinants
 from .reduced import RigidFrame
 
 __all__ = [
@@ -93,20 +94,6 @@ _EYE3.flags.writeable = False
 _EYE3_15 = 1.5 * _EYE3  # the Newton–Schulz step's 3I/2
 _EYE3_15.flags.writeable = False
 
-# det of (N, 3, 3) matrices flattened to (N, 9): Σ over the 6 permutations p of sign(p)·a₀ₚ₀a₁ₚ₁a₂ₚ₂
-_DET_ROW0 = np.array([0, 0, 1, 1, 2, 2])
-_DET_ROW1 = 3 + np.array([1, 2, 0, 2, 0, 1])
-_DET_ROW2 = 6 + np.array([2, 1, 2, 0, 1, 0])
-_DET_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
-
-
-def _determinants(a: np.ndarray) -> np.ndarray:
-    """(N,) determinants of ``a`` (N, 3, 3) by the Leibniz formula (np.linalg.det's LU costs
-    twice as much on small stacks; the two agree to round-off)."""
-    flat = a.reshape(-1, 9)
-    return np.asarray((flat.take(_DET_ROW0, axis=1) * flat.take(_DET_ROW1, axis=1) * flat.take(_DET_ROW2, axis=1)) @ _DET_SIGN)
-
-
 def move_and_project(
     frame: RigidFrame,
     xi: np.ndarray,
@@ -133,7 +120,7 @@ def move_and_project(
     h = (t_t @ arms) @ rot_t / (template_scales(templates) if scales is None else scales)
     hth = np.ascontiguousarray(np.swapaxes(h, 1, 2)) @ h  # a contiguous Xᵀ halves the matmul
     moved_centre = frame.centre[:, None, :] + x[:, None, :3]
-    if np.abs(hth - _EYE3).max() > POLAR_TOLERANCE or (_determinants(h) <= 0.0).any():
+    if np.abs(hth - _EYE3).max() > POLAR_TOLERANCE or (determinants(h) <= 0.0).any():
         return project_modules((arms @ rot_t + moved_centre).reshape(-1, 3), templates)
     placed = templates @ (h @ (_EYE3_15 - 0.5 * hth)) + moved_centre
     return np.asarray(placed.reshape(-1, 3))
