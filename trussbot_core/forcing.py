@@ -134,6 +134,9 @@ class Force:
 
     #: Where this force's stiffness is added among the others' (lower first).
     stiffness_rank = 0
+    #: Whether the step takes this force's :meth:`activations` into every Newton move (False) or
+    #: only into a retry after the plain move failed its line search (True).
+    activate_on_retry = False
 
     def reset(self, q: np.ndarray) -> None:
         """Back to the start of a run at vertices ``q`` (V, 3), m (drop lagged state)."""
@@ -386,7 +389,12 @@ class GroundFriction(Force):
     """Coulomb friction (eq. 15, corrected) as an elastic-plastic spring from each ground
     contact to its anchor, the normal force lagged from the step's start
     (``forces.anchored_friction``); after the step sliding contacts drag their anchors along
-    (``forces.slid_anchors``), so a held truss does not creep."""
+    (``forces.slid_anchors``), so a held truss does not creep. Its stick branch enters a Newton
+    move only on a retry: added to every move, contacts held at the edge of their stick range
+    toggled between stick and slip from one iteration to the next and the step stopped
+    converging (the 2-DoF truss, docs/simulator.md)."""
+
+    activate_on_retry = True
 
     def __init__(self, params: ModelParams, n_vertices: int) -> None:
         self.params = params

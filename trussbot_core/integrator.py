@@ -91,6 +91,8 @@ __all__ = ["STICK_STIFFNESS", "Force", "SimulationDiverged", "Simulator", "StepI
 ARMIJO = 1e-4
 #: Halvings of a Newton move the line search tries before taking the shortest.
 LINE_SEARCH_HALVINGS = 5
+#: Halvings of a Newton move tried before its retry direction (``Simulator._retry_direction``) is.
+RETRY_AFTER_HALVINGS = 1
 #: Levenberg–Marquardt shifts tried on an indefinite Hessian, in units of k_joint per vertex
 #: coordinate (the last with the geometric stiffness PSD-projected too).
 SHIFTS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
@@ -111,6 +113,19 @@ class _Iterate:
     energy: float
     force: np.ndarray
     terms: tuple[Term, ...]
+
+
+@dataclass(frozen=True)
+class _Direction:
+    """A Newton move ``xi`` (6N,) and what solved it: the ``factorization`` of the step's matrix,
+    the reduced force ``rhs`` (6N,) and the global low-rank terms ``rows`` (6N, m) with their
+    ``stiffness`` (m,), for re-solves with more low-rank terms."""
+
+    xi: np.ndarray
+    factorization: Factorization
+    rhs: np.ndarray
+    rows: np.ndarray
+    stiffness: np.ndarray
 
 
 def _stiffness_order(forces: list[Force]) -> list[int]:
@@ -397,48 +412,66 @@ class Simulator:
         )
         return factorization, matrix
 
-    def _newton_direction(self, it: _Iterate) -> np.ndarray:
+    def _newton_direction(self, it: _Iterate) -> _Direction:
         """ξ (6N,) solving H ξ = JᵀF at ``it`` with the exact Hessian H when it is positive
         definite; where it is not (negative curvature from the prestress: G), with G
         PSD-projected module by module, plus a Levenberg–Marquardt shift σ if that is not
         enough (σ = ``SHIFTS`` × k_joint per vertex coordinate, the first that factorizes):
         a descent direction either way. Global rank-one terms (the mode drag) by
         Sherman–Morrison (one) or Woodbury (several) on the same factors. If that move would
-        switch on one-sided terms (slack tendons it would stretch: ``Force.activations``), it
-        is solved again with them in the model (:func:`~trussbot_core.reduced.low_rank_solve`), and that move taken
-        if it descends from the iterate."""
+        switch on one-sided terms of forces that ask for it always (slack tendons it would
+        stretch: ``Force.activations``), it is solved again with them in the model
+        (:meth:`_switched`). The factors are kept for a retry (:meth:`_retry_direction`)."""
         rhs = it.frame.reduce_forces(it.force)
         factorization, matrix = self._definite_factorization(it)
         x = np.asarray(factorization.solve(rhs))
+        rows, stiffness = np.zeros((len(rhs), 0)), np.zeros(0)
         if len(matrix.global_rank_one) == 1:
             pattern, c = matrix.global_rank_one[0]
             g = it.frame.reduce_forces(pattern)
             a_inv_g = np.asarray(factorization.solve(g))
             x = x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
-        elif matrix.global_rank_one:
-            u = np.stack([it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one], axis=1)  # (6N, m)
-            x = low_rank_solve(factorization, rhs, u, np.array([c for _, c in matrix.global_rank_one]))
-        activations = self._activations(it, x)
-        if activations is None:
-            return x
-        rows = [activations.rows]
-        stiffness = [activations.stiffness]
         if matrix.global_rank_one:
-            rows.insert(0, np.stack([it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one], axis=1))
-            stiffness.insert(0, np.array([c for _, c in matrix.global_rank_one]))
-        # the switched-on terms' model ½c(e + gᵀξ)²: stiffness c g gᵀ and the force −c·e·g
-        switched = low_rank_solve(factorization, rhs - activations.rows @ (activations.stiffness * activations.offset), np.hstack(rows), np.concatenate(stiffness))
-        # across a kink that move need not descend from the iterate; the line search needs one that does
-        return switched if float(rhs @ switched) > 0.0 else x
+            rows = np.stack([it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one], axis=1)  # (6N, m)
+            stiffness = np.array([c for _, c in matrix.global_rank_one])
+            if len(stiffness) > 1:
+                x = low_rank_solve(factorization, rhs, rows, stiffness)
+        direction = _Direction(x, factorization, rhs, rows, stiffness)
+        switched = self._switched(it, direction, retry=False)
+        return direction if switched is None else _Direction(switched, factorization, rhs, rows, stiffness)
 
-    def _activations(self, it: _Iterate, xi: np.ndarray) -> Activation | None:
-        """Every force's terms that the move ``xi`` from ``it``, capped at ``max_step`` as the
-        step will take it, would switch on, joined (or None)."""
+    def _retry_direction(self, it: _Iterate, plain: _Direction) -> np.ndarray | None:
+        """The move solved with the one-sided terms of the forces that ask for it only after a
+        failed line search (sliding contacts the plain move would take back to stick), or None."""
+        return self._switched(it, plain, retry=True)
+
+    def _switched(self, it: _Iterate, plain: _Direction, retry: bool) -> np.ndarray | None:
+        """ξ with the terms the plain move would switch on added to the model as ½c(e + gᵀξ)²
+        (stiffness c g gᵀ and the force −c·e·g, by Woodbury on the plain move's factors), for
+        the forces whose ``activate_on_retry`` is ``retry``; None if there are none, or if that
+        move does not descend from the iterate (across a kink it need not; the line search
+        needs a descent direction)."""
+        activations = self._activations(it, plain.xi, retry)
+        if activations is None:
+            return None
+        rows = np.hstack([plain.rows, activations.rows])
+        stiffness = np.concatenate([plain.stiffness, activations.stiffness])
+        switched = low_rank_solve(plain.factorization, plain.rhs - activations.rows @ (activations.stiffness * activations.offset), rows, stiffness)
+        return switched if float(plain.rhs @ switched) > 0.0 else None
+
+    def _activations(self, it: _Iterate, xi: np.ndarray, retry: bool) -> Activation | None:
+        """The terms that the move ``xi`` from ``it``, capped at ``max_step`` as the step will
+        take it, would switch on, of every force whose ``activate_on_retry`` is ``retry``,
+        joined (or None)."""
         dq = it.frame.expand(xi)
         update = _largest_norm(dq)
         if update > self.params.max_step:
             dq *= self.params.max_step / update
-        found = [a for force, term in zip(self.forces, it.terms, strict=True) if (a := force.activations(term, it.frame, dq)) is not None]
+        found = [
+            a
+            for force, term in zip(self.forces, it.terms, strict=True)
+            if force.activate_on_retry == retry and (a := force.activations(term, it.frame, dq)) is not None
+        ]
         if not found:
             return None
         if len(found) == 1:
@@ -531,18 +564,16 @@ class Simulator:
         iterations, update, converged = 0, math.inf, False
         while iterations < p.newton_max_iter:
             iterations += 1
-            xi = self._newton_direction(it)
-            dq = it.frame.expand(xi)
-            update = _largest_norm(dq)
-            if not np.isfinite(update):
-                raise SimulationDiverged(f"step {self.steps + 1}: non-finite Newton update")
-            scale = min(1.0, p.max_step / update) if update > 0 else 1.0
-            contact = self._contact_state(it)
-            scale *= self._collision_step_limit(it.q, dq if scale == 1.0 else scale * dq, None if contact is None else contact.result)
+            direction = self._newton_direction(it)
+            update, scale = self._move_length(it, direction.xi)
             if update <= p.newton_tol and scale == 1.0:
                 converged = True  # the iterate is within newton_tol of where Newton goes next: keep it
                 break
-            it = self._line_search(it, xi, scale)
+            retry = self._retry_direction(it, direction)
+            trial, accepted = self._line_search(it, direction.xi, scale, LINE_SEARCH_HALVINGS if retry is None else RETRY_AFTER_HALVINGS)
+            if not accepted and retry is not None:
+                trial = self._line_search(it, retry, self._move_length(it, retry)[1], LINE_SEARCH_HALVINGS)[0]
+            it = trial
         q_new = it.q
         max_gap = self._check(q_new)
         for force in self.forces:
@@ -593,12 +624,26 @@ class Simulator:
             energy += it.terms[self.forces.index(self._preload)].energy
         return energy
 
-    def _line_search(self, it: _Iterate, xi: np.ndarray, scale: float) -> _Iterate:
-        """The iterate along the Newton direction ``xi`` from ``it``: the first of the lengths
-        ``scale``, ``scale``/2, … (at most ``LINE_SEARCH_HALVINGS`` halvings) that lowers the
-        energy by Armijo's condition, else the shortest (the barrier forces act along the
-        contact direction, not exactly along the gradient of their potential, so near contacts
-        the energy is a slightly inconsistent merit and must not stall the loop)."""
+    def _move_length(self, it: _Iterate, xi: np.ndarray) -> tuple[float, float]:
+        """The largest vertex move of ``xi`` at ``it`` (m) and the fraction of it the step may
+        take: capped at ``max_step`` (trust region) and by the collision-safe limit."""
+        p = self.params
+        dq = it.frame.expand(xi)
+        update = _largest_norm(dq)
+        if not np.isfinite(update):
+            raise SimulationDiverged(f"step {self.steps + 1}: non-finite Newton update")
+        scale = min(1.0, p.max_step / update) if update > 0 else 1.0
+        contact = self._contact_state(it)
+        scale *= self._collision_step_limit(it.q, dq if scale == 1.0 else scale * dq, None if contact is None else contact.result)
+        return update, scale
+
+    def _line_search(self, it: _Iterate, xi: np.ndarray, scale: float, halvings: int = LINE_SEARCH_HALVINGS) -> tuple[_Iterate, bool]:
+        """The iterate along the Newton direction ``xi`` from ``it`` and whether it met Armijo's
+        condition: the first of the lengths ``scale``, ``scale``/2, … (at most ``halvings``
+        halvings) that lowers the energy by Armijo's condition, else the shortest (the barrier
+        forces act along the contact direction, not exactly along the gradient of their
+        potential, so near contacts the energy is a slightly inconsistent merit and must not
+        stall the loop)."""
         slope = float(it.frame.reduce_forces(it.force) @ xi)  # −dE/dα at α = 0 (> 0: descent)
         alpha = scale
         trial = it
@@ -606,9 +651,9 @@ class Simulator:
             q_try = move_and_project(it.frame, alpha * xi, self._templates, self._template_scales, self._templates_t)
             trial = self._evaluate(q_try)
             if _energy_change(it, trial) <= -ARMIJO * alpha * slope:
-                return trial
+                return trial, True
             alpha *= 0.5
-        return trial
+        return trial, False
 
     def _check(self, q: np.ndarray) -> float:
         """Raise SimulationDiverged on a meaningless state; return the largest joint gap (m)."""
