@@ -200,8 +200,10 @@ def call_trigger(service: str, argv: list[str] | None = None, timeout_s: float =
         rclpy.shutdown(context=ctx)
 
 
-def read_status(argv: list[str] | None = None, timeout_s: float = 3.0) -> DiagnosticStatus | None:
-    """Wait for one hardware_bridge status on /diagnostics (None if none arrives)."""
+def read_status(argv: list[str] | None = None, timeout_s: float = 5.0) -> DiagnosticStatus | None:
+    """Wait for one hardware_bridge status on /diagnostics (None if none arrives within
+    ``timeout_s``, which covers a new participant's DDS discovery on a loaded machine: 3 s
+    were once not enough with four processes on two cores)."""
     from rclpy.executors import SingleThreadedExecutor
 
     ctx, node = _client_node("hardware_bridge_status", argv or [])
