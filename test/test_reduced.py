@@ -144,21 +144,55 @@ def test_banded_assembly_with_far_couplings_equals_jt_h_j() -> None:
 
 
 @pytest.mark.parametrize("banded", [True, False])
-def test_released_springs_equal_a_fresh_assembly(banded: bool, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Removing axis springs from a factorization (the friction re-solve) equals assembling
-    the matrix without them, banded or dense."""
+def test_a_shift_series_is_the_first_definite_of_jt_h_j_plus_sigma_jt_j(banded: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``assemble(shifts=…)`` factorizes JᵀHJ + σJᵀJ for the first σ that is positive definite:
+    checked against the explicit matrices, with H made indefinite so that the first shifts fail."""
     if not banded:
         monkeypatch.setattr(reduced, "BANDED_RATIO", 10**6)
-    rng = np.random.default_rng(3)
-    frame, pairs, joints, blocks, diag, _ = _ring_like_system(rng)
+    rng = np.random.default_rng(4)
+    frame, pairs, joints, blocks, diag, h = _ring_like_system(rng)
     assembler = ReducedAssembler(pairs, 31, joints=joints, k_joint=140.0)
     assert assembler.banded is banded
-    stick = diag.copy()
-    vertices, axes = np.array([0, 0, 5, 17, 30, 123]), np.array([0, 1, 1, 0, 1, 0])
-    stick[vertices, axes] += 1e4
-    released = assembler.released(assembler.assemble(frame, blocks, stick), frame, vertices, axes, 1e4)
+    jac = explicit_jacobian(frame)
+    modules = np.zeros((31, 6, 6))
+    modules[5, 3:, 3:] = -1e4 * np.eye(3)  # a negative rotational block: indefinite without a shift
+    expected = jac.T @ h @ jac
+    expected[33:36, 33:36] += -1e4 * np.eye(3)
+    assert np.linalg.eigvalsh(expected).min() < 0.0
+    shifts = (0.0, 1e-3, 1e4, 1e5)
+    first = next(s for s in shifts if np.linalg.eigvalsh(expected + s * jac.T @ jac).min() > 0.0)
+    assert shifts.index(first) == 2  # the series really skips its first two
+    fac = assembler.assemble(frame, blocks, diag, module_blocks=modules, shifts=shifts)
     rhs = rng.normal(size=186)
-    np.testing.assert_allclose(released.solve(rhs), assembler.assemble(frame, blocks, diag).solve(rhs), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fac.solve(rhs), np.linalg.solve(expected + first * jac.T @ jac, rhs), rtol=1e-9, atol=1e-12)
+    with pytest.raises(np.linalg.LinAlgError):
+        assembler.assemble(frame, blocks, diag, module_blocks=modules, shifts=(0.0, 1e-3))
+
+
+def test_banded_factorization_refuses_a_low_rank_part_that_makes_it_indefinite() -> None:
+    """A = B + UCUᵀ with B definite (the band) but C negative enough is indefinite: the
+    factorization says so (it used to factorize B and hand ascent directions to the line search)."""
+    n, kd = 12, 2
+    band = np.zeros((kd + 1) * n + 1)
+    band[:n] = 2.0  # B = 2I: the diagonal is the band's first row
+    u = np.zeros((n, 1))
+    u[[3, 8], 0] = 1.0  # |u|² = 2
+    dofs = np.arange(n)
+    with pytest.raises(np.linalg.LinAlgError, match="indefinite"):
+        reduced.BandedCholesky(band, kd, dofs, u, np.array([[-1.5]]))  # 2 − 1.5·2 < 0
+    fac = reduced.BandedCholesky(band, kd, dofs, u, np.array([[-0.5]]))  # 2 − 0.5·2 > 0
+    a = 2.0 * np.eye(n) - 0.5 * (u @ u.T)
+    rhs = np.arange(n, dtype=float)
+    np.testing.assert_allclose(fac.solve(rhs), np.linalg.solve(a, rhs), rtol=1e-12)
+
+
+def test_low_rank_solve_is_the_woodbury_identity() -> None:
+    rng = np.random.default_rng(5)
+    m = rng.normal(size=(20, 20))
+    a = m @ m.T + 20.0 * np.eye(20)
+    u, c, rhs = rng.normal(size=(20, 3)), np.array([0.5, 2.0, 7.0]), rng.normal(size=20)
+    fac = reduced.DenseCholesky(a)
+    np.testing.assert_allclose(reduced.low_rank_solve(fac, rhs, u, c), np.linalg.solve(a + u @ np.diag(c) @ u.T, rhs), rtol=1e-10)
 
 
 def test_rigid_frame_centres_arms_and_jacobian_blocks() -> None:

@@ -105,7 +105,7 @@ class Factorization(Protocol):
 
 class DenseCholesky:
     """Cholesky factorization (LAPACK potrf/potrs, lower triangle) of a dense SPD matrix ``mat``
-    (n, n), which is kept: :meth:`ReducedAssembler.released` derives modified matrices from it."""
+    (n, n), which is kept (its shifted copies are factorized from it)."""
 
     def __init__(self, mat: np.ndarray) -> None:
         self.mat = mat
@@ -472,23 +472,6 @@ class ReducedAssembler:
         g = np.concatenate([jac.take(bp[:, 0], axis=0), -jac.take(bp[:, 1], axis=0)], axis=2)  # (K, 3, 12): δ(p_a − p_b)/δξ
         parts.append((np.swapaxes(g, 1, 2) @ (pair_blocks @ g)).ravel())
         return np.concatenate(parts), np.concatenate([slots.fixed, slots.pairs[which].ravel()])
-
-    def released(
-        self, factorization: DenseCholesky | BandedCholesky, frame: RigidFrame, vertices: np.ndarray, axes: np.ndarray, k: float
-    ) -> DenseCholesky | BandedCholesky:
-        """Factorization of the matrix of ``factorization`` (from this assembler) minus the axis
-        springs k·e eᵀ (N/m) on coordinate ``axes`` (K,) of ``vertices`` (K,):
-        A − k Σ J_vᵀ e eᵀ J_v, a change of the module diagonal blocks only (no re-assembly)."""
-        g = frame.jac[vertices, axes, :]  # (K, 6) rows J_vᵀ e: unit force and its torque
-        change = (-k * g[:, :, None] * g[:, None, :]).ravel()
-        if isinstance(factorization, BandedCholesky):
-            assert self._band is not None  # a BandedCholesky comes from a banded assembler
-            band = factorization.band.copy()
-            np.add.at(band, self._band.module_diagonals(self.n // 6)[vertices // 4].ravel(), change)
-            return BandedCholesky(band, self.kd, self._dofs, factorization.u, factorization.c, self._dof_position)
-        mat = factorization.mat.copy()
-        np.add.at(mat.reshape(-1), self._dense_slots.module_diagonals(self.n // 6)[vertices // 4].ravel(), change)
-        return DenseCholesky(mat)
 
     def _reusing(self, mat: sp.csc_matrix) -> Factorization:
         """Reuse the last sparse LU across steps as a preconditioner (see ``StaleFactorization``)."""

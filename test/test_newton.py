@@ -1,0 +1,123 @@
+"""The Newton loop's kink handling and predictor: the terms a move would switch on, against
+independent computations, and what they change in the step."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from trussbot_core import forcing
+from trussbot_core.config import load_scenario
+from trussbot_core.forcing import STICK_STIFFNESS, FrictionStart, GroundFriction, Tendons
+from trussbot_core.integrator import Simulator
+from trussbot_core.params import ModelParams
+from trussbot_core.reduced import RigidFrame
+from trussbot_core.rigid import extrapolate_motion, move_modules, project_modules, regular_template
+
+
+def _modules(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(4n, 3) regular tetrahedra of side 0.0575 m scattered in space, and their templates."""
+    base = regular_template(0.0575)
+    q = (base[None] + rng.uniform(-0.3, 0.3, size=(n, 1, 3))).reshape(-1, 3)
+    templates = np.broadcast_to(base, (n, 4, 3)).copy()
+    return project_modules(move_modules(q, 0.3 * rng.normal(size=6 * n)), templates), templates
+
+
+def test_tendon_activations_are_the_slack_tendons_the_move_would_stretch() -> None:
+    rng = np.random.default_rng(0)
+    q, _ = _modules(4, rng)
+    pairs = np.array([[1, 6], [2, 13], [5, 15], [0, 10]])
+    lengths = np.linalg.norm(q[pairs[:, 1]] - q[pairs[:, 0]], axis=1)
+    max_lengths = lengths + np.array([-1e-3, 2e-6, 3e-6, 5e-3])  # tendon 0 taut; 1, 2 just slack; 3 far
+    tendons = Tendons(pairs, 5e4, max_lengths)
+    frame = RigidFrame(q)
+    term = tendons.evaluate(q, frame, np.zeros_like(q))
+    xi = np.zeros(24)
+    xi[18:21] = 1e-5 * (q[13] - q[2]) / lengths[1]  # module 3 moves 10 µm along tendon 1: it stretches
+    dq = frame.expand(xi)
+    u = (q[pairs[:, 1]] - q[pairs[:, 0]]) / lengths[:, None]
+    change = np.einsum("kc,kc->k", u, dq[pairs[:, 1]] - dq[pairs[:, 0]])
+    stretch = lengths - max_lengths
+    expected = [k for k in range(4) if stretch[k] <= 0 and stretch[k] + change[k] > 0]
+    act = tendons.activations(term, frame, dq)
+    assert 1 in expected and 0 not in expected and 3 not in expected  # the taut one and the far one never
+    assert act is not None
+    np.testing.assert_allclose(act.offset, stretch[expected], rtol=1e-12)
+    np.testing.assert_array_equal(act.stiffness, np.full(len(expected), 5e4))
+    for col, k in enumerate(expected):
+        w = np.zeros_like(q)
+        w[pairs[k, 1]], w[pairs[k, 0]] = u[k], -u[k]
+        np.testing.assert_allclose(act.rows[:, col], frame.reduce_forces(w), atol=1e-15)
+        np.testing.assert_allclose(act.rows[:, col] @ xi, change[k], rtol=1e-12)  # gᵀξ: its length change
+
+
+def test_friction_retry_activations_are_the_sliding_contacts_the_move_takes_back() -> None:
+    rng = np.random.default_rng(1)
+    q, _ = _modules(2, rng)
+    friction = GroundFriction(ModelParams(), len(q))
+    at = np.array([0, 3, 5, 6])
+    slip = np.array([[2e-4, 0.0], [0.0, -3e-4], [1e-9, 0.0], [-1e-4, 1e-4]])  # contact 5 sticks (1 nm)
+    caps = np.full(4, 0.02)  # μ|N|, N: stick range 2 µm
+    friction.start = FrictionStart(at, q[at, :2] - slip, caps)
+    frame = RigidFrame(q)
+    term = friction.evaluate(q, frame, np.zeros_like(q))
+    dq = np.zeros_like(q)
+    dq[0, 0] = -3e-4  # back through its anchor
+    dq[3, 1] = +1e-4  # back, but still sliding
+    dq[6, :2] = [2e-4, -2e-4]  # back through its anchor
+    act = friction.activations(term, frame, dq)
+    assert act is not None and GroundFriction.activate_on_retry and not Tendons.activate_on_retry
+    reach = 0.02 / STICK_STIFFNESS
+    sizes = np.linalg.norm(slip, axis=1)
+    taken = [0, 3]  # rows of at 0 and 6
+    np.testing.assert_allclose(act.offset, sizes[taken] - reach, rtol=1e-9)
+    for col, k in enumerate(taken):
+        w = np.zeros_like(q)
+        w[at[k], :2] = slip[k] / sizes[k]
+        np.testing.assert_allclose(act.rows[:, col], frame.reduce_forces(w), atol=1e-15)
+
+
+def test_the_predictor_repeats_the_last_rigid_motion() -> None:
+    """Moving each module on by the motion that took it from ``before`` to ``now`` equals
+    applying that module motion (rotation about the centroid, translation) once more."""
+    rng = np.random.default_rng(2)
+    q0, templates = _modules(5, rng)
+    xi = np.concatenate([[0.01, -0.02, 0.005, 0.1, -0.2, 0.05]] * 5) * rng.uniform(0.5, 1.5, size=30)
+    q1 = project_modules(move_modules(q0, xi), templates)
+    np.testing.assert_allclose(extrapolate_motion(q0, q1, templates), move_modules(q1, xi), atol=1e-14)
+
+
+def test_semi_smooth_tendons_reach_the_same_equilibria_in_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The ring's contracted tendons sit taut by ~0.1 µm at equilibrium: without the tendons'
+    kink in the model the loop cycles across it. From the same states, the step with it ends
+    where the step without it ends (both converged, to the tolerance's scale) in fewer
+    iterations."""
+    sc = load_scenario("ring-mm-gravity")
+    sc = replace(sc, params=replace(sc.params, newton_max_iter=200))  # both reach convergence
+    from trussbot_core.scenarios import ring_schedule
+
+    schedule = ring_schedule(sc, {})
+    lead = Simulator(sc)
+    with_kink, without = [], []
+    for k in range(40):
+        targets = schedule(k)[0]
+        sims = []
+        for semi_smooth in (True, False):
+            sim = Simulator(sc)
+            sim.q = lead.q
+            sim.set_tendon_lengths({n: float(v) for n, v in zip(sim.tendon_names, lead.tendon_max_lengths(), strict=True)}, immediately=True)
+            sim.set_tendon_lengths(targets)
+            if not semi_smooth:
+                monkeypatch.setattr(forcing.Tendons, "activations", lambda self, term, frame, dq: None)
+            info = sim.step()
+            monkeypatch.undo()
+            assert info.converged
+            (with_kink if semi_smooth else without).append(info.iterations)
+            sims.append(sim)
+        assert np.abs(sims[0].q - sims[1].q).max() < 1e-6
+        lead.set_tendon_lengths(targets)
+        lead.step()
+    print(f"\nring-mm-gravity steps 1-40 from the same states: {sum(with_kink)} Newton iterations with the tendons' kink in the model, {sum(without)} without")
+    assert sum(with_kink) < 0.8 * sum(without), (with_kink, without)
