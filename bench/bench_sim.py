@@ -8,7 +8,8 @@ Prints three tables:
    straightforward dense reference step of the same model run in this process (vertex-space
    12N system with the edge springs, dense numpy solve, then projection);
 2. per-step cost against N (chains of N modules lying on the ground, gravity, friction,
-   collision and two tendons on), with the fitted exponent of cost ∝ N^p;
+   collision and two tendons on, timed once settled: ``settle_until_steady``), with the fitted
+   exponent of cost ∝ N^p;
 3. what a step spends its time on (cProfile of 200 ring steps, by own time; ``--no-profile``
    skips it).
 Timings are wall-clock, best of a few repeats; ratios are taken within the same process.
@@ -157,6 +158,22 @@ def chain_on_ground(n: int) -> Scenario:
     return scenario_from_dict(data, f"<chain{n}>")
 
 
+#: Steps ``settle_until_steady`` allows a chain to settle.
+SETTLE_MAX_STEPS = 400
+
+
+def settle_until_steady(sim: Simulator, max_steps: int = SETTLE_MAX_STEPS) -> int:
+    """Step until three steps in a row converge within 2 Newton iterations (the chain has
+    settled and its tendons have wound), at most ``max_steps``; returns the steps taken. Timing
+    a chain still folding would measure steps at the iteration cap, not the steady cost."""
+    calm = 0
+    for k in range(max_steps):
+        calm = calm + 1 if sim.step().iterations <= 2 else 0
+        if calm == 3:
+            return k + 1
+    return max_steps
+
+
 def scaling(max_modules: int, quick: bool) -> tuple[list[dict[str, float]], float]:
     sizes = [n for n in (31, 100, 300, 1000, 2000) if n <= max_modules]
     rows = []
@@ -164,13 +181,13 @@ def scaling(max_modules: int, quick: bool) -> tuple[list[dict[str, float]], floa
         sc = chain_on_ground(n)
         sim = Simulator(sc)
         sim.set_tendon_lengths({t.name: 0.8 * t.length for t in sc.truss.tendons})
-        for _ in range(5):  # settle onto the ground, warm caches
-            sim.step()
+        settled = settle_until_steady(sim)
         steps = 20 if quick else max(20, int(4000 / n))
         wall = timed(lambda sim=sim, steps=steps: [sim.step() for _ in range(steps)], repeats=2) / steps
-        rows.append({"modules": n, "ms_per_step": 1e3 * wall, "us_per_module_step": 1e6 * wall / n})
-    ns = np.array([r["modules"] for r in rows], float)
-    ts = np.array([r["ms_per_step"] for r in rows], float)
+        rows.append({"modules": n, "settle_steps": settled, "ms_per_step": 1e3 * wall, "us_per_module_step": 1e6 * wall / n})
+    steady = [r for r in rows if r["settle_steps"] < SETTLE_MAX_STEPS]  # a chain still folding is not a steady cost
+    ns = np.array([r["modules"] for r in steady], float)
+    ts = np.array([r["ms_per_step"] for r in steady], float)
     exponent = float(np.polyfit(np.log(ns), np.log(ts), 1)[0]) if len(ns) > 1 else float("nan")
     return rows, exponent
 
@@ -204,10 +221,10 @@ def main() -> None:
                 f"{r['speedup_vs_matlab']:.0f} | {r['dense_reference_s']:.1f} | {r['speedup_vs_dense']:.1f} |"
             )
         scale, exponent = scaling(args.max_modules, args.quick)
-        print("\n| modules | ms / step | µs / (module·step) |\n|---|---|---|")
+        print("\n| modules | settling steps | ms / step | µs / (module·step) |\n|---|---|---|---|")
         for s in scale:
-            print(f"| {s['modules']} | {s['ms_per_step']:.2f} | {s['us_per_module_step']:.1f} |")
-        print(f"\nfitted cost ∝ N^{exponent:.2f}")
+            print(f"| {s['modules']} | {s['settle_steps']} | {s['ms_per_step']:.2f} | {s['us_per_module_step']:.1f} |")
+        print(f"\nfitted cost ∝ N^{exponent:.2f} (over the chains that settled within {SETTLE_MAX_STEPS} steps)")
         if not args.no_profile:
             print(profile_ring())
     if args.json:

@@ -43,6 +43,8 @@ def saturated_tension(stretch: np.ndarray, gamma_t: float, max_tension: float) -
     knee = TENSION_KNEE * max_tension
     c = max_tension - knee
     e1 = knee / gamma_t
+    if not (stretch > e1).any():  # all below the knee (the usual case): the linear branch, same values
+        return gamma_t * stretch, np.full(len(stretch), gamma_t), 0.5 * gamma_t * stretch * stretch
     over = np.maximum(stretch - e1, 0.0)
     decay = np.exp(-gamma_t * over / c)
     beyond = stretch > e1

@@ -226,8 +226,8 @@ class Tendons(Force):
             return None
         a, b, u = a[taken], b[taken], u[taken]
         rows = _reduced_rows(frame, b, u) - _reduced_rows(frame, a, u)
-        stiffness = saturated_tension(np.zeros(len(u)), self.gamma_t, self.max_tension)[1]
-        return Activation(rows, stiffness, stretch[taken])
+        # a tendon going taut starts on the linear branch of its tension (the knee is above zero)
+        return Activation(rows, np.full(len(u), self.gamma_t), stretch[taken])
 
     def end_step(self, q: np.ndarray) -> None:
         if self.max_tension > 0.0:
