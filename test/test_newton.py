@@ -121,3 +121,20 @@ def test_semi_smooth_tendons_reach_the_same_equilibria_in_fewer_iterations(monke
         lead.step()
     print(f"\nring-mm-gravity steps 1-40 from the same states: {sum(with_kink)} Newton iterations with the tendons' kink in the model, {sum(without)} without")
     assert sum(with_kink) < 0.8 * sum(without), (with_kink, without)
+
+
+def test_a_truss_at_rest_is_stepped_on_the_last_factorization() -> None:
+    """At rest (the start's update under the last step's factors far below newton_tol) the step
+    takes no new factorization and ends where a full Newton step from the same state ends, to
+    the tolerance; a new command is not rest."""
+    sc = load_scenario("gripper")
+    a = Simulator(sc)
+    for _ in range(3):
+        a.step()
+    b = Simulator(sc)
+    b.q = a.q  # placed: no factorization to reuse
+    rest, full = a.step(), b.step()
+    assert rest.iterations == 0 and rest.converged and full.iterations >= 1
+    assert np.abs(a.q - b.q).max() <= sc.params.newton_tol
+    a.set_tendon_lengths({sc.truss.tendons[0].name: 0.9 * sc.truss.tendons[0].length})
+    assert a.step().iterations >= 1

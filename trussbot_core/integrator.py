@@ -8,8 +8,10 @@ module, δp = δt + δθ × (p − c) to first order, p = c + δt + exp(δθ)(p 
     E(q) = E_joint + ½γ_t Σ max(L − l, 0)² − (F_gravity + F_external)·q + γ_n Σ Φ(z)
            + ½(b/dt)|q − q₀|² + Σ_contacts D(u)      (+ the self-collision barrier)
 
-0. The first iterate extrapolates the last step's rigid motion when that lowers E
-   (``_predicted_start``), else it is q₀.
+0. A start at rest (its update under the last step's factorization below a tenth of
+   ``newton_tol``: ``_update_at_rest``) ends the step at once. Otherwise the first iterate
+   extrapolates the last step's rigid motion when that lowers E (``_predicted_start``), else
+   it is q₀.
 1. At the iterate q: the total force F = −∇E (V, 3) and the residual r = JᵀF (6N,).
 2. Hessian H = Jᵀ(K_joint + H_t + H_n + S_f + (b/dt)·I)J + H_c + G: joint springs (exact),
    taut tendons with their tension's geometric term (exact), the ground barrier, the friction
@@ -93,6 +95,9 @@ ARMIJO = 1e-4
 LINE_SEARCH_HALVINGS = 5
 #: Halvings of a Newton move tried before its retry direction (``Simulator._retry_direction``) is.
 RETRY_AFTER_HALVINGS = 1
+#: A step whose start moves less than this fraction of ``newton_tol`` under the last step's
+#: factorization is at rest (``Simulator._update_at_rest``): the margin covers that matrix's age.
+REST_FRACTION = 0.1
 #: Levenberg–Marquardt shifts tried on an indefinite Hessian, in units of k_joint per vertex
 #: coordinate (the last with the geometric stiffness PSD-projected too).
 SHIFTS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
@@ -289,6 +294,7 @@ class Simulator:
             raise ValueError("q must be finite")
         self._q = project_modules(value, self._templates)
         self._previous_q: np.ndarray | None = None  # no motion to extrapolate from a placed state
+        self._last_factorization: Factorization | None = None  # nor a previous step's matrix
 
     def reset(self) -> None:
         """Back to the scenario's initial vertices and tendon lengths, time 0; no user loads,
@@ -312,6 +318,7 @@ class Simulator:
         force.reset(self.q)
         self.forces.append(force)
         self._stiffness_order = _stiffness_order(self.forces)
+        self._last_factorization = None  # the matrix has a new term
 
     @property
     def _max_lengths(self) -> np.ndarray:
@@ -560,11 +567,16 @@ class Simulator:
         self._advance_tendons()
         for force in self.forces:
             force.begin_step(q0)
-        it = self._predicted_start(self._evaluate(q0))
-        iterations, update, converged = 0, math.inf, False
-        while iterations < p.newton_max_iter:
+        it = self._evaluate(q0)
+        update = self._update_at_rest(it)
+        converged = update <= REST_FRACTION * p.newton_tol
+        if not converged:
+            it = self._predicted_start(it)
+        iterations = 0
+        while not converged and iterations < p.newton_max_iter:
             iterations += 1
             direction = self._newton_direction(it)
+            self._last_factorization = direction.factorization
             update, scale = self._move_length(it, direction.xi)
             if update <= p.newton_tol and scale == 1.0:
                 converged = True  # the iterate is within newton_tol of where Newton goes next: keep it
@@ -583,6 +595,18 @@ class Simulator:
         self.time = self.steps * p.dt
         self.last_info = self._step_info(it, q0, max_gap, iterations, update, converged)
         return self.last_info
+
+    def _update_at_rest(self, start: _Iterate) -> float:
+        """The largest vertex move (m) of the Newton update at the step's start solved with the
+        last step's last factorization (a truss at rest hardly changes its matrix from one step
+        to the next), or inf where there is none or the step has low-rank global terms or
+        contacts that could limit the move. Below ``REST_FRACTION`` × ``newton_tol`` the start
+        is taken as converged without a new factorization (StepInfo.iterations 0)."""
+        if self._last_factorization is None or self._mode.mode is not None:
+            return math.inf
+        xi = np.asarray(self._last_factorization.solve(start.frame.reduce_forces(start.force)))
+        update, scale = self._move_length(start, xi)
+        return update if scale == 1.0 else math.inf
 
     def _predicted_start(self, start: _Iterate) -> _Iterate:
         """The step's first iterate: the start ``start`` moved on by the last step's rigid motion
