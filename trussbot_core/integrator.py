@@ -73,7 +73,7 @@ from .forcing import (
 )
 from .forcing import Ground as GroundBarrier
 from .joints import JointPreload
-from .reduced import Factorization, ReducedAssembler, RigidFrame, low_rank_solve
+from .reduced import BandedCholesky, DenseCholesky, Factorization, ReducedAssembler, RigidFrame, low_rank_solve
 from .rigid import (
     extrapolate_motion,
     geometric_stiffness,
@@ -131,6 +131,8 @@ class _Direction:
     rhs: np.ndarray
     rows: np.ndarray
     stiffness: np.ndarray
+    #: the factorization is of the exact Hessian (no shift, G not projected)
+    exact: bool
 
 
 def _stiffness_order(forces: list[Force]) -> list[int]:
@@ -431,6 +433,8 @@ class Simulator:
         (:meth:`_switched`). The factors are kept for a retry (:meth:`_retry_direction`)."""
         rhs = it.frame.reduce_forces(it.force)
         factorization, matrix = self._definite_factorization(it)
+        shift = factorization.shift if isinstance(factorization, DenseCholesky | BandedCholesky) else 0.0
+        exact = shift == 0.0 and not matrix.project
         x = np.asarray(factorization.solve(rhs))
         rows, stiffness = np.zeros((len(rhs), 0)), np.zeros(0)
         if len(matrix.global_rank_one) == 1:
@@ -443,9 +447,9 @@ class Simulator:
             stiffness = np.array([c for _, c in matrix.global_rank_one])
             if len(stiffness) > 1:
                 x = low_rank_solve(factorization, rhs, rows, stiffness)
-        direction = _Direction(x, factorization, rhs, rows, stiffness)
+        direction = _Direction(x, factorization, rhs, rows, stiffness, exact)
         switched = self._switched(it, direction, retry=False)
-        return direction if switched is None else _Direction(switched, factorization, rhs, rows, stiffness)
+        return direction if switched is None else _Direction(switched, factorization, rhs, rows, stiffness, exact)
 
     def _retry_direction(self, it: _Iterate, plain: _Direction) -> np.ndarray | None:
         """The move solved with the one-sided terms of the forces that ask for it only after a
@@ -576,7 +580,7 @@ class Simulator:
         while not converged and iterations < p.newton_max_iter:
             iterations += 1
             direction = self._newton_direction(it)
-            self._last_factorization = direction.factorization
+            self._last_factorization = direction.factorization if direction.exact else None
             update, scale = self._move_length(it, direction.xi)
             if update <= p.newton_tol and scale == 1.0:
                 converged = True  # the iterate is within newton_tol of where Newton goes next: keep it
@@ -599,8 +603,9 @@ class Simulator:
     def _update_at_rest(self, start: _Iterate) -> float:
         """The largest vertex move (m) of the Newton update at the step's start solved with the
         last step's last factorization (a truss at rest hardly changes its matrix from one step
-        to the next), or inf where there is none or the step has low-rank global terms or
-        contacts that could limit the move. Below ``REST_FRACTION`` × ``newton_tol`` the start
+        to the next), or inf where there is none (a shifted or projected matrix is not kept: its
+        smaller update would hide a slow drift along a soft mode), the step has global
+        low-rank terms, or the move would be capped. Below ``REST_FRACTION`` × ``newton_tol`` the start
         is taken as converged without a new factorization (StepInfo.iterations 0)."""
         if self._last_factorization is None or self._mode.mode is not None:
             return math.inf

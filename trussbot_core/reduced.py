@@ -107,8 +107,10 @@ class DenseCholesky:
     """Cholesky factorization (LAPACK potrf/potrs, lower triangle) of a dense SPD matrix ``mat``
     (n, n), which is kept (its shifted copies are factorized from it)."""
 
-    def __init__(self, mat: np.ndarray) -> None:
+    def __init__(self, mat: np.ndarray, shift: float = 0.0) -> None:
         self.mat = mat
+        #: the Levenberg–Marquardt shift (N/m) ``mat`` holds (``ReducedAssembler.assemble``)
+        self.shift = shift
         factor, info = _potrf(mat, lower=1, clean=0, overwrite_a=0)
         if info != 0:
             raise np.linalg.LinAlgError(f"reduced matrix not positive definite (potrf info {info})")
@@ -139,8 +141,12 @@ class BandedCholesky:
     ``positions`` (n,): the inverse permutation of ``dofs`` (computed if not given).
     """
 
-    def __init__(self, band: np.ndarray, kd: int, dofs: np.ndarray, u: np.ndarray, c: np.ndarray, positions: np.ndarray | None = None) -> None:
+    def __init__(
+        self, band: np.ndarray, kd: int, dofs: np.ndarray, u: np.ndarray, c: np.ndarray, positions: np.ndarray | None = None, shift: float = 0.0
+    ) -> None:
         self.band, self.kd, self.dofs, self.u, self.c = band, kd, dofs, u, c
+        #: the Levenberg–Marquardt shift (N/m) the band holds (``ReducedAssembler.assemble``)
+        self.shift = shift
         n = len(dofs)
         if positions is None:
             positions = np.empty_like(dofs)
@@ -350,7 +356,7 @@ class ReducedAssembler:
             mat = np.bincount(slots, weights=vals, minlength=self.n * self.n).reshape(self.n, self.n)
             if rank_one is not None:
                 _add_rank_one(mat, *rank_one)
-            return _first_definite(shifts, lambda shift: DenseCholesky(self._shifted(mat.ravel(), frame, shift, self._dense_slots).reshape(mat.shape)))
+            return _first_definite(shifts, lambda shift: DenseCholesky(self._shifted(mat.ravel(), frame, shift, self._dense_slots).reshape(mat.shape), shift))
         data = self._shifted(np.bincount(slots, weights=vals, minlength=self._size), frame, shifts[0], self._slots)
         sparse = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
         if rank_one is not None:
@@ -419,7 +425,7 @@ class ReducedAssembler:
             ut[single[:, None], self._pair_dofs(pairs)] = np.concatenate([grads[:, :6], -grads[:, 6:]], axis=1)
             c[single, single] = -k
         band_slots = self._band
-        return _first_definite(shifts, lambda shift: BandedCholesky(self._shifted(band, frame, shift, band_slots), self.kd, self._dofs, ut.T, c, self._dof_position))
+        return _first_definite(shifts, lambda shift: BandedCholesky(self._shifted(band, frame, shift, band_slots), self.kd, self._dofs, ut.T, c, self._dof_position, shift))
 
     def _shifted(self, values: np.ndarray, frame: RigidFrame, shift: float, slots: _Slots) -> np.ndarray:
         """``values`` (a matrix, band or sparse data in ``slots``' layout) plus σJᵀJ: σ =
