@@ -10,9 +10,10 @@ force — a torsion spring at the joints, a pipe to climb — is one subclass ad
 Stiffness forms (all in N/m or N·m, what ``reduced.ReducedAssembler`` takes): per-vertex
 diagonal or (3, 3) blocks, the tendons' vertex-pair blocks, rank-one couplings k·g gᵀ of two
 modules' 12 rigid-motion unknowns, (6, 6) blocks per module, and global rank-one terms over
-all unknowns (solved by Sherman–Morrison/Woodbury on the same factors). A one-sided force
-(the tendons) also reports the terms a Newton move would switch on (:class:`Activation`), so
-the step can take their stiffness into the move before it overshoots past their kink.
+all unknowns (solved by Sherman–Morrison/Woodbury on the same factors). A piecewise force (the
+tendons; friction, on a retry) also reports the terms a Newton move would switch to their stiff
+branch (:class:`Activation`), so the step can take that stiffness into the move before it
+overshoots past their kink.
 """
 
 from __future__ import annotations
@@ -392,7 +393,7 @@ class GroundFriction(Force):
     (``forces.slid_anchors``), so a held truss does not creep. Its stick branch enters a Newton
     move only on a retry: added to every move, contacts held at the edge of their stick range
     toggled between stick and slip from one iteration to the next and the step stopped
-    converging (the 2-DoF truss, docs/simulator.md)."""
+    converging (the 2-DoF truss; docs/simulator.md, step 4)."""
 
     activate_on_retry = True
 
