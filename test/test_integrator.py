@@ -339,14 +339,14 @@ def test_step_limits_blas_threads_and_restores_them() -> None:
 
 
 def test_largest_norm_and_collision_step_limit_against_explicit_norms() -> None:
-    from trussbot_core.integrator import _largest_norm
+    from trussbot_core.newton import largest_norm
 
     rng = np.random.default_rng(12)
     v = rng.normal(size=(124, 3))
-    assert _largest_norm(v) == pytest.approx(np.linalg.norm(v, axis=1).max(), rel=1e-15)
-    assert _largest_norm(np.zeros((0, 3))) == 0.0
+    assert largest_norm(v) == pytest.approx(np.linalg.norm(v, axis=1).max(), rel=1e-15)
+    assert largest_norm(np.zeros((0, 3))) == 0.0
     v[7, 1] = np.nan
-    assert np.isnan(_largest_norm(v))
+    assert np.isnan(largest_norm(v))
     plain = load_scenario("ring-mm-gravity")  # the plain model's ring at real gravity: it sags
     sim = Simulator(replace(plain, params=plain.params.with_overrides(gravity=9.81)))
     for _ in range(11):  # the first candidate pair appears at step 11

@@ -57,7 +57,6 @@ from .config import Scenario
 from .forces import gravity_forces, tendon_forces
 from .forcing import (
     STICK_STIFFNESS,
-    Activation,
     ContactState,
     Drag,
     Force,
@@ -73,6 +72,18 @@ from .forcing import (
 )
 from .forcing import Ground as GroundBarrier
 from .joints import JointPreload
+from .newton import (
+    LINE_SEARCH_HALVINGS,
+    REST_FRACTION,
+    SHIFTS,
+    Direction,
+    Iterate,
+    energy_change,
+    joined_activations,
+    largest_norm,
+    line_search,
+    switched_move,
+)
 from .reduced import BandedCholesky, DenseCholesky, Factorization, ReducedAssembler, RigidFrame, low_rank_solve
 from .rigid import (
     extrapolate_motion,
@@ -89,67 +100,14 @@ from .torsion import JointTorsion
 
 __all__ = ["STICK_STIFFNESS", "Force", "SimulationDiverged", "Simulator", "StepInfo", "Term", "tendon_blocks"]
 
-#: Armijo's sufficient-decrease constant of the line search.
-ARMIJO = 1e-4
-#: Halvings of a Newton move the line search tries before taking the shortest.
-LINE_SEARCH_HALVINGS = 5
-#: Halvings of a Newton move tried before its retry direction (``Simulator._retry_direction``) is.
-RETRY_AFTER_HALVINGS = 1
-#: A step whose start moves less than this fraction of ``newton_tol`` under the last step's
-#: factorization is at rest (``Simulator._update_at_rest``): the margin covers that matrix's age.
-REST_FRACTION = 0.1
-#: Levenberg–Marquardt shifts tried on an indefinite Hessian, in units of k_joint per vertex
-#: coordinate (the last with the geometric stiffness PSD-projected too).
-SHIFTS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
-
-
 class SimulationDiverged(RuntimeError):
     """The state became non-finite or physically meaningless; the message says when and why."""
-
-
-@dataclass(frozen=True)
-class _Iterate:
-    """One Newton iterate: vertices ``q`` (V, 3) m, its rigid ``frame``, the total ``energy`` J
-    and ``force`` (V, 3) N, and every force's :class:`~trussbot_core.forcing.Term` (in the
-    simulator's force order)."""
-
-    q: np.ndarray
-    frame: RigidFrame
-    energy: float
-    force: np.ndarray
-    terms: tuple[Term, ...]
-
-
-@dataclass(frozen=True)
-class _Direction:
-    """A Newton move ``xi`` (6N,) and what solved it: the ``factorization`` of the step's matrix,
-    the reduced force ``rhs`` (6N,) and the global low-rank terms ``rows`` (6N, m) with their
-    ``stiffness`` (m,), for re-solves with more low-rank terms."""
-
-    xi: np.ndarray
-    factorization: Factorization
-    rhs: np.ndarray
-    rows: np.ndarray
-    stiffness: np.ndarray
-    #: the factorization is of the exact Hessian (no shift, G not projected)
-    exact: bool
 
 
 def _stiffness_order(forces: list[Force]) -> list[int]:
     """Indices of ``forces`` in the order their stiffness is added (by ``stiffness_rank``,
     stable): a fixed summation order, so a run is reproducible to the bit."""
     return sorted(range(len(forces)), key=lambda i: forces[i].stiffness_rank)
-
-
-def _energy_change(old: _Iterate, new: _Iterate) -> float:
-    """E(new) − E(old), J: the potentials' difference, minus the work of the forces that are
-    not a potential's gradient (the self-collision forces act along the contact direction, eq.
-    8) along the move, by the trapezoid rule."""
-    change = new.energy - old.energy
-    work = [t.work_forces for it in (old, new) for t in it.terms if t.work_forces is not None]
-    if not work:
-        return change
-    return change - 0.5 * float(np.einsum("vk,vk->", sum(work), new.q - old.q))
 
 
 @dataclass(frozen=True)
@@ -172,11 +130,6 @@ class StepInfo:
     iterations: int = 0
     residual: float = 0.0
     converged: bool = True
-
-
-def _largest_norm(v: np.ndarray) -> float:
-    """Largest row norm of ``v`` (K, 3) (0 for K = 0; NaN if ``v`` holds one)."""
-    return math.sqrt(np.einsum("kc,kc->k", v, v).max(initial=0.0))
 
 
 _ONES3 = np.ones(3)
@@ -395,7 +348,7 @@ class Simulator:
 
     # -- the step -------------------------------------------------------------------------------
 
-    def _step_matrix(self, it: _Iterate, project: bool) -> StepMatrix:
+    def _step_matrix(self, it: Iterate, project: bool) -> StepMatrix:
         """The forces' parts of the reduced Hessian at ``it``, added in their ``stiffness_rank``
         order (:class:`~trussbot_core.forcing.StepMatrix`)."""
         matrix = StepMatrix(np.zeros((self.truss.n_vertices, 3)), project=project)
@@ -403,7 +356,7 @@ class Simulator:
             self.forces[i].add_stiffness(it.terms[i], matrix)
         return matrix
 
-    def _factorize(self, it: _Iterate, shifts: Sequence[float] = (0.0,), project: bool = False) -> tuple[Factorization, StepMatrix]:
+    def _factorize(self, it: Iterate, shifts: Sequence[float] = (0.0,), project: bool = False) -> tuple[Factorization, StepMatrix]:
         """Factorization of the reduced Hessian at ``it``: Jᵀ(K_joint + the forces' vertex
         terms + σ·I)J + their rank-one and module terms + G, with the rotational geometric
         stiffness G of every module under the total force (its PSD part if ``project``), for the
@@ -421,7 +374,7 @@ class Simulator:
         )
         return factorization, matrix
 
-    def _newton_direction(self, it: _Iterate) -> _Direction:
+    def _newton_direction(self, it: Iterate) -> Direction:
         """ξ (6N,) solving H ξ = JᵀF at ``it`` with the exact Hessian H when it is positive
         definite; where it is not (negative curvature from the prestress: G), with G
         PSD-projected module by module, plus a Levenberg–Marquardt shift σ if that is not
@@ -447,49 +400,25 @@ class Simulator:
             stiffness = np.array([c for _, c in matrix.global_rank_one])
             if len(stiffness) > 1:
                 x = low_rank_solve(factorization, rhs, rows, stiffness)
-        direction = _Direction(x, factorization, rhs, rows, stiffness, exact)
+        direction = Direction(x, factorization, rhs, rows, stiffness, exact)
         switched = self._switched(it, direction, retry=False)
-        return direction if switched is None else _Direction(switched, factorization, rhs, rows, stiffness, exact)
+        return direction if switched is None else Direction(switched, factorization, rhs, rows, stiffness, exact)
 
-    def _retry_direction(self, it: _Iterate, plain: _Direction) -> np.ndarray | None:
+    def _retry_direction(self, it: Iterate, plain: Direction) -> np.ndarray | None:
         """The move solved with the one-sided terms of the forces that ask for it only after a
         failed line search (sliding contacts the plain move would take back to stick), or None."""
         return self._switched(it, plain, retry=True)
 
-    def _switched(self, it: _Iterate, plain: _Direction, retry: bool) -> np.ndarray | None:
-        """ξ with the terms the plain move would switch on added to the model as ½c(e + gᵀξ)²
-        (stiffness c g gᵀ and the force −c·e·g, by Woodbury on the plain move's factors), for
-        the forces whose ``activate_on_retry`` is ``retry``; None if there are none, or if that
-        move does not descend from the iterate (across a kink it need not; the line search
-        needs a descent direction)."""
-        activations = self._activations(it, plain.xi, retry)
-        if activations is None:
-            return None
-        rows = np.hstack([plain.rows, activations.rows])
-        stiffness = np.concatenate([plain.stiffness, activations.stiffness])
-        switched = low_rank_solve(plain.factorization, plain.rhs - activations.rows @ (activations.stiffness * activations.offset), rows, stiffness)
-        return switched if float(plain.rhs @ switched) > 0.0 else None
-
-    def _activations(self, it: _Iterate, xi: np.ndarray, retry: bool) -> Activation | None:
-        """The terms that the move ``xi`` from ``it``, capped at ``max_step`` as the step will
-        take it, would switch on, of every force whose ``activate_on_retry`` is ``retry``,
-        joined (or None)."""
-        dq = it.frame.expand(xi)
-        update = _largest_norm(dq)
+    def _switched(self, it: Iterate, plain: Direction, retry: bool) -> np.ndarray | None:
+        """ξ with the terms the plain move (capped at ``max_step``) would switch on, of the
+        forces whose ``activate_on_retry`` is ``retry`` (:func:`~trussbot_core.newton.switched_move`)."""
+        dq = it.frame.expand(plain.xi)
+        update = largest_norm(dq)
         if update > self.params.max_step:
             dq *= self.params.max_step / update
-        found = [
-            a
-            for force, term in zip(self.forces, it.terms, strict=True)
-            if force.activate_on_retry == retry and (a := force.activations(term, it.frame, dq)) is not None
-        ]
-        if not found:
-            return None
-        if len(found) == 1:
-            return found[0]
-        return Activation(np.hstack([a.rows for a in found]), np.concatenate([a.stiffness for a in found]), np.concatenate([a.offset for a in found]))
+        return switched_move(plain, joined_activations(self.forces, it, dq, retry))
 
-    def _definite_factorization(self, it: _Iterate) -> tuple[Factorization, StepMatrix]:
+    def _definite_factorization(self, it: Iterate) -> tuple[Factorization, StepMatrix]:
         """The factorization of :meth:`_newton_direction`'s matrix: exact, else shifted, else with
         the geometric stiffness projected, then shifted too (the first that is positive definite)."""
         k = self.params.k_joint
@@ -545,7 +474,7 @@ class Simulator:
         reach = self.params.tendon_speed * self.params.dt
         self._max_lengths = self._max_lengths + np.clip(self._targets - self._max_lengths, -reach, reach)
 
-    def _evaluate(self, q: np.ndarray) -> _Iterate:
+    def _evaluate(self, q: np.ndarray) -> Iterate:
         """Energy (J), total force (V, 3) N and every force's term at the iterate ``q`` of the
         current step (each force summed in the order of :attr:`forces`)."""
         frame = RigidFrame(q)
@@ -554,9 +483,9 @@ class Simulator:
         energy = 0.0
         for term in terms:
             energy += term.energy
-        return _Iterate(q, frame, energy, total, terms)
+        return Iterate(q, frame, energy, total, terms)
 
-    def _contact_state(self, it: _Iterate) -> ContactState | None:
+    def _contact_state(self, it: Iterate) -> ContactState | None:
         """The self-collision force's findings at ``it`` (None without self-collision)."""
         if self._contact is None:
             return None
@@ -586,9 +515,9 @@ class Simulator:
                 converged = True  # the iterate is within newton_tol of where Newton goes next: keep it
                 break
             retry = self._retry_direction(it, direction)
-            trial, accepted = self._line_search(it, direction.xi, scale, LINE_SEARCH_HALVINGS if retry is None else RETRY_AFTER_HALVINGS)
+            trial, accepted = self._line_search(it, direction.xi, scale)
             if not accepted and retry is not None:
-                trial = self._line_search(it, retry, self._move_length(it, retry)[1], LINE_SEARCH_HALVINGS)[0]
+                trial = self._line_search(it, retry, self._move_length(it, retry)[1])[0]
             it = trial
         q_new = it.q
         max_gap = self._check(q_new)
@@ -600,7 +529,7 @@ class Simulator:
         self.last_info = self._step_info(it, q0, max_gap, iterations, update, converged)
         return self.last_info
 
-    def _update_at_rest(self, start: _Iterate) -> float:
+    def _update_at_rest(self, start: Iterate) -> float:
         """The largest vertex move (m) of the Newton update at the step's start solved with the
         last step's last factorization (a truss at rest hardly changes its matrix from one step
         to the next), or inf where there is none (a shifted or projected matrix is not kept: its
@@ -613,7 +542,7 @@ class Simulator:
         update, scale = self._move_length(start, xi)
         return update if scale == 1.0 else math.inf
 
-    def _predicted_start(self, start: _Iterate) -> _Iterate:
+    def _predicted_start(self, start: Iterate) -> Iterate:
         """The step's first iterate: the start ``start`` moved on by the last step's rigid motion
         of every module (a quasi-static path moves smoothly, so the extrapolation begins the
         Newton loop nearer its solution), if that lowers the energy and closes no collision gap
@@ -625,16 +554,16 @@ class Simulator:
         if self._collision_step_limit(start.q, guess - start.q, None if contact is None else contact.result) < 1.0:
             return start
         trial = self._evaluate(guess)
-        return trial if _energy_change(start, trial) < 0.0 else start
+        return trial if energy_change(start, trial) < 0.0 else start
 
-    def _step_info(self, it: _Iterate, q0: np.ndarray, max_gap: float, iterations: int, update: float, converged: bool) -> StepInfo:
+    def _step_info(self, it: Iterate, q0: np.ndarray, max_gap: float, iterations: int, update: float, converged: bool) -> StepInfo:
         """The diagnostics of a step from ``q0`` that ended at the iterate ``it``."""
         contact = self._contact_state(it)
         friction = None if self._friction is None else it.terms[self.forces.index(self._friction)].data
         return StepInfo(
             step=self.steps,
             time=self.time,
-            max_displacement=_largest_norm(it.q - q0),
+            max_displacement=largest_norm(it.q - q0),
             spring_energy=self._spring_energy(it),
             max_joint_gap=max_gap,
             contacts=0 if self._friction is None else len(self._friction.start.at),
@@ -646,19 +575,19 @@ class Simulator:
             converged=converged,
         )
 
-    def _spring_energy(self, it: _Iterate) -> float:
+    def _spring_energy(self, it: Iterate) -> float:
         """The joints' energy at ``it``, J: their springs and, where set, the bands' preload."""
         energy: float = it.terms[self.forces.index(self._joint_springs)].data
         if self._preload is not None:
             energy += it.terms[self.forces.index(self._preload)].energy
         return energy
 
-    def _move_length(self, it: _Iterate, xi: np.ndarray) -> tuple[float, float]:
+    def _move_length(self, it: Iterate, xi: np.ndarray) -> tuple[float, float]:
         """The largest vertex move of ``xi`` at ``it`` (m) and the fraction of it the step may
         take: capped at ``max_step`` (trust region) and by the collision-safe limit."""
         p = self.params
         dq = it.frame.expand(xi)
-        update = _largest_norm(dq)
+        update = largest_norm(dq)
         if not np.isfinite(update):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite Newton update")
         scale = min(1.0, p.max_step / update) if update > 0 else 1.0
@@ -666,23 +595,14 @@ class Simulator:
         scale *= self._collision_step_limit(it.q, dq if scale == 1.0 else scale * dq, None if contact is None else contact.result)
         return update, scale
 
-    def _line_search(self, it: _Iterate, xi: np.ndarray, scale: float, halvings: int = LINE_SEARCH_HALVINGS) -> tuple[_Iterate, bool]:
-        """The iterate along the Newton direction ``xi`` from ``it`` and whether it met Armijo's
-        condition: the first of the lengths ``scale``, ``scale``/2, … (at most ``halvings``
-        halvings) that lowers the energy by Armijo's condition, else the shortest (the barrier
-        forces act along the contact direction, not exactly along the gradient of their
-        potential, so near contacts the energy is a slightly inconsistent merit and must not
-        stall the loop)."""
-        slope = float(it.frame.reduce_forces(it.force) @ xi)  # −dE/dα at α = 0 (> 0: descent)
-        alpha = scale
-        trial = it
-        for _ in range(LINE_SEARCH_HALVINGS + 1):
-            q_try = move_and_project(it.frame, alpha * xi, self._templates, self._template_scales, self._templates_t)
-            trial = self._evaluate(q_try)
-            if _energy_change(it, trial) <= -ARMIJO * alpha * slope:
-                return trial, True
-            alpha *= 0.5
-        return trial, False
+    def _line_search(self, it: Iterate, xi: np.ndarray, scale: float) -> tuple[Iterate, bool]:
+        """:func:`~trussbot_core.newton.line_search` along ``xi`` from ``it``, each trial the
+        exact rigid motion projected onto the templates."""
+
+        def trial(step: np.ndarray) -> Iterate:
+            return self._evaluate(move_and_project(it.frame, step, self._templates, self._template_scales, self._templates_t))
+
+        return line_search(it, xi, scale, LINE_SEARCH_HALVINGS, trial)
 
     def _check(self, q: np.ndarray) -> float:
         """Raise SimulationDiverged on a meaningless state; return the largest joint gap (m)."""
@@ -694,7 +614,7 @@ class Simulator:
             raise SimulationDiverged(f"step {self.steps + 1}: vertices ran away ({drift:.3g} m from the start along an axis)")
         gap = 0.0
         if len(self._conns):
-            gap = _largest_norm(q.take(self._conns[:, 0], axis=0) - q.take(self._conns[:, 1], axis=0))
+            gap = largest_norm(q.take(self._conns[:, 0], axis=0) - q.take(self._conns[:, 1], axis=0))
             if gap > side:
                 raise SimulationDiverged(f"step {self.steps + 1}: a joint opened to {gap:.4g} m (> one side {side} m): the truss came apart")
         return gap

@@ -1,0 +1,131 @@
+"""The Newton loop's parts that need no simulator: its constants, iterates and moves, the
+merit's change along a move, the semi-smooth re-solve at one-sided kinks and the Armijo line
+search (docs/simulator.md, "The step"). ``integrator.Simulator`` drives them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .forcing import Activation, Force, Term
+from .reduced import Factorization, RigidFrame, low_rank_solve
+
+__all__ = [
+    "ARMIJO",
+    "LINE_SEARCH_HALVINGS",
+    "REST_FRACTION",
+    "SHIFTS",
+    "Direction",
+    "Iterate",
+    "energy_change",
+    "joined_activations",
+    "largest_norm",
+    "line_search",
+    "switched_move",
+]
+
+#: Armijo's sufficient-decrease constant of the line search.
+ARMIJO = 1e-4
+#: Halvings of a Newton move the line search tries before taking the shortest.
+LINE_SEARCH_HALVINGS = 5
+#: A step whose start moves less than this fraction of ``newton_tol`` under the last step's
+#: factorization is at rest (``integrator.Simulator._update_at_rest``): the margin covers that
+#: matrix's age.
+REST_FRACTION = 0.1
+#: Levenberg–Marquardt shifts tried on an indefinite Hessian, in units of k_joint per vertex
+#: coordinate (the last with the geometric stiffness PSD-projected too).
+SHIFTS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
+
+
+@dataclass(frozen=True)
+class Iterate:
+    """One Newton iterate: vertices ``q`` (V, 3) m, its rigid ``frame``, the total ``energy`` J
+    and ``force`` (V, 3) N, and every force's :class:`~trussbot_core.forcing.Term` (in the
+    simulator's force order)."""
+
+    q: np.ndarray
+    frame: RigidFrame
+    energy: float
+    force: np.ndarray
+    terms: tuple[Term, ...]
+
+
+@dataclass(frozen=True)
+class Direction:
+    """A Newton move ``xi`` (6N,) and what solved it: the ``factorization`` of the step's matrix,
+    the reduced force ``rhs`` (6N,) and the global low-rank terms ``rows`` (6N, m) with their
+    ``stiffness`` (m,), for re-solves with more low-rank terms."""
+
+    xi: np.ndarray
+    factorization: Factorization
+    rhs: np.ndarray
+    rows: np.ndarray
+    stiffness: np.ndarray
+    #: the factorization is of the exact Hessian (no shift, G not projected)
+    exact: bool
+
+
+def energy_change(old: Iterate, new: Iterate) -> float:
+    """E(new) − E(old), J: the potentials' difference, minus the work of the forces that are
+    not a potential's gradient (the self-collision forces act along the contact direction, eq.
+    8) along the move, by the trapezoid rule."""
+    change = new.energy - old.energy
+    work = [t.work_forces for it in (old, new) for t in it.terms if t.work_forces is not None]
+    if not work:
+        return change
+    return change - 0.5 * float(np.einsum("vk,vk->", sum(work), new.q - old.q))
+
+
+def largest_norm(v: np.ndarray) -> float:
+    """Largest row norm of ``v`` (K, 3) (0 for K = 0; NaN if ``v`` holds one)."""
+    return math.sqrt(np.einsum("kc,kc->k", v, v).max(initial=0.0))
+
+
+def switched_move(plain: Direction, activations: Activation | None) -> np.ndarray | None:
+    """ξ with ``activations`` (the terms the plain move would switch to their stiff branch)
+    added to the model as ½c(e + gᵀξ)²: stiffness c g gᵀ and the force −c·e·g, by Woodbury on
+    the plain move's factors. None without activations, or if that move does not descend from
+    the iterate (across a kink it need not; the line search needs a descent direction)."""
+    if activations is None:
+        return None
+    rows = np.hstack([plain.rows, activations.rows])
+    stiffness = np.concatenate([plain.stiffness, activations.stiffness])
+    switched = low_rank_solve(plain.factorization, plain.rhs - activations.rows @ (activations.stiffness * activations.offset), rows, stiffness)
+    return switched if float(plain.rhs @ switched) > 0.0 else None
+
+
+def joined_activations(forces: list[Force], it: Iterate, dq: np.ndarray, retry: bool) -> Activation | None:
+    """The terms that the move ``dq`` (V, 3) m from ``it`` would switch on, of every force whose
+    ``activate_on_retry`` is ``retry``, joined (or None)."""
+    found = [
+        a
+        for force, term in zip(forces, it.terms, strict=True)
+        if force.activate_on_retry == retry and (a := force.activations(term, it.frame, dq)) is not None
+    ]
+    if not found:
+        return None
+    if len(found) == 1:
+        return found[0]
+    return Activation(np.hstack([a.rows for a in found]), np.concatenate([a.stiffness for a in found]), np.concatenate([a.offset for a in found]))
+
+
+def line_search(it: Iterate, xi: np.ndarray, scale: float, halvings: int, trial: Callable[[np.ndarray], Iterate]) -> tuple[Iterate, bool]:
+    """The iterate along the Newton direction ``xi`` from ``it`` (``trial`` evaluates the move
+    by a given ξ) and whether it met Armijo's condition: the first of the lengths ``scale``,
+    ``scale``/2, … (at most ``halvings`` halvings) that lowers the energy by Armijo's
+    condition, else the shortest (the barrier forces act along the contact direction, not
+    exactly along the gradient of their potential, so near contacts the energy is a slightly
+    inconsistent merit and must not stall the loop)."""
+    slope = float(it.frame.reduce_forces(it.force) @ xi)  # −dE/dα at α = 0 (> 0: descent)
+    alpha = scale
+    found = it
+    for _ in range(halvings + 1):
+        found = trial(alpha * xi)
+        if energy_change(it, found) <= -ARMIJO * alpha * slope:
+            return found, True
+        alpha *= 0.5
+    return found, False
