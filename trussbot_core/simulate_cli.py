@@ -93,6 +93,17 @@ def usage_error(command: str, message: object) -> int:
     return 2
 
 
+def output_dir_problem(out: Path) -> str | None:
+    """Create the output directory ``out`` (with parents) and return what keeps a run from
+    writing there ("cannot create: …", "not writable"), or None (shared by every ``trussbot``
+    subcommand that writes a run)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"cannot create: {exc.strerror or exc}"
+    return None if os.access(out, os.W_OK) else "not writable"
+
+
 def _usage_error(message: str) -> int:
     return usage_error("simulate", message)
 
@@ -236,12 +247,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         if animation.suffix.lower() == ".mp4" and not ffmpeg_available():
             return _usage_error(f"--animate {animation}: MP4 needs ffmpeg on PATH (not found); use a .gif")
     out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        return _usage_error(f"{out}: cannot create: {exc.strerror or exc}")
-    if not os.access(out, os.W_OK):
-        return _usage_error(f"{out}: not writable")
+    if (problem := output_dir_problem(out)) is not None:
+        return _usage_error(f"{out}: {problem}")
     bag_path = Path(args.bag) if args.bag else None
     if bag_path is not None and bag_path.exists():
         return _usage_error(f"{bag_path}: exists; choose a new directory for the bag")

@@ -13,7 +13,6 @@ generation's checkpoint allows ``--resume``), 2 usage, configuration or connecti
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import signal
 import sys
@@ -21,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigError
-from ..simulate_cli import positive_int, usage_error
+from ..simulate_cli import output_dir_problem, positive_int, usage_error
 from .objectives import OBJECTIVES, EvalSettings
 from .search import CHECKPOINT, SearchError, SearchSettings, run_search
 
@@ -135,12 +134,8 @@ def run_optimize(args: argparse.Namespace) -> int:
         return _error(str(exc))
     except ValueError as exc:
         return _error(f"{args.config}: {exc}")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        return _error(f"--out {out}: cannot create: {exc.strerror or exc}")
-    if not os.access(out, os.W_OK):
-        return _error(f"--out {out}: not writable")
+    if (problem := output_dir_problem(out)) is not None:
+        return _error(f"--out {out}: {problem}")
 
     def on_sigterm(signum: int, frame: Any) -> None:
         raise Interrupted(f"signal {signal.Signals(signum).name}")

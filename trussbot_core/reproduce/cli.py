@@ -9,13 +9,12 @@ marked), 2 usage errors.
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 from pathlib import Path
 from typing import Any
 
-from ..simulate_cli import positive_int, usage_error
+from ..simulate_cli import output_dir_problem, positive_int, usage_error
 
 
 def add_reproduce_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -42,15 +41,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
         select(only)
     except ValueError as exc:
         return _error(str(exc))
-    if args.jobs < 1:
-        return _error(f"--jobs must be at least 1, got {args.jobs}")
     out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        return _error(f"{out}: cannot create: {exc.strerror or exc}")
-    if not os.access(out, os.W_OK):
-        return _error(f"{out}: not writable")
+    if (problem := output_dir_problem(out)) is not None:
+        return _error(f"{out}: {problem}")
 
     def on_sigterm(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt(signal.Signals(signum).name)  # the runner stops and reports what ran
