@@ -193,15 +193,19 @@ def _gripper_af_arcs(r: Mapping[str, dict[str, Any]]) -> Outcome:
     return Outcome(REPRODUCED if hits else NOT_REPRODUCED, ours, {"rows": rows, "large_arc_k": hits})
 
 
+def _run_time(run: dict[str, Any], paper_steps: int, paper_s: float, note: str) -> Outcome:
+    """A run's wall time scaled to the paper's step count, against the paper's MATLAB seconds."""
+    per_step = run["wall_time_s"] / max(run["steps"], 1)
+    total = per_step * paper_steps
+    ours = f"{total:.1f} s for {paper_steps} steps" + ("" if run["steps"] == paper_steps else f" (from {run['steps']} steps: {1e3 * per_step:.1f} ms/step)")
+    ours += f"; Newton {run['newton']['iterations_mean']:.1f} iterations/step"
+    return Outcome(REPRODUCED if total <= paper_s else DIFFERS, ours, {"seconds_for_paper_steps": total, "ms_per_step": 1e3 * per_step, "newton": run["newton"]}, note=note)
+
+
 @_guard(("gripper",))
 def _gripper_time(r: Mapping[str, dict[str, Any]]) -> Outcome:
-    g = r["gripper"]
-    per_step = g["wall_time_s"] / max(g["steps"], 1)
-    total = per_step * PAPER_GRIPPER_STEPS
-    ours = f"{total:.1f} s for {PAPER_GRIPPER_STEPS} steps" + ("" if g["steps"] == PAPER_GRIPPER_STEPS else f" (from {g['steps']} steps: {1e3 * per_step:.1f} ms/step)")
-    ours += f"; Newton {g['newton']['iterations_mean']:.1f} iterations/step"
-    return Outcome(REPRODUCED if total <= PAPER_GRIPPER_S else DIFFERS, ours, {"seconds_for_paper_steps": total, "ms_per_step": 1e3 * per_step, "newton": g["newton"]},
-                   note="a converged Newton step per time step instead of the paper's one forward-Euler step; this machine is shared (load in results.json)")
+    return _run_time(r["gripper"], PAPER_GRIPPER_STEPS, PAPER_GRIPPER_S,
+                     "a converged Newton step per time step instead of the paper's one forward-Euler step; this machine is shared (load in results.json)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -281,13 +285,7 @@ def _ring_drift(r: Mapping[str, dict[str, Any]]) -> Outcome:
 
 @_guard(("ring-mm",))
 def _ring_time(r: Mapping[str, dict[str, Any]]) -> Outcome:
-    g = r["ring-mm"]
-    per_step = g["wall_time_s"] / max(g["steps"], 1)
-    total = per_step * PAPER_RING_STEPS
-    ours = f"{total:.1f} s for {PAPER_RING_STEPS} steps" + ("" if g["steps"] == PAPER_RING_STEPS else f" (from {g['steps']} steps: {1e3 * per_step:.1f} ms/step)")
-    ours += f"; Newton {g['newton']['iterations_mean']:.1f} iterations/step"
-    return Outcome(REPRODUCED if total <= PAPER_RING_S else DIFFERS, ours, {"seconds_for_paper_steps": total, "ms_per_step": 1e3 * per_step, "newton": g["newton"]},
-                   note="everything on (gravity, ground, friction, self-collision); this machine is shared (load in results.json)")
+    return _run_time(r["ring-mm"], PAPER_RING_STEPS, PAPER_RING_S, "everything on (gravity, ground, friction, self-collision); this machine is shared (load in results.json)")
 
 
 CLAIMS: tuple[Claim, ...] = (

@@ -92,18 +92,26 @@ class _Newton:
 
     def __init__(self) -> None:
         self.iterations: list[int] = []
+        self.cap = 0  # the run's newton_max_iter, read from its simulator
 
     def __call__(self, sim: Any, k: int, total: int, phase: str) -> None:
+        self.cap = int(sim.params.newton_max_iter)
         if sim.last_info is not None:
             self.iterations.append(int(sim.last_info.iterations))
 
     def summary(self) -> dict[str, Any]:
         its = np.asarray(self.iterations)
-        return {"iterations_mean": float(its.mean()) if its.size else None, "at_cap": int((its >= 30).sum())}
+        return {"iterations_mean": float(its.mean()) if its.size else None, "at_cap": int((its >= self.cap).sum()) if its.size else 0}
 
 
 def _strip(metrics: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in metrics.items() if k not in ("tracked_angle_deg", "chain_lengths_m")}
+
+
+def _run_record(res: Any, wall: float) -> dict[str, Any]:
+    """What every simulated computation records of its run ``res`` (an experiment's result):
+    wall time s, steps, whether it completed (and why not), its metrics."""
+    return {"wall_time_s": wall, "steps": res.steps, "completed": res.completed, "reason": res.reason, "metrics": _strip(res.metrics)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -169,11 +177,7 @@ def gripper(budget: Budget, figdir: Path) -> dict[str, Any]:
     times = [f"gripper, t = {t:.1f} s ({p})" for t, p in zip(res.trajectory.times, res.trajectory.phases, strict=True)]
     anim = write_animations(qs, sc.truss.edges(), figdir / "gripper", frames=budget.animation_frames, titles=times, view=(90.0, -90.0))
     return {
-        "wall_time_s": wall,
-        "steps": res.steps,
-        "completed": res.completed,
-        "reason": res.reason,
-        "metrics": _strip(res.metrics),
+        **_run_record(res, wall),
         "arcs": arcs,
         "newton": newton.summary(),
         "figures": [{"path": str(paths), "caption": "gripper: tracked points A-F in the C-D bar frame, closing stroke (k_torsion = 0)"}],
@@ -280,11 +284,7 @@ def two_chain(budget: Budget, figdir: Path) -> dict[str, Any]:
     fig = experiment_plots.plot_two_chain(np.asarray(res.trajectory.times), res.metrics, res.trajectory.phases, figdir / "two_chain_lengths.png")
     flag = "" if not budget.quick else f" --steps {3 * budget.two_chain_phase_steps}"
     return {
-        "wall_time_s": wall,
-        "steps": res.steps,
-        "completed": res.completed,
-        "reason": res.reason,
-        "metrics": _strip(res.metrics),
+        **_run_record(res, wall),
         "figures": [{"path": str(fig), "caption": "2-DoF truss: chain skeleton lengths, right tendon then left"}],
         "command": f"trussbot simulate two-chain{flag} --out DIR",
     }
@@ -344,12 +344,8 @@ def _ring(config: str, steps: int, budget: Budget, figdir: Path, stem: str, anim
         anim = write_animations(first, edges, figdir / f"{stem}_cycle", frames=budget.animation_frames, titles=titles, view=(35.0, -60.0))
     cycles = "" if steps == PAPER_RING_STEPS and not budget.quick else f" --steps {steps}"
     return {
-        "wall_time_s": wall,
-        "steps": res.steps,
+        **_run_record(res, wall),
         "steps_per_phase": spp,
-        "completed": res.completed,
-        "reason": res.reason,
-        "metrics": _strip(res.metrics),
         "mean_angle_deg": np.degrees(scenarios.all_edge_angle_series(qs).mean(axis=1)).tolist()[:: max(spp // 8, 1)],
         "newton": newton.summary(),
         "figures": figures,
