@@ -226,7 +226,7 @@ class Tendons(Force):
         if not taken.any():
             return None
         a, b, u = a[taken], b[taken], u[taken]
-        rows = _reduced_rows(frame, b, u) - _reduced_rows(frame, a, u)
+        rows = frame.direction_rows(b, u) - frame.direction_rows(a, u)
         # a tendon going taut starts on the linear branch of its tension (the knee is above zero)
         return Activation(rows, np.full(len(u), self.gamma_t), stretch[taken])
 
@@ -234,14 +234,6 @@ class Tendons(Force):
         if self.max_tension > 0.0:
             lengths = tendon_forces(q, self.pairs, self.max_lengths, self.gamma_t, self.max_tension).lengths
             self.max_lengths = stalled_lengths(lengths, self.max_lengths, self.gamma_t, self.max_tension)
-
-
-def _reduced_rows(frame: RigidFrame, vertices: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """(6N, K): column k is J_vᵀd for vertex v = ``vertices[k]`` and unit ``directions[k]``
-    (K, 3): a unit force along d at v as its module's net force and torque."""
-    rows = np.zeros((6 * frame.n_modules, len(vertices)))
-    rows[6 * (vertices // 4)[:, None] + np.arange(6), np.arange(len(vertices))[:, None]] = np.einsum("kcj,kc->kj", frame.jac.take(vertices, axis=0), directions)
-    return rows
 
 
 def tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float, max_tension: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -449,7 +441,7 @@ class GroundFriction(Force):
             return None
         directions = np.zeros((int(back.sum()), 3))
         directions[:, :2] = hat[back]
-        return Activation(_reduced_rows(frame, at[back], directions), np.full(len(directions), STICK_STIFFNESS), size[back] - reach[back])
+        return Activation(frame.direction_rows(at[back], directions), np.full(len(directions), STICK_STIFFNESS), size[back] - reach[back])
 
     def end_step(self, q: np.ndarray) -> None:
         """Contacts that slid drag their anchors along (to the stick range), vertices off the

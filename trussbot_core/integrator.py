@@ -389,17 +389,15 @@ class Simulator:
         shift = factorization.shift if isinstance(factorization, DenseCholesky | BandedCholesky) else 0.0
         exact = shift == 0.0 and not matrix.project
         x = np.asarray(factorization.solve(rhs))
-        rows, stiffness = np.zeros((len(rhs), 0)), np.zeros(0)
-        if len(matrix.global_rank_one) == 1:
-            pattern, c = matrix.global_rank_one[0]
-            g = it.frame.reduce_forces(pattern)
+        reduced = [it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one]
+        rows = np.stack(reduced, axis=1) if reduced else np.zeros((len(rhs), 0))  # (6N, m)
+        stiffness = np.array([c for _, c in matrix.global_rank_one])
+        if len(stiffness) == 1:
+            g, c = reduced[0], matrix.global_rank_one[0][1]
             a_inv_g = np.asarray(factorization.solve(g))
             x = x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
-        if matrix.global_rank_one:
-            rows = np.stack([it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one], axis=1)  # (6N, m)
-            stiffness = np.array([c for _, c in matrix.global_rank_one])
-            if len(stiffness) > 1:
-                x = low_rank_solve(factorization, rhs, rows, stiffness)
+        elif len(stiffness) > 1:
+            x = low_rank_solve(factorization, rhs, rows, stiffness)
         direction = Direction(x, factorization, rhs, rows, stiffness, exact)
         switched = self._switched(it, direction, retry=False)
         return direction if switched is None else Direction(switched, factorization, rhs, rows, stiffness, exact)

@@ -90,6 +90,13 @@ class RigidFrame:
         moved = self.jac.take(vertices, axis=0) @ xi.reshape(self.n_modules, 6).take(vertices // 4, axis=0)[:, :, None]
         return np.asarray(moved[:, :, 0])
 
+    def direction_rows(self, vertices: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """(6N, K): column k is J_vᵀd for vertex v = ``vertices[k]`` and unit ``directions[k]``
+        (K, 3): a unit force along d at v as its module's net force and torque."""
+        out = np.zeros((6 * self.n_modules, len(vertices)))
+        out[6 * (vertices // 4)[:, None] + np.arange(6), np.arange(len(vertices))[:, None]] = np.einsum("kcj,kc->kj", self.jac.take(vertices, axis=0), directions)
+        return out
+
     def rows(self, vertices: np.ndarray, axes: np.ndarray) -> np.ndarray:
         """(6N, K) columns Jᵀe for unit vectors e on coordinate ``axes`` of ``vertices`` (K,)."""
         out = np.zeros((6 * self.n_modules, len(vertices)))
