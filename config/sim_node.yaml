@@ -8,6 +8,7 @@ sim_node:
     rate_factor: 1.0              # simulated s per wall s (1 = real time; 0 = as fast as possible)
     command_source: tendon_cmd    # tendon_cmd: validate + ramp /tendon_cmd in-process
                                   # tendon_setpoint: follow actuation_node's /tendon_setpoint
+    setpoint_timeout: 0.0         # s (sim): tendon_setpoint only, hold while the newest is older (0: never)
     publish_every: 1              # steps between /truss/vertices + /tendon_state messages
     marker_rate_hz: 10.0          # Hz (wall), maximum rate of /truss/markers
     tendon_speed: 0.1                # m/s, in-process ramp of tendon maximum lengths

@@ -73,6 +73,16 @@ def test_cli_help() -> None:
     assert "--cycles" in out and "--rate-factor" in out and "--namespace" in out
 
 
+def test_setpoint_timeout_option_is_checked() -> None:
+    assert mj.parse_args([]).setpoint_timeout == 0.2
+    assert mj.parse_args(["--setpoint-timeout", "0"]).setpoint_timeout == 0.0
+    for bad in ("-1", "nan", "0.06"):                         # 0.06 s: under two actuation periods
+        with pytest.raises(SystemExit):
+            mj.parse_args(["--setpoint-timeout", bad])
+    argv = mj.node_commands(mj.JobOptions(setpoint_timeout=0.3), Path("bag"))["sim_node"]
+    assert "setpoint_timeout:=0.3" in argv
+
+
 def test_run_main_script_exists_and_is_executable() -> None:
     script = Path(__file__).resolve().parents[1] / "scripts" / "run-main.sh"
     assert os.access(script, os.X_OK)
@@ -82,9 +92,19 @@ def test_run_main_script_exists_and_is_executable() -> None:
     assert "scripts/setup.sh" in env and "trussbot_ros.dds_env" in env
 
 
+def phase_starts(status: list[tuple[float, bool, int, int]], phases: int) -> list[float]:
+    """Time of the first running gait_status sample of each phase of the first cycle."""
+    first: dict[int, float] = {}
+    for t, running, cycle, phase in status:
+        if running and cycle == 0:
+            first.setdefault(phase, t)
+    assert sorted(first) == list(range(phases)), first
+    return [first[k] for k in range(phases)]
+
+
 def test_end_to_end_ring_gait_cycle(tmp_path: Path, ros_domain_id: int) -> None:
     # rate factor 3: the four node processes share 2 cores; faster runs starve the actuation
-    # node on a loaded machine and its ramp lags the simulated clock
+    # node on a loaded machine (sim_node then holds for its setpoints: setpoint_timeout)
     # in a namespace: the relative topic names move the whole robot (the nodes, the recorder
     # and the job's own node follow it; /clock stays global)
     opts = mj.JobOptions(cycles=1, rate_factor=3.0, out_dir=tmp_path / "job", timeout=400.0, quiet=True,
@@ -99,19 +119,22 @@ def test_end_to_end_ring_gait_cycle(tmp_path: Path, ros_domain_id: int) -> None:
         assert result.counts.get(f"/robot1/{topic}", 0) > 0, topic
     assert not any(t.startswith(("/truss", "/tendon", "/gait")) for t in result.counts), result.counts
 
-    # the gait went through the nodes into the simulated truss: during its phase (plus a
-    # little slack for a loaded machine) every pair reaches its contracted length in the
-    # simulator's /tendon_state
+    # the gait went through the nodes into the simulated truss: from the start of its phase (as
+    # gait_status stamps it) to the phase's end plus a second, every pair reaches its contracted
+    # length in the simulator's /tendon_state. sim_node holds while actuation_node's setpoints
+    # are old (setpoint_timeout), so a starved actuation process cannot cost the tendons time.
     run = mj.read_run(result.bag, "/robot1")
     t0, t1 = result.twist.boundaries
     from trussbot_ros.actuation import load_tendon_config
 
     gait = load_tendon_config("ring").gait
-    phase = (t1 - t0) / len(gait.phases)
+    starts = phase_starts(run.status, len(gait.phases))
+    assert starts[0] == t0
+    ends = [*starts[1:], t1]
     index = {n: k for k, n in enumerate(run.tendon_names)}
     for k, pair in enumerate(gait.phases):
-        end = t0 + (k + 1) * phase + 1.0
-        window = (run.tendon_times >= t0 + k * phase) & (run.tendon_times <= end)
+        end = ends[k] + 1.0
+        window = (run.tendon_times >= starts[k]) & (run.tendon_times <= end)
         for name in pair:
             lowest = run.max_lengths[window, index[name]].min()
             if end <= run.tendon_times[-1]:

@@ -222,6 +222,40 @@ def test_follows_tendon_setpoint_when_configured(h: Harness, gripper) -> None:
     assert box["status"] == []
 
 
+def _setpoint(length: float, stamp_ns: int) -> TendonCommand:
+    msg = TendonCommand(names=["close"], lengths=[length])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    return msg
+
+
+def test_setpoint_timeout_holds_the_run_while_the_setpoints_are_old(h: Harness, gripper) -> None:
+    dt_ns = round(gripper.params.dt * 1e9)
+    node = make_node(h, gripper, command_source="tendon_setpoint", setpoint_timeout=5 * gripper.params.dt)
+    h.spin_until(lambda: node.clock_steps > 2, what="running before any setpoint (nothing to wait for)")
+    stamp = node.clock_ns
+    h.publish("/tendon_setpoint", _setpoint(0.1, stamp))
+    # the run goes on to 5 dt past the stamp, then holds there
+    h.spin_until(lambda: node.waiting_for_setpoint(), what="the hold")
+    h.spin_for(0.3)                                            # 24 steps at rate factor 4
+    assert node.clock_ns - stamp == pytest.approx(5 * dt_ns, abs=dt_ns)
+    held = node.clock_steps
+    h.publish("/tendon_setpoint", _setpoint(0.09, node.clock_ns))   # a fresh setpoint releases it
+    h.spin_until(lambda: node.clock_steps >= held + 3, what="resumed")
+    assert node.sim.tendon_max_lengths()[0] <= 0.1
+
+
+def test_setpoint_stamps_that_are_not_sim_time_never_hold(h: Harness, gripper) -> None:
+    node = make_node(h, gripper, command_source="tendon_setpoint", setpoint_timeout=2 * gripper.params.dt)
+    h.spin_until(lambda: node.clock_steps > 2, what="running")
+    wall_ns = time.time_ns()                                   # a source on wall time
+    h.publish("/tendon_setpoint", _setpoint(0.1, wall_ns))
+    h.publish("/tendon_setpoint", _setpoint(0.1, 0))           # unstamped
+    h.spin_until(lambda: node.sim.tendon_max_lengths()[0] == pytest.approx(0.1), what="setpoint applied")
+    steps = node.clock_steps
+    h.spin_until(lambda: node.clock_steps > steps + 10, what="running on, never held")
+    assert not node.waiting_for_setpoint()
+
+
 # ------------------------------------------------------------------------------ services
 def test_pause_and_resume(h: Harness, gripper) -> None:
     node = make_node(h, gripper)

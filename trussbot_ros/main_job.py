@@ -220,6 +220,7 @@ class JobOptions:
     timeout: float = 600.0              # s wall for the whole run
     quiet: bool = False
     namespace: str = ""                 # e.g. /robot1: every node's topics and services move there
+    setpoint_timeout: float = 0.2       # sim s: sim_node holds while the setpoints are older (0: never)
 
 
 @dataclass
@@ -243,7 +244,7 @@ def node_commands(opts: JobOptions, bag: Path) -> dict[str, list[str]]:
         "sim_node": [*py, "trussbot_ros.sim_node", "--ros-args", *ns, "-p", f"config:={opts.config}",
                      "-p", f"rate_factor:={opts.rate_factor}", "-p", "command_source:=tendon_setpoint",
                      "-p", f"publish_every:={opts.publish_every}", "-p", "start_paused:=true",
-                     "-p", "stats_period:=2.0"],
+                     "-p", "stats_period:=2.0", "-p", f"setpoint_timeout:={opts.setpoint_timeout}"],
         "actuation_node": [*py, "trussbot_ros.actuation_node", "--ros-args", *sim_time,
                            "-p", f"config:={opts.config}", "-p", f"tendon_speed:={opts.tendon_speed}"],
         "gait_node": [*py, "trussbot_ros.gait_node", "--ros-args", *sim_time, "-p", f"config:={opts.config}",
@@ -484,13 +485,24 @@ def parse_args(argv: Sequence[str] | None) -> JobOptions:
     ap.add_argument("--timeout", type=float, default=d.timeout, help="s wall for the whole run")
     ap.add_argument("--namespace", default=d.namespace, metavar="NS",
                     help="run the robot's nodes in this namespace (e.g. /robot1; default: the root)")
+    ap.add_argument("--setpoint-timeout", type=float, default=d.setpoint_timeout,
+                    help=("s of sim time: sim_node holds while actuation_node's newest setpoint is older, so a "
+                          "starved process delays the run instead of the tendons (0: never; default %(default)s)"))
     a = ap.parse_args(argv)
     if a.cycles < 1:
         ap.error("--cycles must be >= 1")
     if a.namespace and not a.namespace.startswith("/"):
         ap.error("--namespace must be absolute (e.g. /robot1)")
+    from .actuation_node import PARAMETERS as ACTUATION_PARAMETERS  # the job runs it at its default rate
+
+    shortest = 2.0 / float(ACTUATION_PARAMETERS["rate_hz"].default)
+    if not (a.setpoint_timeout == 0.0 or a.setpoint_timeout >= shortest):
+        # shorter: the simulator would hold before actuation_node's clock reaches its next tick
+        ap.error(f"--setpoint-timeout must be 0 (never hold) or >= {shortest:g} s (two actuation_node "
+                 f"periods), got {a.setpoint_timeout}")
     return JobOptions(a.cycles, a.config, a.rate_factor, a.step_duration, a.settle, a.publish_every,
-                      a.tendon_speed, a.out, a.timeout, namespace=a.namespace.rstrip("/"))
+                      a.tendon_speed, a.out, a.timeout, namespace=a.namespace.rstrip("/"),
+                      setpoint_timeout=a.setpoint_timeout)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

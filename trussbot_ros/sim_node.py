@@ -16,7 +16,10 @@ Topic names are relative (``-r __ns:=/robot1`` moves them all); ``/clock`` stays
 Commands (``command_source``): ``tendon_cmd`` (default) hosts the actuation stage in-process —
 ``tendon_cmd`` is validated and ramped at ``tendon_speed`` exactly as ``actuation_node`` does, in
 simulation time — so ``sim_node`` alone follows ``tendon_cmd``; ``tendon_setpoint`` follows the
-already ramped ``tendon_setpoint`` of a running ``actuation_node``.
+already ramped ``tendon_setpoint`` of a running ``actuation_node``. With ``setpoint_timeout``
+> 0 the simulation holds while the newest setpoint's stamp (simulation time: the source runs
+with ``use_sim_time:=true``) lies more than that behind its clock, so a starved or stalled
+source delays the run instead of leaving the truss on old lengths.
 
 Services: ``~/reset`` (std_srvs/Trigger: initial state, tendons at their initial lengths) and
 ``~/pause`` (std_srvs/SetBool: true pauses, false resumes). A step that raises
@@ -78,6 +81,9 @@ PARAMETERS: ParamTable = {
     "command_source": Param("string", "tendon_cmd", ("tendon_cmd: validate + ramp tendon_cmd in-process; "
                                                      "tendon_setpoint: follow tendon_setpoint (actuation_node)"),
                             choices=COMMAND_SOURCES),
+    "setpoint_timeout": Param("double", 0.0, ("command_source tendon_setpoint: hold while the newest setpoint is "
+                                              "stamped more than this behind the simulation clock (0: never hold)"),
+                              "s", minimum=0.0),
     "publish_every": Param("int", 1, "publish truss/vertices and tendon_state every N steps", "steps", minimum=1),
     "marker_rate_hz": Param("double", 10.0, "maximum rate of truss/markers per wall second (0: with every publish)",
                             "Hz", minimum=0.0),
@@ -149,6 +155,8 @@ class SimNode(GuardedNode):
         self.publish_every = int(p["publish_every"])
         self.frame_id = str(p["frame_id"])
         self.command_source = str(p["command_source"])
+        self.setpoint_timeout_ns = round(float(p["setpoint_timeout"]) * 1e9)
+        self._setpoint_stamp_ns: int | None = None
         self.limits = TendonLimits.from_tendons(self.scenario.truss.tendons)
         self.stage = ActuationStage(self.limits, float(p["tendon_speed"]), clamp=p["out_of_range"] == "clamp")
         self.messages = conv.RclpyMessages()
@@ -224,18 +232,30 @@ class SimNode(GuardedNode):
         due = (wall - self._anchor_wall) * self.rate_factor / self.dt
         return self._anchor_steps + due - self.clock_steps
 
+    def waiting_for_setpoint(self) -> bool:
+        """True while ``setpoint_timeout`` holds the run: the newest setpoint is stamped too far
+        behind the simulation clock (never before the first stamped setpoint)."""
+        stamp = self._setpoint_stamp_ns
+        return (self.setpoint_timeout_ns > 0 and stamp is not None
+                and self.clock_ns - stamp > self.setpoint_timeout_ns)
+
     # -- the loop ---------------------------------------------------------------------------
     def _on_tick(self) -> None:
         self._warn.flush()
         wall = time.monotonic()
-        if self.paused:
+        if self.waiting_for_setpoint() and not self.paused:
+            self._anchor(wall)  # resume on schedule, without a burst of the held steps
+            self._warn("held", f"waiting for tendon_setpoint: the newest is stamped "
+                       f"{(self._setpoint_stamp_ns or 0) * 1e-9:.3f} s, the simulation is at {self.clock_ns * 1e-9:.3f} s")
+        elif self.paused:
             self._anchor(wall)
             if wall - self._last_idle_publish >= 1.0:
                 self.publish_state(markers=True)
                 self._last_idle_publish = wall
         else:
             end = wall + TICK_BUDGET
-            while not self.paused and self._steps_due(wall) >= 1.0 and wall < end:
+            while (not self.paused and self._steps_due(wall) >= 1.0 and wall < end
+                   and not self.waiting_for_setpoint()):
                 self.step_once()
                 wall = time.monotonic()
             if self.rate_factor > 0 and self._steps_due(wall) > MAX_LAG * self.rate_factor / self.dt:
@@ -315,6 +335,19 @@ class SimNode(GuardedNode):
             self._warn("setpoint", f"tendon_setpoint ignored: {result.reason}")
             return
         self.sim.set_tendon_lengths(result.targets)
+        self._note_setpoint_stamp(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+
+    def _note_setpoint_stamp(self, stamp_ns: int) -> None:
+        """Keep the newest setpoint stamp for ``setpoint_timeout``; an unstamped one (0) or one
+        ahead of the simulation clock (a source on wall time) is not simulation time: warned
+        about, and it never holds the run."""
+        if self.setpoint_timeout_ns <= 0 or stamp_ns <= 0:
+            return
+        if stamp_ns > self.clock_ns + self.setpoint_timeout_ns:
+            self._warn("stamp", f"tendon_setpoint stamped {stamp_ns * 1e-9:.3f} s, ahead of the simulation "
+                       f"({self.clock_ns * 1e-9:.3f} s): is its source on use_sim_time? (setpoint_timeout ignores it)")
+            return
+        self._setpoint_stamp_ns = max(stamp_ns, self._setpoint_stamp_ns or 0)
 
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         self.sim.reset()
