@@ -341,7 +341,10 @@ class SimNode(GuardedNode):
         """Keep the newest setpoint stamp for ``setpoint_timeout``; an unstamped one (0) or one
         ahead of the simulation clock (a source on wall time) is not simulation time: warned
         about, and it never holds the run."""
-        if self.setpoint_timeout_ns <= 0 or stamp_ns <= 0:
+        if self.setpoint_timeout_ns <= 0:
+            return
+        if stamp_ns <= 0:
+            self._warn("stamp", "tendon_setpoint unstamped (0): setpoint_timeout ignores it")
             return
         if stamp_ns > self.clock_ns + self.setpoint_timeout_ns:
             self._warn("stamp", f"tendon_setpoint stamped {stamp_ns * 1e-9:.3f} s, ahead of the simulation "
