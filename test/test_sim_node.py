@@ -228,17 +228,25 @@ def _setpoint(length: float, stamp_ns: int) -> TendonCommand:
     return msg
 
 
-def test_setpoint_timeout_holds_the_run_while_the_setpoints_are_old(h: Harness, gripper) -> None:
+def test_setpoint_timeout_holds_the_run_while_the_setpoints_are_old(h: Harness, gripper, monkeypatch) -> None:
     dt_ns = round(gripper.params.dt * 1e9)
-    node = make_node(h, gripper, command_source="tendon_setpoint", setpoint_timeout=5 * gripper.params.dt)
+    timeout_ns = 10 * dt_ns
+    node = make_node(h, gripper, command_source="tendon_setpoint", setpoint_timeout=timeout_ns * 1e-9)
+    received: list[int] = []                                   # the simulation clock at each receipt
+    apply = node.sim.set_tendon_lengths                        # what _on_setpoint calls with each setpoint
+    monkeypatch.setattr(node.sim, "set_tendon_lengths", lambda lengths: (received.append(node.clock_ns), apply(lengths)))
     h.spin_until(lambda: node.clock_steps > 2, what="running before any setpoint (nothing to wait for)")
+    h.publish("/tendon_setpoint", _setpoint(0.1, 0))           # unstamped: never holds, connects
+    h.spin_until(lambda: bool(received), what="the first setpoint")
     stamp = node.clock_ns
     h.publish("/tendon_setpoint", _setpoint(0.1, stamp))
-    # the run goes on to 5 dt past the stamp, then holds there
     h.spin_until(lambda: node.waiting_for_setpoint(), what="the hold")
-    h.spin_for(0.3)                                            # 24 steps at rate factor 4
-    assert node.clock_ns - stamp == pytest.approx(5 * dt_ns, abs=dt_ns)
     held = node.clock_steps
+    h.spin_for(0.3)                                            # 24 steps at rate factor 4
+    assert node.clock_steps == held
+    # it held at the first step past stamp + timeout (or at once, had the setpoint come later)
+    expected = max(stamp + timeout_ns, received[-1])
+    assert expected < node.clock_ns <= expected + dt_ns
     h.publish("/tendon_setpoint", _setpoint(0.09, node.clock_ns))   # a fresh setpoint releases it
     h.spin_until(lambda: node.clock_steps >= held + 3, what="resumed")
     assert node.sim.tendon_max_lengths()[0] <= 0.1
