@@ -89,7 +89,7 @@ def test_uniform_couple_everts_the_ring_with_everything_on() -> None:
     solid-tetrahedron self-collision on: a couple of 0.05 N·m per module about the mean circle,
     paced by a drag along its own pattern (``drive_with_couple``), turns every module inside out,
     and after one full turn the ring is back in its own shape, same labels (it is a mechanism,
-    not a sequence of collapses). At real gravity the same couple turns it 55° in 300 steps (docs/ring-weight.md)."""
+    not a sequence of collapses). At real gravity the same couple turns it 151° in 300 steps (docs/ring-weight.md)."""
     base = config.load_scenario("ring-mm-gravity")
     params = base.params.with_overrides(self_collision=True, ground=True, friction=True)
     sim = Simulator(dataclasses.replace(base, truss=base.truss.with_tendons(()), gait=None, params=params))
