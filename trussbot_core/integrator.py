@@ -547,7 +547,7 @@ class Simulator:
         by more than half; else ``start`` itself."""
         if self._previous_q is None:
             return start
-        guess = extrapolate_motion(self._previous_q, start.q, self._templates)
+        guess = extrapolate_motion(self._previous_q, start.q, self._templates, self._template_scales, self._templates_t)
         contact = self._contact_state(start)
         if self._collision_step_limit(start.q, guess - start.q, None if contact is None else contact.result) < 1.0:
             return start

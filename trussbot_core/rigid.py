@@ -126,15 +126,22 @@ def move_and_project(
     return np.asarray(placed.reshape(-1, 3))
 
 
-def extrapolate_motion(before: np.ndarray, now: np.ndarray, templates: np.ndarray) -> np.ndarray:
+def extrapolate_motion(
+    before: np.ndarray,
+    now: np.ndarray,
+    templates: np.ndarray,
+    scales: np.ndarray | None = None,
+    transposed: np.ndarray | None = None,
+) -> np.ndarray:
     """(4N, 3): the modules of ``now`` (4N, 3) moved on once more by the rigid motion that took
     them from ``before``: centroid c + (c − c_before), rotation R·R_beforeᵀ applied again about
     c (each module's placement rotation recovered from its ``templates`` (N, 4, 3), TᵀT = σI),
-    then projected onto the templates (rigid to round-off)."""
+    then projected onto the templates (rigid to round-off). ``scales``, ``transposed``: as for
+    :func:`move_and_project`, if precomputed."""
     m0, m1 = before.reshape(-1, 4, 3), now.reshape(-1, 4, 3)
     c0, c1 = m0.mean(axis=1, keepdims=True), m1.mean(axis=1, keepdims=True)
-    t_t = np.swapaxes(templates, 1, 2)
-    scales = template_scales(templates)
+    t_t = np.swapaxes(templates, 1, 2) if transposed is None else transposed
+    scales = template_scales(templates) if scales is None else scales
     rot0, rot1 = (t_t @ (m0 - c0)) / scales, (t_t @ (m1 - c1)) / scales  # row form: arms = T @ rot
     step = np.swapaxes(rot0, 1, 2) @ rot1
     return project_modules(((m1 - c1) @ step + (2.0 * c1 - c0)).reshape(-1, 3), templates)
