@@ -28,7 +28,6 @@ import tempfile
 import time
 from collections import Counter
 from pathlib import Path
-from typing import Any
 
 from threadpoolctl import threadpool_limits
 
@@ -43,14 +42,6 @@ from trussbot_core.integrator import Simulator
 TARGET_RTF = 10.0
 
 
-def _spin_until(executor: Any, done: Any, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while not done():
-        if time.monotonic() > deadline:
-            raise TimeoutError("sim_node did not get there in time")
-        executor.spin_once(timeout_sec=0.01)
-
-
 def ring_at_rest(settle_s: float, measure_s: float) -> dict[str, float | str]:
     """Row 1: sim_node on the settled 1 g ring in this process, then the bare simulator."""
     import rclpy
@@ -61,6 +52,7 @@ def ring_at_rest(settle_s: float, measure_s: float) -> dict[str, float | str]:
     from trussbot_msgs.msg import TendonState
     from visualization_msgs.msg import MarkerArray
 
+    from trussbot_ros.main_job import spin_until
     from trussbot_ros.sim_node import SimNode, StepStats
 
     ctx = rclpy.Context()
@@ -77,10 +69,10 @@ def ring_at_rest(settle_s: float, measure_s: float) -> dict[str, float | str]:
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         executor.add_node(probe)
-        _spin_until(executor, lambda: node.clock_ns * 1e-9 >= settle_s, timeout=600.0)
+        spin_until(executor, lambda: node.clock_ns * 1e-9 >= settle_s, 600.0, "the ring to settle")
         node.stats = StepStats(wall_start=time.monotonic())
         start_steps, start_wall = node.clock_steps, time.monotonic()
-        _spin_until(executor, lambda: time.monotonic() - start_wall >= measure_s, timeout=measure_s + 60.0)
+        spin_until(executor, lambda: time.monotonic() - start_wall >= measure_s, measure_s + 60.0, "the measurement")
         stats = node.stats.summary(time.monotonic())
         steps = node.clock_steps - start_steps
         t0 = time.perf_counter()

@@ -330,14 +330,7 @@ class Orchestrator:
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str,
                    procs: dict[str, subprocess.Popen[bytes]] | None = None) -> None:
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            for name, proc in (procs or {}).items():
-                if proc.poll() is not None:
-                    raise RuntimeError(f"{name} exited with {proc.returncode} while waiting for {what}")
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
-            self.executor.spin_once(timeout_sec=0.05)
+        spin_until(self.executor, predicate, timeout, what, procs)
 
     def recorder_subscribed(self, topics: Sequence[str]) -> bool:
         return all(any(i.node_name == "bag_recorder" for i in self.node.get_subscriptions_info_by_topic(
@@ -356,6 +349,20 @@ class Orchestrator:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.ctx)
+
+
+def spin_until(executor: Any, predicate: Callable[[], bool], timeout: float, what: str,
+               procs: dict[str, subprocess.Popen[bytes]] | None = None) -> None:
+    """Spin ``executor`` until ``predicate()`` holds; TimeoutError after ``timeout`` s (wall),
+    RuntimeError as soon as one of ``procs`` has exited."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        for name, proc in (procs or {}).items():
+            if proc.poll() is not None:
+                raise RuntimeError(f"{name} exited with {proc.returncode} while waiting for {what}")
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
+        executor.spin_once(timeout_sec=0.05)
 
 
 def _rtf(samples: list[tuple[float, float]], t0: float, t1: float) -> float:
