@@ -11,7 +11,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -222,6 +222,22 @@ def truss_pixels(img: np.ndarray) -> dict[str, float]:
     return {"blue": float(blue.sum() / n), "dark": float(dark.sum() / n), "ground": float(ground.sum() / n)}
 
 
+def loaded_truss_pixels(url: str, out: Path, loaded: Callable[[dict[str, float]], bool],
+                        attempts: int = 3) -> dict[str, float]:
+    """:func:`truss_pixels` of a screenshot of ``url`` once the page has loaded: a fresh browser
+    up to ``attempts`` times while ``loaded`` (the test's own criterion) does not hold yet. The
+    scene and its controls arrive over viser's websocket, which Chromium's virtual time does not
+    wait for: one CI screenshot caught the truss drawn but still washed out and the control panel
+    empty (blue 0.0002, ground 0.0005). Every attempt's shares are printed."""
+    shares: dict[str, float] = {}
+    for attempt in range(1, attempts + 1):
+        shares = truss_pixels(screenshot(url, out))
+        print(f"pixel shares (attempt {attempt}): {shares}")
+        if loaded(shares):
+            break
+    return shares
+
+
 @pytest.fixture
 def viewer_proc(tmp_path: Path) -> Iterator[Any]:
     procs: list[subprocess.Popen[str]] = []
@@ -261,9 +277,11 @@ def test_replay_page_shows_the_truss_in_chromium(run_dir: Path, tmp_path: Path, 
     print(f"\ntrussbot view sockets: {', '.join(map(str, sockets))}")
     assert any(s.proto == "tcp" and s.port == port and s.state == "0A" for s in sockets), sockets
     assert not non_loopback(sockets), [str(s) for s in non_loopback(sockets)]
-    shares = truss_pixels(screenshot(url, tmp_path / "replay.png"))
-    print(f"pixel shares: {shares}")
-    assert shares["blue"] > 0.01 and shares["dark"] > 0.001 and shares["ground"] > 0.05, shares
+    def shows_the_truss(shares: dict[str, float]) -> bool:
+        return shares["blue"] > 0.01 and shares["dark"] > 0.001 and shares["ground"] > 0.05
+
+    shares = loaded_truss_pixels(url, tmp_path / "replay.png", shows_the_truss)
+    assert shows_the_truss(shares), shares
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=30) == 0
 
@@ -295,15 +313,17 @@ def test_live_page_follows_sim_node_in_a_namespace(tmp_path: Path, ros_env: dict
         port = free_port()
         proc, url = viewer_proc(["--live", "--namespace", ns, "--port", str(port)], env=ros_env)
         time.sleep(3.0)  # first messages
-        shares = truss_pixels(screenshot(url, tmp_path / "live.png"))
-        print(f"\nlive pixel shares: {shares}")
+        def shows_the_truss(shares: dict[str, float]) -> bool:
+            return shares["blue"] > 0.01 and shares["dark"] > 0.001
+
+        shares = loaded_truss_pixels(url, tmp_path / "live.png", shows_the_truss)
         sockets = process_tree_sockets(proc.pid)
         print(f"trussbot view --live sockets: {', '.join(map(str, sockets))}")
         assert any(s.proto == "tcp" and s.port == port for s in sockets)
         assert any(s.proto == "udp" for s in sockets)          # its DDS participant
         assert not non_loopback(sockets), [str(s) for s in non_loopback(sockets)]
         assert sim.poll() is None, (tmp_path / "sim_node.log").read_text()
-        assert shares["blue"] > 0.01 and shares["dark"] > 0.001, shares
+        assert shows_the_truss(shares), shares
     finally:
         sim.send_signal(signal.SIGINT)
         try:
