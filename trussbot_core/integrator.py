@@ -512,9 +512,8 @@ class Simulator:
             if update <= p.newton_tol and scale == 1.0:
                 converged = True  # the iterate is within newton_tol of where Newton goes next: keep it
                 break
-            retry = self._retry_direction(it, direction)
             trial, accepted = self._line_search(it, direction.xi, scale)
-            if not accepted and retry is not None:
+            if not accepted and (retry := self._retry_direction(it, direction)) is not None:
                 trial = self._line_search(it, retry, self._move_length(it, retry)[1])[0]
             it = trial
         q_new = it.q
