@@ -10,7 +10,10 @@ Prints three tables:
 2. per-step cost against N (chains of N modules lying on the ground, gravity, friction,
    collision and two tendons on, timed once settled: ``settle_until_steady``), with the fitted
    exponent of cost ∝ N^p;
-3. what a step spends its time on (cProfile of 200 ring steps, by own time; ``--no-profile``
+3. what the everting ring's Newton iterations come from: its first ``ABLATION_STEPS`` steps
+   with the ground's friction, the ground itself or self-collision switched off, iterations per
+   step and time against the full model in the same process;
+4. what a step spends its time on (cProfile of 200 ring steps, by own time; ``--no-profile``
    skips it).
 Timings are wall-clock, best of a few repeats; ratios are taken within the same process.
 """
@@ -19,10 +22,14 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import dataclasses
 import io
 import json
 import pstats
 import time
+from collections.abc import Callable
+from functools import partial
+from typing import Any
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -77,13 +84,24 @@ class DenseReference:
         self.q = project_modules(q + dq, self.sim._templates)
 
 
-def timed(fn, repeats: int = 3) -> float:  # type: ignore[no-untyped-def]
+def timed(fn: Callable[[], object], repeats: int = 3) -> float:
     best = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         best = min(best, time.perf_counter() - t0)
     return float(best)
+
+
+def repeat_step(step: Callable[[], object], n: int) -> None:
+    """Call ``step`` ``n`` times (a timed run of a bare step loop)."""
+    for _ in range(n):
+        step()
+
+
+def run_fresh(runner: Callable[[Simulator, int], None], scenario: Scenario, steps: int) -> None:
+    """``runner`` (``run_gait``, ``run_gripper``) on a new simulator of ``scenario``."""
+    runner(Simulator(scenario), steps)
 
 
 #: Newton iterations of the last ``run_gait`` / ``run_gripper`` call.
@@ -120,15 +138,11 @@ def paper_runs(quick: bool) -> list[dict[str, float | str]]:
     for name, runner in (("gripper", run_gripper), ("ring", run_gait)):
         steps, matlab = PAPER_SECONDS[name]
         scenario = load_scenario(RUN_CONFIGS[name])
-
-        def ours(scenario: Scenario = scenario, runner=runner, steps: int = steps) -> None:  # type: ignore[no-untyped-def]
-            runner(Simulator(scenario), steps)
-
-        wall = timed(ours, repeats=1 if quick else 3)
+        wall = timed(partial(run_fresh, runner, scenario, steps), repeats=1 if quick else 3)
         iterations = float(np.mean(ITERATIONS))
         ref = DenseReference(scenario)
         ref_steps = 20 if quick else 60
-        ref_wall = timed(lambda ref=ref, n=ref_steps: [ref.step() for _ in range(n)], repeats=1) / ref_steps * steps
+        ref_wall = timed(partial(repeat_step, ref.step, ref_steps), repeats=1) / ref_steps * steps
         rows.append(
             {
                 "run": name,
@@ -183,13 +197,49 @@ def scaling(max_modules: int, quick: bool) -> tuple[list[dict[str, float]], floa
         sim.set_tendon_lengths({t.name: 0.8 * t.length for t in sc.truss.tendons})
         settled = settle_until_steady(sim)
         steps = 20 if quick else max(20, int(4000 / n))
-        wall = timed(lambda sim=sim, steps=steps: [sim.step() for _ in range(steps)], repeats=2) / steps
+        wall = timed(partial(repeat_step, sim.step, steps), repeats=2) / steps
         rows.append({"modules": n, "settle_steps": settled, "ms_per_step": 1e3 * wall, "us_per_module_step": 1e6 * wall / n})
     steady = [r for r in rows if r["settle_steps"] < SETTLE_MAX_STEPS]  # a chain still folding is not a steady cost
     ns = np.array([r["modules"] for r in steady], float)
     ts = np.array([r["ms_per_step"] for r in steady], float)
     exponent = float(np.polyfit(np.log(ns), np.log(ts), 1)[0]) if len(ns) > 1 else float("nan")
     return rows, exponent
+
+
+#: Steps of the everting ring each ``ablation`` variant runs (a third of its 1200-step cycle).
+ABLATION_STEPS = 400
+#: The variants of ``ablation``: a label and the model parameters it changes.
+ABLATION_VARIANTS: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("everything on", {}),
+    ("no self-collision", {"self_collision": False}),
+    ("no friction", {"friction": False}),
+    ("no ground (nor friction)", {"ground": False, "friction": False}),
+)
+
+
+def ablation(quick: bool) -> list[dict[str, float | str]]:
+    """Iterations per step and cost of the everting ring's gait with one kind of term off."""
+    base = load_scenario(RUN_CONFIGS["ring"])
+    steps = ABLATION_STEPS // 2 if quick else ABLATION_STEPS
+    rows: list[dict[str, float | str]] = []
+    for label, changes in ABLATION_VARIANTS:
+        scenario = dataclasses.replace(base, params=dataclasses.replace(base.params, **changes))
+        wall = timed(partial(run_fresh, run_gait, scenario, steps), repeats=1)
+        iterations = np.array(ITERATIONS)
+        rows.append(
+            {
+                "variant": label,
+                "steps": steps,
+                "iterations_per_step": float(iterations.mean()),
+                "steps_at_cap": int(np.count_nonzero(iterations >= scenario.params.newton_max_iter)),
+                "ms_per_iteration": 1e3 * wall / iterations.sum(),
+                "wall_s": wall,
+            }
+        )
+    full = float(rows[0]["wall_s"])
+    for row in rows:
+        row["time_vs_full"] = float(row["wall_s"]) / full
+    return rows
 
 
 def profile_ring(steps: int = 200) -> str:
@@ -225,11 +275,19 @@ def main() -> None:
         for s in scale:
             print(f"| {s['modules']} | {s['settle_steps']} | {s['ms_per_step']:.2f} | {s['us_per_module_step']:.1f} |")
         print(f"\nfitted cost ∝ N^{exponent:.2f} (over the chains that settled within {SETTLE_MAX_STEPS} steps)")
+        terms = ablation(args.quick)
+        print("\n| ring-mm-gravity gait | steps | Newton iterations / step | steps at the cap | ms / iteration | wall s | × everything on |")
+        print("|---|---|---|---|---|---|---|")
+        for t in terms:
+            print(
+                f"| {t['variant']} | {t['steps']} | {t['iterations_per_step']:.2f} | {t['steps_at_cap']} | "
+                f"{t['ms_per_iteration']:.2f} | {t['wall_s']:.1f} | {t['time_vs_full']:.2f} |"
+            )
         if not args.no_profile:
             print(profile_ring())
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"paper_runs": rows, "scaling": scale, "exponent": exponent}, fh, indent=2)
+            json.dump({"paper_runs": rows, "scaling": scale, "exponent": exponent, "ablation": terms}, fh, indent=2)
 
 
 if __name__ == "__main__":
