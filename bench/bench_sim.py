@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/bench_sim.py [--quick] [--max-modules 1000] [--json out.json] [--no-profile]
 
-Prints three tables:
+Prints four tables:
 1. the paper's runs — gripper 2311 steps, ring 1200 steps (gait on) — wall time and steps/s,
    against the paper's MATLAB timings (25 s, 196.7 s on an i7-6700) and against a
    straightforward dense reference step of the same model run in this process (vertex-space
