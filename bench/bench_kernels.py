@@ -16,7 +16,9 @@ import argparse
 import sys
 import timeit
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,17 +38,17 @@ def main() -> None:
     ap.add_argument("--number", type=int, default=20000)
     args = ap.parse_args()
     rng = np.random.default_rng(0)
-    cases: list[tuple[str, str, Callable[[], np.ndarray], Callable[[], np.ndarray]]] = []
+    cases: list[tuple[str, str, Callable[[], Any], Callable[[], Any]]] = []  # the norm is typed as a scalar
     for k in (5, 35, 124, 1000):  # pairs within d_max, broad-phase candidates, ring vertices, a large truss
         a, b = rng.normal(size=(k, 3)), rng.normal(size=(k, 3))
-        cases.append(("norms", f"({k}, 3)", lambda a=a: norms(a), lambda a=a: np.linalg.norm(a, axis=-1)))
-        cases.append(("cross", f"({k}, 3)", lambda a=a, b=b: cross(a, b), lambda a=a, b=b: np.cross(a, b)))
+        cases.append(("norms", f"({k}, 3)", partial(norms, a), partial(np.linalg.norm, a, axis=-1)))
+        cases.append(("cross", f"({k}, 3)", partial(cross, a, b), partial(np.cross, a, b)))
     ea, eb = rng.normal(size=(35, 6, 1, 3)), rng.normal(size=(35, 1, 6, 3))
     cases.append(("cross", "(35, 6, 1, 3) x (35, 1, 6, 3)", lambda: cross(ea, eb), lambda: np.cross(ea, eb)))
     exact = len(cases)  # the cases above give numpy's bits; the determinants below its round-off
     for n in (31, 124):  # the ring's modules; a larger truss
         m = rng.normal(size=(n, 3, 3))
-        cases.append(("det", f"({n}, 3, 3)", lambda m=m: determinants(m), lambda m=m: np.linalg.det(m)))
+        cases.append(("det", f"({n}, 3, 3)", partial(determinants, m), partial(np.linalg.det, m)))
     print(f"{'kernel':>6} {'shape':>30} {'kernel us':>10} {'numpy us':>9} {'ratio':>6}")
     for index, (name, shape, kernel, reference) in enumerate(cases):
         if index < exact:

@@ -27,6 +27,7 @@ import sys
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 from threadpoolctl import threadpool_limits
@@ -41,6 +42,15 @@ from trussbot_core.integrator import Simulator
 #: The real-time factor sim_node is to keep on the ring.
 TARGET_RTF = 10.0
 
+
+
+def counter(counts: Counter[str], topic: str) -> Callable[[object], None]:
+    """A subscription callback that counts the messages of ``topic`` in ``counts``."""
+
+    def count(_message: object) -> None:
+        counts.update([topic])
+
+    return count
 
 def ring_at_rest(settle_s: float, measure_s: float) -> dict[str, float | str]:
     """Row 1: sim_node on the settled 1 g ring in this process, then the bare simulator."""
@@ -65,7 +75,7 @@ def ring_at_rest(settle_s: float, measure_s: float) -> dict[str, float | str]:
         counts: Counter[str] = Counter()
         for msg_type, topic in ((PointCloud2, "truss/vertices"), (TendonState, "tendon_state"),
                                 (MarkerArray, "truss/markers"), (Clock, "/clock")):
-            probe.create_subscription(msg_type, topic, lambda _m, t=topic: counts.update([t]), 100)
+            probe.create_subscription(msg_type, topic, counter(counts, topic), 100)
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         executor.add_node(probe)

@@ -4,7 +4,7 @@
 #   bash scripts/run-tests.sh [pytest args...]     e.g.  -k roundtrip   or   -x test/test_x.py
 #
 # Environment:
-#   TRUSSBOT_LINT=strict|warn|off   ruff check + mypy trussbot_core trussbot_ros: fail the run on findings (default),
+#   TRUSSBOT_LINT=strict|warn|off   ruff check + mypy (trussbot_core trussbot_ros strict, bench tools): fail the run on findings (default),
 #                                   report only, or skip
 #   TRUSSBOT_SKIP_COLCON=1          skip the colcon workspace build test (~25 s)
 #   TRUSSBOT_BROWSER=auto|off       auto (default): install headless Chromium for the viewer's
@@ -30,8 +30,8 @@ if [[ "$LINT" != "off" ]]; then
   echo "== ruff check"
   "$PY" -m ruff check --no-cache . || lint_failed=1
   if [[ -d trussbot_core ]]; then
-    echo "== mypy trussbot_core trussbot_ros (strict: pyproject.toml)"
-    "$PY" -m mypy trussbot_core trussbot_ros || lint_failed=1
+    echo "== mypy trussbot_core trussbot_ros (strict: pyproject.toml), bench tools"
+    "$PY" -m mypy trussbot_core trussbot_ros bench tools || lint_failed=1
   fi
   if [[ "$lint_failed" == 1 ]]; then
     if [[ "$LINT" == "strict" ]]; then

@@ -34,6 +34,7 @@ import dataclasses
 import json
 import sys
 import time
+from collections.abc import Sequence
 from itertools import combinations
 from multiprocessing import Pool
 from pathlib import Path
@@ -44,7 +45,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from trussbot_core import scenarios
-from trussbot_core.config import GaitPattern, Scenario, load_scenario
+from trussbot_core.config import Scenario, load_scenario
+from trussbot_core.gait import GaitPattern
 from trussbot_core.integrator import SimulationDiverged, Simulator
 from trussbot_core.params import ModelParams
 from trussbot_core.topology import Tendon
@@ -221,7 +223,7 @@ def layout_scenario(base: Scenario, phases: list[dict[str, Any]], extra: float, 
     for k, ph in enumerate(phases):
         for m, ((a, b), end) in enumerate(zip(ph["tendons"], ph["end_lengths"], strict=False)):
             name = f"pair{k + 1}_{'ab'[m]}"
-            tendons.append(Tendon(name, tuple(a), tuple(b), 0.3, 0.005, 0.3))
+            tendons.append(Tendon(name, _corner(a), _corner(b), 0.3, 0.005, 0.3))
             contracted[name] = max(end - extra, 0.006)
     names = [t.name for t in tendons]
     rel = released or {n: 0.3 for n in names}
@@ -269,7 +271,7 @@ def layout_to_scenario(base: Scenario, lay: Layout, steps_per_phase: int, releas
     rel: dict[str, float] = {}
     for k, ((a, b), c) in enumerate(zip(lay.tendons, lay.contracted, strict=False)):
         name = f"pair{k // 2 + 1}_{'ab'[k % 2]}"
-        tendons.append(Tendon(name, tuple(a), tuple(b), 0.3, 0.005, 0.3))
+        tendons.append(Tendon(name, _corner(a), _corner(b), 0.3, 0.005, 0.3))
         contracted[name] = float(c)
         rel[name] = float(released[k]) if released is not None else 0.3
     n_phases = len(lay.tendons) // 2
@@ -347,7 +349,7 @@ def refine(base: Scenario, start: Layout, joints: list[Joint], cands: list[tuple
                     state = cur_res["starts"][phase]
                     for _attempt in range(50):
                         x, y = cands[int(rng.integers(len(cands)))]
-                        pairs = [((tuple(a), tuple(b))) for a, b in lay.tendons]
+                        pairs = [(_corner(a), _corner(b)) for a, b in lay.tendons]
                         trial_joints = [_joint_pair_of(joints, t) for t in pairs]
                         trial_joints[k] = (joints[x], joints[y])
                         spools = buildable(trial_joints)
@@ -387,6 +389,11 @@ def retarget(base: Scenario, lay: Layout, ratio: float, iters: int, steps_per_ph
             raise RuntimeError(f"retarget iteration {it + 1}: {res['reason']}")
         log(f"retarget {it + 1}: mean twist per cycle {np.round(res['per_cycle_deg'], 1)}, tracked {np.round(res['tracked_per_cycle_deg'], 1)}, gap {1e3 * res['gap']:.1f} mm")
     return lay, res
+
+
+def _corner(corner: Sequence[int]) -> tuple[int, int]:
+    """A (module, corner) pair as ints (a layout read back from JSON holds lists)."""
+    return int(corner[0]), int(corner[1])
 
 
 def _joint_pair_of(joints: list[Joint], tendon: tuple[tuple[int, int], tuple[int, int]]) -> tuple[Joint, Joint]:
