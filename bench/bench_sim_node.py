@@ -43,7 +43,6 @@ from trussbot_core.integrator import Simulator
 TARGET_RTF = 10.0
 
 
-
 def counter(counts: Counter[str], topic: str) -> Callable[[object], None]:
     """A subscription callback that counts the messages of ``topic`` in ``counts``."""
 
@@ -51,6 +50,7 @@ def counter(counts: Counter[str], topic: str) -> Callable[[object], None]:
         counts.update([topic])
 
     return count
+
 
 def ring_at_rest(settle_s: float, measure_s: float) -> dict[str, float | str]:
     """Row 1: sim_node on the settled 1 g ring in this process, then the bare simulator."""
