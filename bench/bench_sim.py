@@ -27,7 +27,7 @@ import io
 import json
 import pstats
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from functools import partial
 from typing import Any
 
@@ -91,6 +91,13 @@ def timed(fn: Callable[[], object], repeats: int = 3) -> float:
         fn()
         best = min(best, time.perf_counter() - t0)
     return float(best)
+
+
+def markdown_table(columns: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
+    """A Markdown table of ``columns`` (header cells) and ``rows`` (already formatted cells)."""
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
 
 
 def repeat_step(step: Callable[[], object], n: int) -> None:
@@ -262,27 +269,24 @@ def main() -> None:
     args = ap.parse_args()
     with threadpool_limits(1, user_api="blas"):
         rows = paper_runs(args.quick)
-        print("| run | steps | wall s | steps/s | Newton iterations / step | ms / iteration | MATLAB s (i7-6700) | × MATLAB | dense reference s | × dense |")
-        print("|---|---|---|---|---|---|---|---|---|---|")
-        for r in rows:
-            print(
-                f"| {r['run']} | {r['steps']} | {r['wall_s']:.2f} | {r['steps_per_s']:.0f} | {r['iterations_per_step']:.1f} | "
-                f"{r['ms_per_iteration']:.3f} | {r['matlab_s']} | "
-                f"{r['speedup_vs_matlab']:.0f} | {r['dense_reference_s']:.1f} | {r['speedup_vs_dense']:.1f} |"
-            )
+        paper_columns = ["run", "steps", "wall s", "steps/s", "Newton iterations / step", "ms / iteration",
+                         "MATLAB s (i7-6700)", "× MATLAB", "dense reference s", "× dense"]
+        print(markdown_table(paper_columns, (
+            [str(r["run"]), str(r["steps"]), f"{r['wall_s']:.2f}", f"{r['steps_per_s']:.0f}", f"{r['iterations_per_step']:.1f}",
+             f"{r['ms_per_iteration']:.3f}", str(r["matlab_s"]), f"{r['speedup_vs_matlab']:.0f}",
+             f"{r['dense_reference_s']:.1f}", f"{r['speedup_vs_dense']:.1f}"]
+            for r in rows)))
         scale, exponent = scaling(args.max_modules, args.quick)
-        print("\n| modules | settling steps | ms / step | µs / (module·step) |\n|---|---|---|---|")
-        for s in scale:
-            print(f"| {s['modules']} | {s['settle_steps']} | {s['ms_per_step']:.2f} | {s['us_per_module_step']:.1f} |")
+        print("\n" + markdown_table(["modules", "settling steps", "ms / step", "µs / (module·step)"], (
+            [str(s["modules"]), str(s["settle_steps"]), f"{s['ms_per_step']:.2f}", f"{s['us_per_module_step']:.1f}"] for s in scale)))
         print(f"\nfitted cost ∝ N^{exponent:.2f} (over the chains that settled within {SETTLE_MAX_STEPS} steps)")
         terms = ablation(args.quick)
-        print("\n| ring-mm-gravity gait | steps | Newton iterations / step | steps at the cap | ms / iteration | wall s | × everything on |")
-        print("|---|---|---|---|---|---|---|")
-        for t in terms:
-            print(
-                f"| {t['variant']} | {t['steps']} | {t['iterations_per_step']:.2f} | {t['steps_at_cap']} | "
-                f"{t['ms_per_iteration']:.2f} | {t['wall_s']:.1f} | {t['time_vs_full']:.2f} |"
-            )
+        ablation_columns = ["ring-mm-gravity gait", "steps", "Newton iterations / step", "steps at the cap", "ms / iteration",
+                            "wall s", "× everything on"]
+        print("\n" + markdown_table(ablation_columns, (
+            [str(t["variant"]), str(t["steps"]), f"{t['iterations_per_step']:.2f}", str(t["steps_at_cap"]),
+             f"{t['ms_per_iteration']:.2f}", f"{t['wall_s']:.1f}", f"{t['time_vs_full']:.2f}"]
+            for t in terms)))
         if not args.no_profile:
             print(profile_ring())
     if args.json:

@@ -34,7 +34,7 @@ from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_sim import run_gait
+from bench_sim import markdown_table, run_gait
 
 from trussbot_core.config import load_scenario
 from trussbot_core.integrator import Simulator
@@ -138,12 +138,12 @@ def main() -> None:
     dds_env.apply(os.environ)
     with threadpool_limits(1, user_api="blas"):
         rows = [ring_at_rest(args.settle, 4.0 if args.quick else 10.0), everting_gait(1 if args.quick else 2)]
-    print("| run | steps | sim_node RTF | step ms | publish ms | bare simulator RTF | node / bare | target |")
-    print("|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        split = "| – | – |" if "twist_deg" in r else f"| {r['step_ms']:.2f} | {r['publish_ms']:.2f} |"
-        print(f"| {r['run']} | {r['steps']} | {r['node_rtf']:.2f} {split} {r['core_rtf']:.2f} | "
-              f"{r['node_share']:.2f} | >= {TARGET_RTF:g} |")
+    columns = ["run", "steps", "sim_node RTF", "step ms", "publish ms", "bare simulator RTF", "node / bare", "target"]
+    print(markdown_table(columns, (
+        [str(r["run"]), str(r["steps"]), f"{r['node_rtf']:.2f}",
+         *(("–", "–") if "twist_deg" in r else (f"{r['step_ms']:.2f}", f"{r['publish_ms']:.2f}")),
+         f"{r['core_rtf']:.2f}", f"{r['node_share']:.2f}", f">= {TARGET_RTF:g}"]
+        for r in rows)))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
 
