@@ -230,7 +230,7 @@ def ablation(quick: bool) -> list[dict[str, float | str]]:
     steps = ABLATION_STEPS // 2 if quick else ABLATION_STEPS
     rows: list[dict[str, float | str]] = []
     for label, changes in ABLATION_VARIANTS:
-        scenario = dataclasses.replace(base, params=dataclasses.replace(base.params, **changes))
+        scenario = dataclasses.replace(base, params=base.params.with_overrides(**changes))
         wall = timed(partial(run_fresh, run_gait, scenario, steps), repeats=1)
         iterations = np.array(ITERATIONS)
         rows.append(
