@@ -32,6 +32,8 @@ setup(
         "rosbags>=0.10",
         "pyserial>=3.5",
         "threadpoolctl>=3.1",
+        # compiled.py: the step's per-vertex loops (0.59: the first with Python 3.12, Jazzy's)
+        "numba>=0.59",
         # trussbot view: 3D viewer in the browser; the web client ships inside the wheel
         "viser>=1.0,<2",
         # trussbot optimize: CMA-ES and the Dask cluster that runs its evaluations

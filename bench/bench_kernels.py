@@ -4,8 +4,7 @@ bits they give, on the simulation's array sizes (one process; each pair checked 
 Run: ``python bench/bench_kernels.py [--repeat 7] [--number 20000]``.
 
 Rows: ``norms`` vs ``np.linalg.norm(a, axis=-1)``, ``cross`` vs ``np.cross`` (rows of 3-vectors,
-and the (K, 6, 36) edge-pair broadcast of the exact tetrahedron distance), ``determinants`` vs
-``np.linalg.det`` on stacks of 3 × 3 matrices (equal to round-off). Times are the best of
+and the (K, 6, 36) edge-pair broadcast of the exact tetrahedron distance). Times are the best of
 ``--repeat`` runs of ``--number`` calls; ratio = numpy time / kernel time (> 1: the kernel is
 cheaper).
 """
@@ -24,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from trussbot_core.kernels import cross, determinants, norms
+from trussbot_core.kernels import cross, norms
 
 
 def best_us(fn: Callable[[], object], repeat: int, number: int) -> float:
@@ -45,16 +44,9 @@ def main() -> None:
         cases.append(("cross", f"({k}, 3)", partial(cross, a, b), partial(np.cross, a, b)))
     ea, eb = rng.normal(size=(35, 6, 1, 3)), rng.normal(size=(35, 1, 6, 3))
     cases.append(("cross", "(35, 6, 1, 3) x (35, 1, 6, 3)", lambda: cross(ea, eb), lambda: np.cross(ea, eb)))
-    exact = len(cases)  # the cases above give numpy's bits; the determinants below its round-off
-    for n in (31, 124):  # the ring's modules; a larger truss
-        m = rng.normal(size=(n, 3, 3))
-        cases.append(("det", f"({n}, 3, 3)", partial(determinants, m), partial(np.linalg.det, m)))
     print(f"{'kernel':>6} {'shape':>30} {'kernel us':>10} {'numpy us':>9} {'ratio':>6}")
-    for index, (name, shape, kernel, reference) in enumerate(cases):
-        if index < exact:
-            assert np.array_equal(kernel(), reference()), f"{name} {shape}: not the numpy form's bits"
-        else:
-            np.testing.assert_allclose(kernel(), reference(), rtol=1e-12, atol=1e-13)
+    for name, shape, kernel, reference in cases:
+        assert np.array_equal(kernel(), reference()), f"{name} {shape}: not the numpy form's bits"
         t_kernel = best_us(kernel, args.repeat, args.number)
         t_numpy = best_us(reference, args.repeat, args.number)
         print(f"{name:>6} {shape:>30} {t_kernel:>10.2f} {t_numpy:>9.2f} {t_numpy / t_kernel:>6.1f}")

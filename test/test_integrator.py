@@ -287,7 +287,7 @@ def test_rodrigues_of_the_negated_vector_is_the_exact_transpose() -> None:
 
 
 def test_move_and_project_with_precomputed_templates_and_mirrored_modules() -> None:
-    """The precomputed scales and transposes give the same bits; a module mirrored relative to
+    """The precomputed scales give the same bits; a module mirrored relative to
     its template (orthogonal X with det −1) takes the SVD path (the Kabsch placement of its
     template, not a reflection)."""
     from trussbot_core.rigid import template_scales
@@ -300,8 +300,7 @@ def test_move_and_project_with_precomputed_templates_and_mirrored_modules() -> N
     xi = np.concatenate([rng.normal(scale=1e-3, size=(6, 3)), rng.normal(scale=0.05, size=(6, 3))], axis=1).ravel()
     frame = RigidFrame(rigid)
     plain = move_and_project(frame, xi, templates)
-    transposed = np.ascontiguousarray(np.swapaxes(templates, 1, 2))
-    np.testing.assert_array_equal(move_and_project(frame, xi, templates, template_scales(templates), transposed), plain)
+    np.testing.assert_array_equal(move_and_project(frame, xi, templates, template_scales(templates)), plain)
     mirrored = rigid.copy()
     mirrored[4:8] = rigid[[5, 4, 6, 7]]  # module 1 reflected: same corners, opposite orientation
     expected = project_modules(move_modules(mirrored, xi), templates)

@@ -1,11 +1,11 @@
-"""The row-wise kernels give the bits of the numpy forms they replace (determinants: to round-off)."""
+"""The row-wise kernels give the bits of the numpy forms they replace."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from trussbot_core.kernels import cross, determinants, norms
+from trussbot_core.kernels import cross, norms
 
 
 @pytest.mark.parametrize("shape", [(0, 3), (1, 3), (5, 3), (124, 3), (7, 2), (16, 4, 4, 3), (300, 6, 3)])
@@ -21,7 +21,3 @@ def test_cross_is_np_cross_bit_for_bit(shape_a: tuple[int, ...], shape_b: tuple[
     a, b = rng.normal(size=shape_a), rng.normal(size=shape_b) * 1e-3
     np.testing.assert_array_equal(cross(a, b), np.cross(a, b))
 
-
-def test_determinants_match_numpy() -> None:
-    a = np.random.default_rng(8).normal(size=(40, 3, 3))
-    np.testing.assert_allclose(determinants(a), np.linalg.det(a), rtol=1e-13, atol=1e-14)

@@ -23,12 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from .barrier import barrier_potential
+from . import compiled
+from .barrier import DEFAULT_BETA_MAX
 from .collision import CollisionResult, SelfCollision
 from .forces import (
     AnchoredFriction,
     TendonForces,
-    anchored_friction,
     ground_contact,
     saturated_tension,
     slid_anchors,
@@ -183,8 +183,7 @@ class JointSprings(Force):
         self.springs = springs
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
-        energy, grad = self.springs.energy_gradient(q, edge_forces=False)  # Jᵀ∇E_edge = 0: rigid modules
-        total -= grad
+        energy = self.springs.add_joint_forces(q, total)  # Jᵀ∇E_edge = 0: rigid modules
         return Term(energy, energy)
 
 
@@ -196,18 +195,19 @@ class Tendons(Force):
     (``forces.stalled_lengths``)."""
 
     def __init__(self, pairs: np.ndarray, gamma_t: float, max_lengths: np.ndarray, max_tension: float = 0.0) -> None:
-        self.pairs = pairs
+        self.pairs = np.ascontiguousarray(pairs, dtype=np.int64)
         self.gamma_t = gamma_t
         self.max_lengths = max_lengths
         self.max_tension = max_tension
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
+        if self.max_tension <= 0.0:  # linear tendons: one compiled loop
+            forces, tensions, lengths, directions, energy = compiled.tendon_pull(q, self.pairs, self.max_lengths, self.gamma_t, total)
+            return Term(energy, TendonForces(forces, tensions, lengths, directions))
         tendons = tendon_forces(q, self.pairs, self.max_lengths, self.gamma_t, self.max_tension)
         total += tendons.forces
         stretch = np.maximum(tendons.lengths - self.max_lengths, 0.0)
-        if self.max_tension > 0.0:
-            return Term(float(saturated_tension(stretch, self.gamma_t, self.max_tension)[2].sum()), tendons)
-        return Term(0.5 * self.gamma_t * float(stretch @ stretch), tendons)
+        return Term(float(saturated_tension(stretch, self.gamma_t, self.max_tension)[2].sum()), tendons)
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
         matrix.pair_blocks.append(tendon_blocks(term.data, self.max_lengths, self.gamma_t, self.max_tension))
@@ -261,9 +261,9 @@ class Ground(Force):
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
         p = self.params
-        ground = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height)
-        total[:, 2] += ground.normal
-        return Term(p.gamma_n * float(barrier_potential(ground.heights, p.ground_d_min, p.ground_d_max).sum()), ground.stiffness)
+        normal, stiffness, energy = compiled.ground_barrier(q, p.ground_height, p.gamma_n, p.ground_d_min, p.ground_d_max, DEFAULT_BETA_MAX)
+        total[:, 2] += normal
+        return Term(energy, stiffness)
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
         matrix.axes[:, 2] += term.data
@@ -410,9 +410,8 @@ class GroundFriction(Force):
         s = self.start
         if not len(s.at):
             return Term(0.0)
-        friction = anchored_friction(q.take(s.at, axis=0)[:, :2], s.anchors, s.caps, STICK_STIFFNESS)
-        total[s.at, :2] += friction.forces
-        return Term(friction.energy, friction)
+        forces, hessian, energy, slipping = compiled.anchored_friction(q, s.at, s.anchors, s.caps, STICK_STIFFNESS, total)
+        return Term(energy, AnchoredFriction(forces, hessian, energy, slipping))
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
         friction: AnchoredFriction | None = term.data

@@ -597,7 +597,7 @@ class Simulator:
         exact rigid motion projected onto the templates."""
 
         def trial(step: np.ndarray) -> Iterate:
-            return self._evaluate(move_and_project(it.frame, step, self._templates, self._template_scales, self._templates_t))
+            return self._evaluate(move_and_project(it.frame, step, self._templates, self._template_scales))
 
         return line_search(it, xi, scale, LINE_SEARCH_HALVINGS, trial)
 

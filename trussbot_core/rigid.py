@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .kernels import determinants
+from . import compiled
 from .reduced import RigidFrame
 
 __all__ = [
@@ -91,15 +91,12 @@ def template_scales(templates: np.ndarray) -> np.ndarray:
 
 _EYE3 = np.eye(3)
 _EYE3.flags.writeable = False
-_EYE3_15 = 1.5 * _EYE3  # the Newton–Schulz step's 3I/2
-_EYE3_15.flags.writeable = False
 
 def move_and_project(
     frame: RigidFrame,
     xi: np.ndarray,
     templates: np.ndarray,
     scales: np.ndarray | None = None,
-    transposed: np.ndarray | None = None,
 ) -> np.ndarray:
     """``project_modules(move_modules(q, xi), templates)`` up to round-off for the configuration
     q of ``frame``, without an SVD when its modules are rigid placements of their ``templates``
@@ -109,21 +106,19 @@ def move_and_project(
     m = TR₀ + c moved by the rotation R, Tᵀ(m − c)Rᵀ = σR₀Rᵀ, and Kabsch's rotation is the polar
     factor of X = Tᵀ(m − c)Rᵀ/σ: one Newton–Schulz step X(3I − XᵀX)/2 when |XᵀX − I| ≤
     ``POLAR_TOLERANCE`` and det X > 0; the centroid moves to c + δt. Any other input (a module
-    deformed by more than that, or mirrored) takes the SVD of ``project_modules``. ``scales``
-    (N, 1, 1) m² and ``transposed`` (N, 3, 4) m: the templates' :func:`template_scales` and
-    C-contiguous transposes Tᵀ, if precomputed (the simulator builds them once).
+    deformed by more than that, or mirrored) takes the SVD of ``project_modules``. The
+    Newton–Schulz path is one compiled loop over the modules (``compiled.polar_move``).
+    ``scales`` (N, 1, 1) m²: the templates' :func:`template_scales`, if precomputed (the
+    simulator builds them once).
     """
+    scales = template_scales(templates) if scales is None else scales
+    placed, polar = compiled.polar_move(frame.centre, frame.r, np.ascontiguousarray(xi, dtype=float), templates, scales.reshape(-1), POLAR_TOLERANCE)
+    if polar:
+        return placed
     x = xi.reshape(-1, 6)
-    rot_t = rodrigues(-x[:, 3:])  # (N, 3, 3) Rᵀ, contiguous
-    arms = frame.r.reshape(-1, 4, 3)
-    t_t = np.swapaxes(templates, 1, 2) if transposed is None else transposed
-    h = (t_t @ arms) @ rot_t / (template_scales(templates) if scales is None else scales)
-    hth = np.ascontiguousarray(np.swapaxes(h, 1, 2)) @ h  # a contiguous Xᵀ halves the matmul
-    moved_centre = frame.centre[:, None, :] + x[:, None, :3]
-    if np.abs(hth - _EYE3).max() > POLAR_TOLERANCE or (determinants(h) <= 0.0).any():
-        return project_modules((arms @ rot_t + moved_centre).reshape(-1, 3), templates)
-    placed = templates @ (h @ (_EYE3_15 - 0.5 * hth)) + moved_centre
-    return np.asarray(placed.reshape(-1, 3))
+    rot_t = rodrigues(-x[:, 3:])  # (N, 3, 3) Rᵀ
+    moved = frame.r.reshape(-1, 4, 3) @ rot_t + (frame.centre[:, None, :] + x[:, None, :3])
+    return project_modules(moved.reshape(-1, 3), templates)
 
 
 def extrapolate_motion(
@@ -136,8 +131,9 @@ def extrapolate_motion(
     """(4N, 3): the modules of ``now`` (4N, 3) moved on once more by the rigid motion that took
     them from ``before``: centroid c + (c − c_before), rotation R·R_beforeᵀ applied again about
     c (each module's placement rotation recovered from its ``templates`` (N, 4, 3), TᵀT = σI),
-    then projected onto the templates (rigid to round-off). ``scales``, ``transposed``: as for
-    :func:`move_and_project`, if precomputed."""
+    then projected onto the templates (rigid to round-off). ``scales`` (N, 1, 1) m² and
+    ``transposed`` (N, 3, 4) m: the templates' :func:`template_scales` and C-contiguous
+    transposes Tᵀ, if precomputed."""
     m0, m1 = before.reshape(-1, 4, 3), now.reshape(-1, 4, 3)
     c0, c1 = m0.mean(axis=1, keepdims=True), m1.mean(axis=1, keepdims=True)
     t_t = np.swapaxes(templates, 1, 2) if transposed is None else transposed
@@ -154,13 +150,14 @@ def geometric_stiffness(frame: RigidFrame, force: np.ndarray, project: bool) -> 
     (p_v = c + exp(θ) r_v: −f·∂²p/∂θ²), which a Hessian of the vertex-space terms alone misses;
     without it Newton's method cycles on a prestressed truss. ``project``: its PSD part
     (negative eigenvalues set to 0)."""
+    if not project:
+        return compiled.geometric_stiffness(force, frame.r)
     f = force.reshape(-1, 4, 3)
     r = frame.r.reshape(-1, 4, 3)
     outer = np.swapaxes(f, 1, 2) @ r  # (N, 3, 3) Σ f rᵀ
     g = np.einsum("nvk,nvk->n", f, r)[:, None, None] * _EYE3 - 0.5 * (outer + np.swapaxes(outer, 1, 2))
-    if project:
-        w, v = np.linalg.eigh(g)
-        g = (v * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(v, 1, 2)
+    w, v = np.linalg.eigh(g)
+    g = (v * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(v, 1, 2)
     blocks = np.zeros((len(g), 6, 6))
     blocks[:, 3:, 3:] = g
     return blocks

@@ -15,6 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import compiled
 from .topology import MODULE_EDGES, Truss
 
 
@@ -91,6 +92,16 @@ class SpringModel:
         f_edge = (self.k_edge * stretch / length)[:, None] * d
         grad = (self._edge_incidence @ f_edge.reshape(-1, 6, 3)).reshape(-1, 3)
         return energy + energy_j, grad + grad_j
+
+    def add_joint_forces(self, q: np.ndarray, total: np.ndarray) -> float:
+        """Energy E (J) of the springs at ``q`` (V, 3) m; adds the joint springs' forces
+        −∇E_joint (N) into ``total`` (V, 3): ``energy_gradient(q, edge_forces=False)``, in one
+        compiled loop where every vertex is in at most one joint (the standard patterns)."""
+        if self._partner is None or not len(self._conns):
+            energy, grad = self.energy_gradient(q, edge_forces=False)
+            total -= grad
+            return energy
+        return float(compiled.joint_springs(q, self._edge_a, self._edge_b, self.side, self.k_edge, self._partner, self._first, self.k_joint, total))
 
     def _joints(self, q: np.ndarray, partners: np.ndarray) -> tuple[float, np.ndarray]:
         """Energy (J) and gradient (V, 3) N of the joint springs alone; ``partners`` (V, 3) the

@@ -1,0 +1,142 @@
+"""The compiled kernels compute what their numpy forms compute: forces to the bit where no sum is
+reordered, energies and products to round-off (trussbot_core/compiled.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from trussbot_core import compiled
+from trussbot_core.barrier import DEFAULT_BETA_MAX, barrier_potential
+from trussbot_core.config import load_scenario
+from trussbot_core.forces import anchored_friction, ground_contact, tendon_forces
+from trussbot_core.forcing import STICK_STIFFNESS
+from trussbot_core.integrator import Simulator
+from trussbot_core.reduced import RigidFrame
+from trussbot_core.rigid import module_orientations, move_and_project, move_modules, project_modules, regular_template, template_scales
+from trussbot_core.springs import SpringModel
+
+D_MIN, D_MAX = 1e-4, 2e-3
+
+
+def _heights(rng: np.random.Generator) -> np.ndarray:
+    """(V, 3) vertices whose heights cover every branch: below d_min, capped, open, beyond d_max."""
+    z = np.concatenate([[D_MIN - 1e-3, D_MIN, D_MIN + 1e-7, D_MAX, D_MAX + 1e-9, 1.0], rng.uniform(-1e-3, 4e-3, size=118)])
+    return np.column_stack([rng.normal(size=(len(z), 2)), z])
+
+
+def test_ground_barrier_is_ground_contact_and_its_potential() -> None:
+    q = _heights(np.random.default_rng(1))
+    gamma_n, height = 0.7, 1e-4
+    normal, stiffness, energy = compiled.ground_barrier(q, height, gamma_n, D_MIN, D_MAX, DEFAULT_BETA_MAX)
+    ref = ground_contact(q, gamma_n, D_MIN, D_MAX, height)
+    np.testing.assert_array_equal(normal, ref.normal)
+    np.testing.assert_array_equal(stiffness, ref.stiffness)
+    assert (normal[q[:, 2] - height >= D_MAX] == 0.0).all() and normal.max() == gamma_n * DEFAULT_BETA_MAX
+    assert energy == pytest.approx(gamma_n * float(barrier_potential(ref.heights, D_MIN, D_MAX).sum()), rel=1e-13)
+
+
+@pytest.mark.parametrize("n_tendons", [0, 1, 10])
+def test_tendon_pull_is_tendon_forces(n_tendons: int) -> None:
+    rng = np.random.default_rng(n_tendons)
+    q = rng.normal(scale=0.1, size=(40, 3))
+    pairs = np.array([rng.choice(40, size=2, replace=False) for _ in range(n_tendons)], np.int64).reshape(-1, 2)
+    ref = tendon_forces(q, pairs, np.full(n_tendons, 0.0), 50.0)
+    max_lengths = ref.lengths * rng.uniform(0.8, 1.2, size=n_tendons)  # some taut, some slack
+    ref = tendon_forces(q, pairs, max_lengths, 50.0)
+    total = np.ones_like(q)
+    forces, tensions, lengths, directions, energy = compiled.tendon_pull(q, pairs, max_lengths, 50.0, total)
+    for got, want in ((forces, ref.forces), (tensions, ref.tensions), (lengths, ref.lengths), (directions, ref.directions), (total, 1.0 + ref.forces)):
+        np.testing.assert_array_equal(got, want)
+    stretch = np.maximum(ref.lengths - max_lengths, 0.0)
+    assert energy == pytest.approx(25.0 * float(stretch @ stretch), rel=1e-14, abs=0.0)
+    assert n_tendons < 2 or 0 < np.count_nonzero(tensions) < n_tendons
+
+
+def test_joint_springs_is_the_spring_model() -> None:
+    scenario = load_scenario("ring")
+    springs = SpringModel(scenario.truss, 1e5, 300.0)
+    q = scenario.q0 + np.random.default_rng(2).normal(scale=1e-4, size=scenario.q0.shape)  # edges stretched too
+    energy, grad = springs.energy_gradient(q, edge_forces=False)
+    total = np.zeros_like(q)
+    assert springs.add_joint_forces(q, total) == pytest.approx(energy, rel=1e-13)
+    np.testing.assert_array_equal(total, -grad)
+
+
+def test_anchored_friction_is_the_numpy_form() -> None:
+    rng = np.random.default_rng(3)
+    q = rng.normal(scale=1e-3, size=(30, 3))
+    at = np.sort(rng.choice(30, size=12, replace=False)).astype(np.int64)
+    anchors = q[at, :2] + rng.normal(scale=1e-4, size=(12, 2))
+    caps = rng.uniform(0.1, 1.0, size=12)
+    k_f = 1e4  # stick range caps/k_f ~ 1e-4 m: about half the contacts slip
+    ref = anchored_friction(q[at, :2], anchors, caps, k_f)
+    total = np.zeros_like(q)
+    forces, hessian, energy, slipping = compiled.anchored_friction(q, at, anchors, caps, k_f, total)
+    np.testing.assert_array_equal(forces, ref.forces)
+    np.testing.assert_array_equal(hessian, ref.stiffness)
+    np.testing.assert_array_equal(slipping, ref.slipping)
+    np.testing.assert_array_equal(total[at, :2], ref.forces)
+    assert 0 < slipping.sum() < 12
+    assert energy == pytest.approx(ref.energy, rel=1e-14)
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-9, 1e-4, 9e-4, 2e-3, 0.3, 3.0])
+def test_rotation_is_scipys_rotvec(scale: float) -> None:
+    """Both branches of the quaternion's scale (the series below 1e-3 rad)."""
+    rng = np.random.default_rng(int(scale * 1e4))
+    for theta in rng.normal(size=(20, 3)) * scale / np.sqrt(3.0):
+        np.testing.assert_allclose(compiled._rotation_transposed(theta), Rotation.from_rotvec(-theta).as_matrix(), rtol=0.0, atol=4e-16)
+
+
+def test_polar_move_is_kabsch_of_the_moved_ring() -> None:
+    q0 = load_scenario("ring").q0
+    orient = module_orientations(q0)
+    side = float(np.linalg.norm(q0[1] - q0[0]))
+    base = regular_template(side)
+    templates = np.where(orient[:, None, None] > 0, base[None], base[[1, 0, 2, 3]][None])
+    rigid = project_modules(q0, templates)
+    rng = np.random.default_rng(5)
+    xi = np.concatenate([rng.normal(scale=1e-3, size=(31, 3)), rng.normal(scale=0.05, size=(31, 3))], axis=1).ravel()
+    frame = RigidFrame(rigid)
+    placed, polar = compiled.polar_move(frame.centre, frame.r, xi, templates, template_scales(templates).ravel(), 1e-8)
+    assert polar
+    np.testing.assert_allclose(placed, project_modules(move_modules(rigid, xi), templates), rtol=0.0, atol=1e-15)
+    deformed = RigidFrame(rigid + rng.normal(scale=1e-4, size=rigid.shape))
+    assert not compiled.polar_move(deformed.centre, deformed.r, xi, templates, template_scales(templates).ravel(), 1e-8)[1]
+    np.testing.assert_array_equal(move_and_project(frame, xi, templates), placed)
+
+
+def test_geometric_stiffness_is_its_formula() -> None:
+    """G = Σ (f·r)I − ½(f rᵀ + r fᵀ) per module, written out in numpy here."""
+    rng = np.random.default_rng(6)
+    force, arms = rng.normal(size=(124, 3)), rng.normal(scale=0.02, size=(124, 3))
+    f, r = force.reshape(-1, 4, 3), arms.reshape(-1, 4, 3)
+    outer = np.einsum("nvi,nvj->nij", f, r)
+    expected = np.einsum("nvk,nvk->n", f, r)[:, None, None] * np.eye(3) - 0.5 * (outer + np.swapaxes(outer, 1, 2))
+    blocks = compiled.geometric_stiffness(force, arms)
+    np.testing.assert_allclose(blocks[:, 3:, 3:], expected, rtol=1e-14, atol=1e-16)
+    assert not blocks[:, :3].any() and not blocks[:, :, :3].any()
+
+
+def test_a_simulated_step_matches_the_numpy_forces() -> None:
+    """One everting-ring iterate: the simulator's compiled forces are the numpy forms' sum."""
+    sim = Simulator(load_scenario("ring-mm-gravity"))
+    for _ in range(3):
+        sim.step()
+    q = sim.q
+    for force in sim.forces:
+        force.begin_step(q)
+    it = sim._evaluate(q)
+    p = sim.params
+    reference = sim._loads.gravity + sim._springs.energy_gradient(q, edge_forces=False)[1] * -1.0
+    reference = reference + tendon_forces(q, sim._tendons, sim._max_lengths, p.gamma_t).forces
+    reference[:, 2] += ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height).normal
+    assert sim._friction is not None and sim._contact is not None
+    start = sim._friction.start
+    reference[start.at, :2] += anchored_friction(q[start.at, :2], start.anchors, start.caps, STICK_STIFFNESS).forces
+    contact = sim._contact_state(it)
+    assert contact is not None
+    reference += sim._contact.detector.contact_forces(q, it.frame.centre, it.frame.r).forces
+    np.testing.assert_allclose(it.force, reference, rtol=0.0, atol=1e-15 * np.abs(reference).max())

@@ -1,0 +1,257 @@
+"""The step's per-vertex loops compiled to machine code (numba), for the forces and moves that
+every Newton iterate evaluates.
+
+On the small arrays of one step (a few hundred vertices) numpy spends its time dispatching
+calls, not computing: the ground barrier at every vertex is ten array operations of ~5 µs each
+for ~1 µs of arithmetic. Each kernel here is one loop over the vertices, tendons or modules
+that computes what its numpy form computes (named in its docstring, and the reference its
+test compares it with): the same formulas in the same order, so forces agree with it to the
+bit where no sum is reordered, and to round-off (~1e-16 relative) where it is (energies,
+matrix products). Units and shapes as in the numpy forms: m, N, N/m, J; (V, 3) vertices.
+
+Compiled on first use and cached on disk next to this file (numba's ``cache=True``; a
+read-only install caches in the user's cache directory instead): the first process on a
+machine pays 5–10 s of compilation, later ones ~1 s to load (docs/performance.md).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+import numpy as np
+
+__all__ = ["anchored_friction", "geometric_stiffness", "ground_barrier", "joint_springs", "polar_move", "tendon_pull"]
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _compiled(function: _F) -> _F:
+    """``function`` compiled in nopython mode, cached on disk, IEEE arithmetic (no fastmath:
+    the order of every operation is the source's)."""
+    return cast(_F, numba.njit(cache=True, nogil=True)(function))
+
+
+@_compiled
+def ground_barrier(q: np.ndarray, height: float, gamma_n: float, d_min: float, d_max: float, beta_max: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """The ground's barrier at every vertex of ``q`` (V, 3) m: normal force N = γ_n·β(z −
+    height) (V,) N, its stiffness −dN/dz (V,) N/m and the energy γ_n·ΣΦ (J):
+    ``forces.ground_contact`` (its clamped β) and ``barrier.barrier_potential``."""
+    n = q.shape[0]
+    normal = np.empty(n)
+    stiffness = np.empty(n)
+    span = d_max - d_min
+    g_cap = span / (1.0 + math.sqrt(beta_max))
+    lowest = d_min + 0.25 * span / (1.0 + math.sqrt(beta_max))
+    energy = 0.0
+    for v in range(n):
+        d = q[v, 2] - height
+        c = d if d < d_max else d_max  # np.fmin(d, d_max): NaN goes to d_max
+        c = max(c, lowest)
+        gap = c - d_min
+        ratio = (d_max - c) / gap
+        square = ratio * ratio
+        slope = ratio * (-2.0 * span) / (gap * gap) if square < beta_max else 0.0
+        normal[v] = gamma_n * min(square, beta_max)
+        stiffness[v] = -gamma_n * slope
+        open_gap = min(d - d_min, span)
+        g = max(open_gap, g_cap)
+        phi = span * span / g - 2.0 * span * math.log(span / g) - g
+        energy += phi + beta_max * max(g_cap - open_gap, 0.0)
+    return normal, stiffness, gamma_n * energy
+
+
+@_compiled
+def tendon_pull(
+    q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gamma_t: float, total: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """Linear one-sided tendons (eq. 7) between vertex ``pairs`` (T, 2): forces (V, 3) N (also
+    added into ``total``), tensions γ_t·max(L − l_k, 0) (T,) N, lengths L (T,) m, unit
+    directions a → b (T, 3) and the energy ½γ_tΣ stretch² J: ``forces.tendon_forces`` without
+    a torque limit, its forces to the bit."""
+    n_t = pairs.shape[0]
+    forces = np.zeros(q.shape)
+    tensions = np.empty(n_t)
+    lengths = np.empty(n_t)
+    directions = np.empty((n_t, 3))
+    pulls = np.empty((n_t, 3))
+    energy = 0.0
+    for t in range(n_t):
+        a, b = pairs[t, 0], pairs[t, 1]
+        d0, d1, d2 = q[b, 0] - q[a, 0], q[b, 1] - q[a, 1], q[b, 2] - q[a, 2]
+        length = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        scale = max(length, 1e-15)
+        directions[t, 0], directions[t, 1], directions[t, 2] = d0 / scale, d1 / scale, d2 / scale
+        stretch = max(length - max_lengths[t], 0.0)
+        tensions[t] = gamma_t * stretch
+        lengths[t] = length
+        energy += stretch * stretch
+        for c in range(3):
+            pulls[t, c] = tensions[t] * directions[t, c]
+    for t in range(n_t):  # np.add.at's order: the a ends, then the b ends
+        for c in range(3):
+            forces[pairs[t, 0], c] += pulls[t, c]
+    for t in range(n_t):
+        for c in range(3):
+            forces[pairs[t, 1], c] += -pulls[t, c]
+    for v in range(q.shape[0]):
+        for c in range(3):
+            total[v, c] += forces[v, c]
+    return forces, tensions, lengths, directions, 0.5 * gamma_t * energy
+
+
+@_compiled
+def joint_springs(
+    q: np.ndarray, edge_a: np.ndarray, edge_b: np.ndarray, side: float, k_edge: float, partner: np.ndarray, first: np.ndarray, k_joint: float, total: np.ndarray
+) -> float:
+    """The springs' energy (J) at ``q`` (V, 3): edges (``edge_a``, ``edge_b``) of rest length
+    ``side``, joints between each vertex and its ``partner`` (V,) (itself if free; ``first``
+    the first vertex of each joint); subtracts the joint springs' gradient k_joint·(p −
+    p_partner) from ``total`` (the edges exert no net force on a rigid module):
+    ``springs.SpringModel.energy_gradient(q, edge_forces=False)``, its gradient to the bit."""
+    edges = 0.0
+    for e in range(edge_a.shape[0]):
+        a, b = edge_a[e], edge_b[e]
+        d0, d1, d2 = q[a, 0] - q[b, 0], q[a, 1] - q[b, 1], q[a, 2] - q[b, 2]
+        stretch = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - side
+        edges += stretch * stretch
+    joints = 0.0
+    for j in range(first.shape[0]):
+        v = first[j]
+        for c in range(3):
+            gap = q[v, c] - q[partner[v], c]
+            joints += gap * gap
+    for v in range(q.shape[0]):
+        for c in range(3):
+            total[v, c] -= k_joint * (q[v, c] - q[partner[v], c])
+    return 0.5 * k_edge * edges + 0.5 * k_joint * joints
+
+
+@_compiled
+def anchored_friction(
+    q: np.ndarray, at: np.ndarray, anchors: np.ndarray, caps: np.ndarray, k_f: float, total: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """Coulomb friction as an elastic-plastic spring from the contact vertices ``at`` (C,) of
+    ``q`` to their ``anchors`` (C, 2) m with limits ``caps`` (C,) N: forces (C, 2) N (also added
+    into ``total``'s x, y), the potential's Hessian (C, 2, 2) N/m, its energy J and which slip
+    (C,) bool: ``forces.anchored_friction``, its forces and Hessian to the bit."""
+    n_c = at.shape[0]
+    forces = np.empty((n_c, 2))
+    hessian = np.zeros((n_c, 2, 2))
+    slipping = np.empty(n_c, np.bool_)
+    energy = 0.0
+    for k in range(n_c):
+        v = at[k]
+        u0, u1 = q[v, 0] - anchors[k, 0], q[v, 1] - anchors[k, 1]
+        size = math.sqrt(u0 * u0 + u1 * u1)
+        reach = caps[k] / k_f
+        slips = size > reach
+        slipping[k] = slips
+        secant = caps[k] / max(size, 1e-300) if slips else k_f
+        energy += caps[k] * (size - 0.5 * reach) if slips else 0.5 * k_f * size * size
+        forces[k, 0], forces[k, 1] = -secant * u0, -secant * u1
+        hessian[k, 0, 0] = hessian[k, 1, 1] = secant
+        if slips:
+            scale = max(size, 1e-300)
+            h0, h1 = u0 / scale, u1 / scale
+            hessian[k, 0, 0] -= secant * (h0 * h0)
+            hessian[k, 0, 1] = 0.0 - secant * (h0 * h1)
+            hessian[k, 1, 0] = 0.0 - secant * (h1 * h0)
+            hessian[k, 1, 1] -= secant * (h1 * h1)
+        total[v, 0] += forces[k, 0]
+        total[v, 1] += forces[k, 1]
+    return forces, hessian, energy, slipping
+
+
+@_compiled
+def _rotation_transposed(theta: np.ndarray) -> np.ndarray:
+    """(3, 3) Rᵀ of the rotation by |θ| about θ/|θ| (``theta`` (3,) rad), by its quaternion as
+    scipy's ``Rotation.from_rotvec`` forms it (its series for small angles)."""
+    angle = math.sqrt(theta[0] * theta[0] + theta[1] * theta[1] + theta[2] * theta[2])
+    if angle <= 1e-3:
+        angle2 = angle * angle
+        scale = 0.5 - angle2 / 48.0 + angle2 * angle2 / 3840.0
+    else:
+        scale = math.sin(angle / 2.0) / angle
+    x, y, z, w = -scale * theta[0], -scale * theta[1], -scale * theta[2], math.cos(angle / 2.0)
+    out = np.empty((3, 3))
+    out[0, 0] = x * x - y * y - z * z + w * w
+    out[1, 1] = -x * x + y * y - z * z + w * w
+    out[2, 2] = -x * x - y * y + z * z + w * w
+    out[0, 1] = 2.0 * (x * y - z * w)
+    out[1, 0] = 2.0 * (x * y + z * w)
+    out[0, 2] = 2.0 * (x * z + y * w)
+    out[2, 0] = 2.0 * (x * z - y * w)
+    out[1, 2] = 2.0 * (y * z - x * w)
+    out[2, 1] = 2.0 * (y * z + x * w)
+    return out
+
+
+@_compiled
+def polar_move(
+    centre: np.ndarray, arms: np.ndarray, xi: np.ndarray, templates: np.ndarray, scales: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, bool]:
+    """The exact rigid move of every module by ``xi`` (6N,) projected onto its template
+    (``rigid.move_and_project``'s Newton–Schulz path): ``centre`` (N, 3) and ``arms`` (4N, 3) m
+    the frame's centroids and lever arms, ``templates`` (N, 4, 3), ``scales`` (N,) σ = |T|²/3.
+    Returns ((4N, 3) vertices, True), or (unfinished, False) where a module's polar factor is
+    not within ``tolerance`` of a rotation after one step (the caller takes the SVD then)."""
+    n = centre.shape[0]
+    out = np.empty((4 * n, 3))
+    h = np.empty((3, 3))
+    hth = np.empty((3, 3))
+    for i in range(n):
+        rot_t = _rotation_transposed(xi[6 * i + 3 : 6 * i + 6])
+        for r in range(3):  # h = (Tᵀ·arms)·Rᵀ / σ
+            row = np.zeros(3)
+            for k in range(4):
+                t = templates[i, k, r]
+                for c in range(3):
+                    row[c] += t * arms[4 * i + k, c]
+            for c in range(3):
+                h[r, c] = (row[0] * rot_t[0, c] + row[1] * rot_t[1, c] + row[2] * rot_t[2, c]) / scales[i]
+        worst = 0.0
+        for r in range(3):
+            for c in range(3):
+                hth[r, c] = h[0, r] * h[0, c] + h[1, r] * h[1, c] + h[2, r] * h[2, c]
+                worst = max(worst, abs(hth[r, c] - (1.0 if r == c else 0.0)))
+        det = h[0, 0] * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1]) - h[0, 1] * (h[1, 0] * h[2, 2] - h[1, 2] * h[2, 0]) + h[0, 2] * (h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0])
+        if not (worst <= tolerance) or det <= 0.0:
+            return out, False
+        for r in range(3):  # the polar factor: one Newton–Schulz step h(3I − hᵀh)/2
+            for c in range(3):
+                hth[r, c] = (1.5 if r == c else 0.0) - 0.5 * hth[r, c]
+        polar = h @ hth
+        for k in range(4):
+            for c in range(3):
+                out[4 * i + k, c] = (
+                    templates[i, k, 0] * polar[0, c] + templates[i, k, 1] * polar[1, c] + templates[i, k, 2] * polar[2, c] + (centre[i, c] + xi[6 * i + c])
+                )
+    return out, True
+
+
+@_compiled
+def geometric_stiffness(force: np.ndarray, arms: np.ndarray) -> np.ndarray:
+    """(N, 6, 6) each module's rotational geometric stiffness under vertex forces ``force``
+    (V, 3) N with lever arms ``arms`` (V, 3) m, in the rotation block: G = Σ_v (f·r)I −
+    ½(f rᵀ + r fᵀ) (``rigid.geometric_stiffness`` without the PSD projection)."""
+    n = force.shape[0] // 4
+    blocks = np.zeros((n, 6, 6))
+    outer = np.empty((3, 3))
+    for i in range(n):
+        dot = 0.0
+        for r in range(3):
+            for c in range(3):
+                outer[r, c] = 0.0
+        for k in range(4):
+            v = 4 * i + k
+            for r in range(3):
+                dot += force[v, r] * arms[v, r]
+                for c in range(3):
+                    outer[r, c] += force[v, r] * arms[v, c]
+        for r in range(3):
+            for c in range(3):
+                blocks[i, 3 + r, 3 + c] = (dot if r == c else 0.0) - 0.5 * (outer[r, c] + outer[c, r])
+    return blocks
