@@ -86,8 +86,10 @@ def test_anchored_friction_is_the_numpy_form() -> None:
 def test_rotation_is_scipys_rotvec(scale: float) -> None:
     """Both branches of the quaternion's scale (the series below 1e-3 rad)."""
     rng = np.random.default_rng(int(scale * 1e4))
+    out = np.empty((3, 3))
     for theta in rng.normal(size=(20, 3)) * scale / np.sqrt(3.0):
-        np.testing.assert_allclose(compiled._rotation_transposed(theta), Rotation.from_rotvec(-theta).as_matrix(), rtol=0.0, atol=4e-16)
+        compiled._rotation_transposed(theta, out)
+        np.testing.assert_allclose(out, Rotation.from_rotvec(-theta).as_matrix(), rtol=0.0, atol=4e-16)
 
 
 def test_polar_move_is_kabsch_of_the_moved_ring() -> None:
@@ -106,6 +108,18 @@ def test_polar_move_is_kabsch_of_the_moved_ring() -> None:
     deformed = RigidFrame(rigid + rng.normal(scale=1e-4, size=rigid.shape))
     assert not compiled.polar_move(deformed.centre, deformed.r, xi, templates, template_scales(templates).ravel(), 1e-8)[1]
     np.testing.assert_array_equal(move_and_project(frame, xi, templates), placed)
+
+
+def test_rigid_frame_is_centroids_arms_and_jacobians() -> None:
+    """c = the corners' mean, r = p − c, and J_v = [I, −[r]×]: J_v ξ = δt + δθ × r."""
+    rng = np.random.default_rng(8)
+    q = rng.normal(size=(124, 3))
+    centre, arms, jac = compiled.rigid_frame(q)
+    np.testing.assert_allclose(centre, q.reshape(-1, 4, 3).mean(axis=1), rtol=0.0, atol=1e-15)
+    np.testing.assert_allclose(arms, q - np.repeat(centre, 4, axis=0), rtol=0.0, atol=1e-15)
+    xi = rng.normal(size=(31, 6))
+    moved = np.einsum("vij,vj->vi", jac, np.repeat(xi, 4, axis=0))
+    np.testing.assert_allclose(moved, np.repeat(xi[:, :3], 4, axis=0) + np.cross(np.repeat(xi[:, 3:], 4, axis=0), arms), rtol=0.0, atol=1e-14)
 
 
 def test_geometric_stiffness_is_its_formula() -> None:

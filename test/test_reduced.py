@@ -186,6 +186,24 @@ def test_banded_factorization_refuses_a_low_rank_part_that_makes_it_indefinite()
     np.testing.assert_allclose(fac.solve(rhs), np.linalg.solve(a, rhs), rtol=1e-12)
 
 
+@pytest.mark.parametrize("rank", [6, 4])
+def test_capacitance_check_is_the_eigenvalue_test(rank: int) -> None:
+    """The Cholesky decision on I + R C Rᵀ (G = RᵀR) is the sign of I + C G's eigenvalues, for a
+    full-rank G and (by the fallback) a singular one, over symmetric C of both signs."""
+    rng = np.random.default_rng(rank)
+    decided = set()
+    for _ in range(200):
+        v = rng.normal(size=(30, rank)) @ rng.normal(size=(rank, 6))  # rank-deficient for rank < 6
+        gram = v.T @ v
+        m = rng.normal(size=(6, 6))
+        c = 0.5 * (m + m.T) / np.linalg.norm(gram, 2) * rng.uniform(0.1, 20.0)
+        capacitance = np.eye(6) + c @ gram
+        expected = bool(np.linalg.eigvals(capacitance).real.min() > 0.0)
+        assert reduced._capacitance_definite(capacitance, gram, c) == expected
+        decided.add(expected)
+    assert decided == {True, False}
+
+
 def test_low_rank_solve_is_the_woodbury_identity() -> None:
     rng = np.random.default_rng(5)
     m = rng.normal(size=(20, 20))

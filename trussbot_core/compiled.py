@@ -23,7 +23,16 @@ from typing import Any, TypeVar, cast
 import numba
 import numpy as np
 
-__all__ = ["anchored_friction", "geometric_stiffness", "ground_barrier", "joint_springs", "polar_move", "tendon_pull"]
+__all__ = [
+    "anchored_friction",
+    "geometric_stiffness",
+    "ground_barrier",
+    "joint_springs",
+    "polar_move",
+    "rigid_frame",
+    "scatter_reduced_blocks",
+    "tendon_pull",
+]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -166,9 +175,9 @@ def anchored_friction(
 
 
 @_compiled
-def _rotation_transposed(theta: np.ndarray) -> np.ndarray:
-    """(3, 3) Rᵀ of the rotation by |θ| about θ/|θ| (``theta`` (3,) rad), by its quaternion as
-    scipy's ``Rotation.from_rotvec`` forms it (its series for small angles)."""
+def _rotation_transposed(theta: np.ndarray, out: np.ndarray) -> None:
+    """Rᵀ (3, 3) into ``out`` for the rotation by |θ| about θ/|θ| (``theta`` (3,) rad), by its
+    quaternion as scipy's ``Rotation.from_rotvec`` forms it (its series for small angles)."""
     angle = math.sqrt(theta[0] * theta[0] + theta[1] * theta[1] + theta[2] * theta[2])
     if angle <= 1e-3:
         angle2 = angle * angle
@@ -176,7 +185,6 @@ def _rotation_transposed(theta: np.ndarray) -> np.ndarray:
     else:
         scale = math.sin(angle / 2.0) / angle
     x, y, z, w = -scale * theta[0], -scale * theta[1], -scale * theta[2], math.cos(angle / 2.0)
-    out = np.empty((3, 3))
     out[0, 0] = x * x - y * y - z * z + w * w
     out[1, 1] = -x * x + y * y - z * z + w * w
     out[2, 2] = -x * x - y * y + z * z + w * w
@@ -186,7 +194,6 @@ def _rotation_transposed(theta: np.ndarray) -> np.ndarray:
     out[2, 0] = 2.0 * (x * z - y * w)
     out[1, 2] = 2.0 * (y * z - x * w)
     out[2, 1] = 2.0 * (y * z + x * w)
-    return out
 
 
 @_compiled
@@ -200,12 +207,15 @@ def polar_move(
     not within ``tolerance`` of a rotation after one step (the caller takes the SVD then)."""
     n = centre.shape[0]
     out = np.empty((4 * n, 3))
+    rot_t = np.empty((3, 3))
+    row = np.empty(3)
     h = np.empty((3, 3))
     hth = np.empty((3, 3))
+    polar = np.empty((3, 3))
     for i in range(n):
-        rot_t = _rotation_transposed(xi[6 * i + 3 : 6 * i + 6])
+        _rotation_transposed(xi[6 * i + 3 : 6 * i + 6], rot_t)
         for r in range(3):  # h = (Tᵀ·arms)·Rᵀ / σ
-            row = np.zeros(3)
+            row[0] = row[1] = row[2] = 0.0
             for k in range(4):
                 t = templates[i, k, r]
                 for c in range(3):
@@ -222,14 +232,39 @@ def polar_move(
             return out, False
         for r in range(3):  # the polar factor: one Newton–Schulz step h(3I − hᵀh)/2
             for c in range(3):
-                hth[r, c] = (1.5 if r == c else 0.0) - 0.5 * hth[r, c]
-        polar = h @ hth
+                polar[r, c] = (
+                    h[r, 0] * ((1.5 if c == 0 else 0.0) - 0.5 * hth[0, c])
+                    + h[r, 1] * ((1.5 if c == 1 else 0.0) - 0.5 * hth[1, c])
+                    + h[r, 2] * ((1.5 if c == 2 else 0.0) - 0.5 * hth[2, c])
+                )
         for k in range(4):
             for c in range(3):
                 out[4 * i + k, c] = (
                     templates[i, k, 0] * polar[0, c] + templates[i, k, 1] * polar[1, c] + templates[i, k, 2] * polar[2, c] + (centre[i, c] + xi[6 * i + c])
                 )
     return out, True
+
+
+@_compiled
+def rigid_frame(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each module's centroid c (N, 3), its corners' lever arms r = p − c (4N, 3), m, and their
+    Jacobians J_v = [I, −[r_v]×] (4N, 3, 6): ``reduced.RigidFrame``'s arrays."""
+    n = q.shape[0] // 4
+    centre = np.empty((n, 3))
+    arms = np.empty((4 * n, 3))
+    jac = np.zeros((4 * n, 3, 6))
+    for i in range(n):
+        for c in range(3):
+            centre[i, c] = 0.25 * q[4 * i, c] + 0.25 * q[4 * i + 1, c] + 0.25 * q[4 * i + 2, c] + 0.25 * q[4 * i + 3, c]
+        for k in range(4):
+            v = 4 * i + k
+            r0, r1, r2 = q[v, 0] - centre[i, 0], q[v, 1] - centre[i, 1], q[v, 2] - centre[i, 2]
+            arms[v, 0], arms[v, 1], arms[v, 2] = r0, r1, r2
+            jac[v, 0, 0] = jac[v, 1, 1] = jac[v, 2, 2] = 1.0
+            jac[v, 0, 4], jac[v, 0, 5] = r2, -r1  # −[r]×
+            jac[v, 1, 3], jac[v, 1, 5] = -r2, r0
+            jac[v, 2, 3], jac[v, 2, 4] = r1, -r0
+    return centre, arms, jac
 
 
 @_compiled
@@ -255,3 +290,100 @@ def geometric_stiffness(force: np.ndarray, arms: np.ndarray) -> np.ndarray:
             for c in range(3):
                 blocks[i, 3 + r, 3 + c] = (dot if r == c else 0.0) - 0.5 * (outer[r, c] + outer[c, r])
     return blocks
+
+
+@_compiled
+def _add_coupling(jac: np.ndarray, a: int, x: np.ndarray, which: int, b: int, scale: float, block: np.ndarray, row: int, col: int, xs: np.ndarray) -> None:
+    """block[row : row + 6, col : col + 6] += scale·J_aᵀ X J_b for vertex Jacobians J = [I, S]
+    (S = −[r]×, ``jac``'s columns 3–5) and X = ``x[which]`` (3, 3): [[X, X S_b], [S_aᵀX,
+    S_aᵀX S_b]]; ``xs`` (3, 3) scratch."""
+    for r in range(3):
+        for c in range(3):
+            xs[r, c] = x[which, r, 0] * jac[b, 0, 3 + c] + x[which, r, 1] * jac[b, 1, 3 + c] + x[which, r, 2] * jac[b, 2, 3 + c]
+    for r in range(3):
+        for c in range(3):
+            block[row + r, col + c] += scale * x[which, r, c]
+            block[row + r, col + 3 + c] += scale * xs[r, c]
+            block[row + 3 + r, col + c] += scale * (jac[a, 0, 3 + r] * x[which, 0, c] + jac[a, 1, 3 + r] * x[which, 1, c] + jac[a, 2, 3 + r] * x[which, 2, c])
+            block[row + 3 + r, col + 3 + c] += scale * (jac[a, 0, 3 + r] * xs[0, c] + jac[a, 1, 3 + r] * xs[1, c] + jac[a, 2, 3 + r] * xs[2, c])
+
+
+@_compiled
+def scatter_reduced_blocks(
+    out: np.ndarray,
+    jac: np.ndarray,
+    vertex_blocks: np.ndarray,
+    joint_diag: np.ndarray,
+    module_blocks: np.ndarray,
+    joint_ends: np.ndarray,
+    k_joint: float,
+    joint_blocks: np.ndarray,
+    joint_transposed: np.ndarray,
+    both_triangles: bool,
+    pair_ends: np.ndarray,
+    pair_blocks: np.ndarray,
+    fixed_slots: np.ndarray,
+    pair_slots: np.ndarray,
+) -> None:
+    """Add the reduced matrix JᵀHJ's blocks into ``out`` (a dense matrix, band or sparse data,
+    flat) at their slots, in ``reduced.ReducedAssembler``'s order: each module's diagonal block
+    Σ_v J_vᵀ(D_v + k_v I)J_v + ``module_blocks`` (N, 6, 6) (``vertex_blocks`` D (V, 3, 3) N/m,
+    ``joint_diag`` k (V,) N/m, ``jac`` (V, 3, 6)); each joint's block −k_joint J_aᵀJ_b plus its
+    ``joint_blocks`` (M, 6, 6) (transposed where ``joint_transposed``) for ``joint_ends`` (2, M),
+    then, with ``both_triangles``, each of those transposed; then each vertex pair's
+    (12, 12) block gᵀBg, g = [J_a, −J_b], for ``pair_ends`` (K, 2) and ``pair_blocks`` B
+    (K, 3, 3). ``fixed_slots`` are the slots of the module and joint blocks, ``pair_slots``
+    (K, 144) those of the pairs (a slot repeated sums, as ``np.bincount`` would)."""
+    n_modules = jac.shape[0] // 4
+    block = np.empty((6, 6))
+    stiffness = np.empty((1, 3, 3))
+    xs = np.empty((3, 3))
+    at = 0
+    for i in range(n_modules):
+        for a in range(6):
+            for b in range(6):
+                block[a, b] = module_blocks[i, a, b]
+        for k in range(4):
+            v = 4 * i + k
+            for r in range(3):
+                for c in range(3):
+                    stiffness[0, r, c] = vertex_blocks[v, r, c] + (joint_diag[v] if r == c else 0.0)
+            _add_coupling(jac, v, stiffness, 0, v, 1.0, block, 0, 0, xs)
+        for a in range(6):
+            for b in range(6):
+                out[fixed_slots[at]] += block[a, b]
+                at += 1
+    n_joints = joint_ends.shape[1]
+    offs = np.empty((n_joints, 6, 6))
+    identity = np.eye(3).reshape(1, 3, 3)
+    for m in range(n_joints):
+        for a in range(6):
+            for b in range(6):
+                block[a, b] = joint_blocks[m, b, a] if joint_transposed[m] else joint_blocks[m, a, b]
+        _add_coupling(jac, joint_ends[0, m], identity, 0, joint_ends[1, m], -k_joint, block, 0, 0, xs)
+        for a in range(6):
+            for b in range(6):
+                offs[m, a, b] = block[a, b]
+                out[fixed_slots[at]] += block[a, b]
+                at += 1
+    if both_triangles:
+        for m in range(n_joints):
+            for a in range(6):
+                for b in range(6):
+                    out[fixed_slots[at]] += offs[m, b, a]
+                    at += 1
+    pair = np.empty((12, 12))
+    for p in range(pair_ends.shape[0]):
+        for a in range(12):
+            for b in range(12):
+                pair[a, b] = 0.0
+        for side_a in range(2):  # [[J_aᵀBJ_a, −J_aᵀBJ_b], [−J_bᵀBJ_a, J_bᵀBJ_b]]
+            for side_b in range(2):
+                scale = 1.0 if side_a == side_b else -1.0
+                _add_coupling(jac, pair_ends[p, side_a], pair_blocks, p, pair_ends[p, side_b], scale, pair, 6 * side_a, 6 * side_b, xs)
+        slot = 0
+        for a in range(12):
+            for b in range(12):
+                out[pair_slots[p, slot]] += pair[a, b]
+                slot += 1
+

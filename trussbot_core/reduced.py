@@ -26,6 +26,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import compiled
+
 #: Reduced systems up to this many unknowns (40 modules) use dense Cholesky, larger ones the
 #: sparse LU: the crossover of the two (bench/bench_sim.py, docs/performance.md).
 DENSE_MAX = 240
@@ -38,14 +40,6 @@ DENSE_MAX = 240
 BANDED_RATIO = 4
 
 
-# entries (row, 3 + col) of −[r]× in J_v = [I, −[r]×]: r component and sign of each
-_SKEW_ROWS = np.array([0, 0, 1, 1, 2, 2])
-_SKEW_COLS = np.array([4, 5, 3, 5, 3, 4])
-_SKEW_FROM = np.array([2, 1, 2, 0, 1, 0])
-_SKEW_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
-_SKEW_FLAT = 6 * _SKEW_ROWS + _SKEW_COLS  # the same entries in a row-major (3 × 6) block
-
-
 class RigidFrame:
     """Lever arms of every vertex about its module centroid at one configuration ``q`` (4N, 3).
 
@@ -54,26 +48,9 @@ class RigidFrame:
     ``jac.reshape(N, 12, 6)[i]``.
     """
 
-    #: (12, 3): a module's flattened corners (12,) → their mean (3,) (weights ¼, exact in binary)
-    _MEAN = np.kron(np.full((4, 1), 0.25), np.eye(3))
-    #: (3, 18): r → the entries of −[r]× in a row-major (3 × 6) J_v (each one ±r_c, the rest 0)
-    _SKEW = np.zeros((3, 18))
-    _SKEW[_SKEW_FROM, _SKEW_FLAT] = _SKEW_SIGN
-    #: (18,): the identity block [I, 0] of J_v, row-major
-    _TRANSLATION = np.concatenate([np.eye(3), np.zeros((3, 3))], axis=1).ravel()
-    _MEAN.flags.writeable = _SKEW.flags.writeable = _TRANSLATION.flags.writeable = False
-
     def __init__(self, q: np.ndarray) -> None:
         self.n_modules = len(q) // 4
-        mods = q.reshape(-1, 4, 3)
-        # products with one ¼ or ±1 weight per output term and zeros elsewhere instead of a
-        # short-axis sum and a scatter (numpy's slowest paths here); OpenBLAS adds the terms in
-        # order, so the values are the same bits (another BLAS could differ by round-off)
-        self.centre = q.reshape(-1, 12) @ self._MEAN
-        self.r = (mods - self.centre[:, None, :]).reshape(-1, 3)
-        jac = self.r @ self._SKEW
-        jac += self._TRANSLATION
-        self.jac = jac.reshape(-1, 3, 6)
+        self.centre, self.r, self.jac = compiled.rigid_frame(np.ascontiguousarray(q, dtype=float))
         self._module_jac = self.jac.reshape(self.n_modules, 12, 6)
 
     def reduce_forces(self, f: np.ndarray) -> np.ndarray:
@@ -167,10 +144,9 @@ class BandedCholesky:
         self._k: np.ndarray | None = None  # (r, r) (I + C VᵀV)⁻¹ C
         if u.shape[1]:
             self._v = self._triangular(u, "N")
-            capacitance = np.eye(u.shape[1]) + c @ (self._v.T @ self._v)
-            # A = L(I + VCVᵀ)Lᵀ is positive definite iff every eigenvalue of I + C VᵀV (real:
-            # C symmetric, VᵀV PSD) is: B's definiteness alone does not tell (C may be negative)
-            if np.linalg.eigvals(capacitance).real.min() <= 0.0:
+            gram = self._v.T @ self._v
+            capacitance = np.eye(u.shape[1]) + c @ gram
+            if not _capacitance_definite(capacitance, gram, c):
                 raise np.linalg.LinAlgError("reduced matrix not positive definite (its low-rank part makes it indefinite)")
             _, _, self._k, info = _gesv(capacitance, c)
             if info != 0:
@@ -190,6 +166,19 @@ class BandedCholesky:
             y = y - self._v @ (self._k @ (self._v.T @ y))
         x = self._triangular(y, "T")
         return np.asarray(x.take(self.positions, axis=0).reshape(rhs.shape))
+
+
+def _capacitance_definite(capacitance: np.ndarray, gram: np.ndarray, c: np.ndarray) -> bool:
+    """Whether A = L(I + VCVᵀ)Lᵀ is positive definite: iff every eigenvalue of the capacitance
+    I + C G (G = VᵀV, PSD; real, C symmetric) is positive (B's definiteness alone does not tell:
+    C may be negative). Where G = RᵀR (Cholesky) they are those of the symmetric I + R C Rᵀ
+    (C RᵀR and R C Rᵀ have the same eigenvalues), so a Cholesky decides it; a singular G takes
+    the eigenvalues themselves."""
+    factor, info = _potrf(gram, lower=0, clean=1, overwrite_a=0)
+    if info != 0:
+        return bool(np.linalg.eigvals(capacitance).real.min() > 0.0)
+    symmetric = np.eye(len(c)) + factor @ c @ factor.T
+    return bool(_potrf(symmetric, lower=1, clean=0, overwrite_a=1)[1] == 0)
 
 
 def band_order(module_pairs: np.ndarray, n_modules: int) -> tuple[np.ndarray, int]:
@@ -278,6 +267,14 @@ class ReducedAssembler:
         jp, bp = pairs[:joints], pairs[joints:]
         #: (V, 1) k_joint × the number of joints at each vertex: their share of the vertex diagonal
         self._joint_diag = k_joint * np.bincount(jp.ravel(), minlength=n_vertices).astype(float)[:, None]
+        #: what ``compiled.scatter_reduced_blocks`` takes: (V,) joint diagonals, (2, M) joint
+        #: ends, (T, 2) block pairs; zeros for absent module or joint blocks
+        self._joint_diag_flat = np.ascontiguousarray(self._joint_diag[:, 0])
+        self._joint_ends = np.ascontiguousarray(jp.T, dtype=np.int64)
+        self._block_pairs = np.ascontiguousarray(bp, dtype=np.int64)
+        self._no_module_blocks = np.zeros((n_modules, 6, 6))
+        self._no_joint_blocks = np.zeros((len(jp), 6, 6))
+        self._unswapped = np.zeros(len(jp), dtype=bool)
         modules = np.arange(n_modules)
         ji, jj = jp[:, 0] // 4, jp[:, 1] // 4
         bi, bj = bp[:, 0] // 4, bp[:, 1] // 4
@@ -312,7 +309,7 @@ class ReducedAssembler:
             # each joint's block in the lower triangle of the band: (i, j) with i later in the order
             later = position[ji] > position[jj]
             #: (2, M) the joint ends (a, b) swapped where needed so that −k J_aᵀJ_b is that block
-            self._lower_joint_ends = np.where(later, jp.T, jp[:, ::-1].T)
+            self._lower_joint_ends = np.ascontiguousarray(np.where(later, jp.T, jp[:, ::-1].T), dtype=np.int64)
             self._joint_swapped = ~later
             lower_i, lower_j = self._lower_joint_ends // 4
             band_fixed = [self._band_slots(self._layout[0]), self._band_slots(_block_keys(lower_i, lower_j, n))]
@@ -358,13 +355,12 @@ class ReducedAssembler:
             banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which, module_blocks, joint_blocks, shifts)
             if banded is not None:
                 return banded
-        vals, slots = self._values(frame, pair_blocks, which, diag_blocks, self._slots, module_blocks, joint_blocks)
         if self.dense:
-            mat = np.bincount(slots, weights=vals, minlength=self.n * self.n).reshape(self.n, self.n)
+            mat = self._scatter(frame, pair_blocks, which, diag_blocks, self._slots, self.n * self.n, module_blocks, joint_blocks).reshape(self.n, self.n)
             if rank_one is not None:
                 _add_rank_one(mat, *rank_one)
             return _first_definite(shifts, lambda shift: DenseCholesky(self._shifted(mat.ravel(), frame, shift, self._dense_slots).reshape(mat.shape), shift))
-        data = self._shifted(np.bincount(slots, weights=vals, minlength=self._size), frame, shifts[0], self._slots)
+        data = self._shifted(self._scatter(frame, pair_blocks, which, diag_blocks, self._slots, self._size, module_blocks, joint_blocks), frame, shifts[0], self._slots)
         sparse = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
         if rank_one is not None:
             sparse = (sparse + _rank_one_sparse(self.n, *rank_one)).tocsc()
@@ -417,8 +413,7 @@ class ReducedAssembler:
             for side, part in ((pairs[:, 0], grads[:, :6]), (pairs[:, 1], grads[:, 6:])):
                 np.add.at(own, side, 2.0 * k[:, None, None] * part[:, :, None] * part[:, None, :])
             module_blocks = own
-        vals, slots = self._values(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._band, module_blocks, joint_blocks)
-        band = np.bincount(slots, weights=vals, minlength=(self.kd + 1) * self.n + 1)
+        band = self._scatter(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._band, (self.kd + 1) * self.n + 1, module_blocks, joint_blocks)
         ut = np.zeros((n_low, self.n))  # Uᵀ, so that U = ut.T is in the Fortran order LAPACK takes
         c = np.zeros((n_low, n_low))
         if len(far):
@@ -449,42 +444,44 @@ class ReducedAssembler:
         dofs = self._dof_position.reshape(-1, 6)
         return np.concatenate([dofs[module_pairs[:, 0]], dofs[module_pairs[:, 1]]], axis=1)
 
-    def _values(
+    def _scatter(
         self,
         frame: RigidFrame,
         pair_blocks: np.ndarray,
         which: np.ndarray,
         diag_blocks: np.ndarray,
         slots: _Slots,
+        size: int,
         module_blocks: np.ndarray | None = None,
         joint_blocks: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Block values (flat) and where they go (``slots``: one of the assembler's tables) of the
-        module diagonals, the joints and the block pairs ``which`` with ``pair_blocks``."""
-        jac = frame.jac
-        module_jac = jac.reshape(-1, 12, 6)
-        joint_diag = self._joint_diag
-        if diag_blocks.ndim == 2:
-            scaled = module_jac * (diag_blocks + joint_diag).reshape(-1, 12, 1)
+    ) -> np.ndarray:
+        """The matrix's values (flat, ``size``: a dense matrix, band or sparse data in ``slots``'
+        layout) of the module diagonals, the joints and the block pairs ``which`` with
+        ``pair_blocks``, in one compiled pass (``compiled.scatter_reduced_blocks``)."""
+        out = np.zeros(size)
+        if diag_blocks.ndim == 2:  # per-axis stiffness as diagonal blocks
+            vertex = np.zeros((len(diag_blocks), 3, 3))
+            vertex[:, [0, 1, 2], [0, 1, 2]] = diag_blocks
         else:
-            full = diag_blocks + joint_diag[:, :, None] * np.eye(3)
-            scaled = (full @ jac).reshape(-1, 12, 6)
-        module_diag = np.swapaxes(module_jac, 1, 2) @ scaled  # (N, 6, 6)
-        if module_blocks is not None:
-            module_diag += module_blocks
-        ends = self._lower_joint_ends if slots.lower_joints else self.pairs[: self.joints].T
-        off = (-self.k_joint) * (np.swapaxes(jac.take(ends[0], axis=0), 1, 2) @ jac.take(ends[1], axis=0))  # (M, 6, 6): −J_aᵀ k J_b
-        if joint_blocks is not None:  # given as (first, second vertex's module); the band may swap them
-            off += np.where(self._joint_swapped[:, None, None], np.swapaxes(joint_blocks, 1, 2), joint_blocks) if slots.lower_joints else joint_blocks
-        parts = [module_diag.ravel(), off.ravel()]
-        if not slots.lower_joints:
-            parts.append(np.swapaxes(off, 1, 2).ravel())
-        if not len(which):
-            return np.concatenate(parts), slots.fixed
-        bp = self.pairs[self.joints :][which]
-        g = np.concatenate([jac.take(bp[:, 0], axis=0), -jac.take(bp[:, 1], axis=0)], axis=2)  # (K, 3, 12): δ(p_a − p_b)/δξ
-        parts.append((np.swapaxes(g, 1, 2) @ (pair_blocks @ g)).ravel())
-        return np.concatenate(parts), np.concatenate([slots.fixed, slots.pairs[which].ravel()])
+            vertex = np.ascontiguousarray(diag_blocks)
+        lower = slots.lower_joints
+        compiled.scatter_reduced_blocks(
+            out,
+            frame.jac,
+            vertex,
+            self._joint_diag_flat,
+            self._no_module_blocks if module_blocks is None else np.ascontiguousarray(module_blocks),
+            self._lower_joint_ends if lower else self._joint_ends,
+            self.k_joint,
+            self._no_joint_blocks if joint_blocks is None else np.ascontiguousarray(joint_blocks),
+            self._joint_swapped if lower else self._unswapped,
+            not lower,
+            self._block_pairs.take(which, axis=0),
+            np.ascontiguousarray(pair_blocks, dtype=float).reshape(-1, 3, 3),
+            slots.fixed,
+            slots.pairs.take(which, axis=0),
+        )
+        return out
 
     def _reusing(self, mat: sp.csc_matrix) -> Factorization:
         """Reuse the last sparse LU across steps as a preconditioner (see ``StaleFactorization``)."""
