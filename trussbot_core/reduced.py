@@ -265,11 +265,10 @@ class ReducedAssembler:
         self.k_joint = k_joint
         n_vertices = 4 * n_modules
         jp, bp = pairs[:joints], pairs[joints:]
-        #: (V, 1) k_joint × the number of joints at each vertex: their share of the vertex diagonal
-        self._joint_diag = k_joint * np.bincount(jp.ravel(), minlength=n_vertices).astype(float)[:, None]
-        #: what ``compiled.scatter_reduced_blocks`` takes: (V,) joint diagonals, (2, M) joint
-        #: ends, (T, 2) block pairs; zeros for absent module or joint blocks
-        self._joint_diag_flat = np.ascontiguousarray(self._joint_diag[:, 0])
+        #: (V,) k_joint × the number of joints at each vertex: their share of the vertex diagonal
+        self._joint_diag = k_joint * np.bincount(jp.ravel(), minlength=n_vertices).astype(float)
+        #: what ``compiled.scatter_reduced_blocks`` also takes: (2, M) joint ends, (T, 2) block
+        #: pairs; zeros for absent module or joint blocks
         self._joint_ends = np.ascontiguousarray(jp.T, dtype=np.int64)
         self._block_pairs = np.ascontiguousarray(bp, dtype=np.int64)
         self._no_module_blocks = np.zeros((n_modules, 6, 6))
@@ -469,7 +468,7 @@ class ReducedAssembler:
             out,
             frame.jac,
             vertex,
-            self._joint_diag_flat,
+            self._joint_diag,
             self._no_module_blocks if module_blocks is None else np.ascontiguousarray(module_blocks),
             self._lower_joint_ends if lower else self._joint_ends,
             self.k_joint,
