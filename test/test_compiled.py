@@ -54,6 +54,29 @@ def test_tendon_pull_is_tendon_forces(n_tendons: int) -> None:
     assert n_tendons < 2 or 0 < np.count_nonzero(tensions) < n_tendons
 
 
+def test_taut_tendon_blocks_are_the_tendon_hessian() -> None:
+    """γ_t ûûᵀ + γ_t max(1 − l/L, 0)(I − ûûᵀ) for the taut tendons, written out in numpy here,
+    and the blocks of the torque-limited form where that is still linear (tension below its knee)."""
+    from trussbot_core.forcing import tendon_blocks
+
+    rng = np.random.default_rng(11)
+    q = rng.normal(scale=0.1, size=(40, 3))
+    pairs = np.array([rng.choice(40, size=2, replace=False) for _ in range(12)], np.int64)
+    lengths = tendon_forces(q, pairs, np.zeros(12), 50.0).lengths
+    max_lengths = lengths * rng.uniform(0.8, 1.2, size=12)
+    ref = tendon_forces(q, pairs, max_lengths, 50.0)
+    taut, blocks = compiled.taut_tendon_blocks(ref.tensions, ref.lengths, ref.directions, max_lengths, 50.0)
+    expected_taut = (ref.tensions > 0).nonzero()[0]
+    np.testing.assert_array_equal(taut, expected_taut)
+    u = ref.directions[expected_taut]
+    outer = u[:, :, None] * u[:, None, :]
+    geo = 50.0 * np.maximum(1.0 - max_lengths[expected_taut] / ref.lengths[expected_taut], 0.0)
+    np.testing.assert_allclose(blocks, 50.0 * outer + geo[:, None, None] * (np.eye(3) - outer), rtol=1e-14, atol=1e-14)
+    assert 0 < len(taut) < 12
+    limited = tendon_forces(q, pairs, max_lengths, 50.0, max_tension=1e6)
+    np.testing.assert_allclose(tendon_blocks(limited, max_lengths, 50.0, 1e6)[1], blocks, rtol=1e-12, atol=1e-12)
+
+
 def test_joint_springs_is_the_spring_model() -> None:
     scenario = load_scenario("ring")
     springs = SpringModel(scenario.truss, 1e5, 300.0)
@@ -120,6 +143,48 @@ def test_rigid_frame_is_centroids_arms_and_jacobians() -> None:
     xi = rng.normal(size=(31, 6))
     moved = np.einsum("vij,vj->vi", jac, np.repeat(xi, 4, axis=0))
     np.testing.assert_allclose(moved, np.repeat(xi[:, :3], 4, axis=0) + np.cross(np.repeat(xi[:, 3:], 4, axis=0), arms), rtol=0.0, atol=1e-14)
+
+
+def test_loads_and_drag_are_their_formulas() -> None:
+    rng = np.random.default_rng(14)
+    q, q0, loads = rng.normal(size=(3, 124, 3))
+    total = np.ones((124, 3))
+    energy = compiled.constant_loads(loads, q, total)
+    np.testing.assert_array_equal(total, 1.0 + loads)
+    assert energy == pytest.approx(-float(np.sum(loads * q)), rel=1e-13)
+    drag = compiled.viscous_drag(q, q0, 40.0, total)
+    np.testing.assert_array_equal(total, (1.0 + loads) - 40.0 * (q - q0))
+    assert drag == pytest.approx(20.0 * float(np.sum((q - q0) ** 2)), rel=1e-13)
+
+
+def test_largest_row_norm_is_numpys() -> None:
+    rng = np.random.default_rng(12)
+    v = rng.normal(size=(50, 3)) * rng.uniform(1e-9, 1e3, size=(50, 1))
+    assert compiled.largest_row_norm(v) == np.linalg.norm(v, axis=1).max()
+    assert compiled.largest_row_norm(np.zeros((0, 3))) == 0.0
+    v[7, 1] = np.nan
+    assert np.isnan(compiled.largest_row_norm(v))
+
+
+def test_close_pairs_and_axis_gaps_are_their_numpy_forms() -> None:
+    """The brute-force broad phase's filter and the centroid-axis separation bound, against the
+    numpy forms they replaced (written out here)."""
+    rng = np.random.default_rng(13)
+    modules = rng.normal(scale=0.02, size=(31, 4, 3)) + rng.uniform(-0.2, 0.2, size=(31, 1, 3))
+    centres = modules.mean(axis=1)
+    first, second = (np.ascontiguousarray(x, dtype=np.int64) for x in np.triu_indices(31, 1))
+    keep, offsets, lengths2 = compiled.close_pairs(centres, first, second, 0.15)
+    all_offsets = centres[first] - centres[second]
+    all_lengths2 = np.einsum("kc,kc->k", all_offsets, all_offsets)
+    expected = (all_lengths2 <= 0.15**2).nonzero()[0]
+    np.testing.assert_array_equal(keep, expected)
+    np.testing.assert_array_equal(offsets, all_offsets[expected])
+    np.testing.assert_allclose(lengths2, all_lengths2[expected], rtol=4e-16, atol=0.0)  # einsum sums in its own order
+    assert 0 < len(keep) < len(first)
+    pairs = np.column_stack([first[keep], second[keep]])
+    u = offsets / np.sqrt(lengths2)[:, None]
+    proj = np.einsum("kpvc,kc->pvk", modules[pairs], u)
+    np.testing.assert_allclose(compiled.centroid_axis_gaps(modules, pairs, offsets, lengths2), proj[0].min(axis=0) - proj[1].max(axis=0), rtol=0.0, atol=1e-16)
 
 
 def test_geometric_stiffness_is_its_formula() -> None:

@@ -25,13 +25,20 @@ import numpy as np
 
 __all__ = [
     "anchored_friction",
+    "centroid_axis_gaps",
+    "close_pairs",
+    "constant_loads",
     "geometric_stiffness",
     "ground_barrier",
     "joint_springs",
+    "largest_row_norm",
     "polar_move",
     "rigid_frame",
     "scatter_reduced_blocks",
+    "split_far_pairs",
+    "taut_tendon_blocks",
     "tendon_pull",
+    "viscous_drag",
 ]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
@@ -387,3 +394,134 @@ def scatter_reduced_blocks(
                 out[pair_slots[p, slot]] += pair[a, b]
                 slot += 1
 
+
+
+@_compiled
+def taut_tendon_blocks(
+    tensions: np.ndarray, lengths: np.ndarray, directions: np.ndarray, max_lengths: np.ndarray, gamma_t: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The taut linear tendons (tension > 0) and their Hessian blocks (K, 3, 3) N/m,
+    γ_t ûûᵀ + γ_t max(1 − l_k/L, 0)(I − ûûᵀ), from :func:`tendon_pull`'s tensions, lengths L
+    and directions û: ``forcing.tendon_blocks`` without a torque limit."""
+    count = 0
+    for t in range(tensions.shape[0]):
+        if tensions[t] > 0.0:
+            count += 1
+    taut = np.empty(count, np.int64)
+    blocks = np.empty((count, 3, 3))
+    k = 0
+    for t in range(tensions.shape[0]):
+        if not tensions[t] > 0.0:
+            continue
+        taut[k] = t
+        geometric = gamma_t * max(1.0 - max_lengths[t] / max(lengths[t], 1e-15), 0.0)
+        for r in range(3):
+            for c in range(3):
+                outer = directions[t, r] * directions[t, c]
+                blocks[k, r, c] = gamma_t * outer + geometric * ((1.0 if r == c else 0.0) - outer)
+        k += 1
+    return taut, blocks
+
+
+@_compiled
+def largest_row_norm(v: np.ndarray) -> float:
+    """Largest Euclidean row norm of ``v`` (K, 3) (0 for K = 0; NaN if ``v`` holds one):
+    ``newton.largest_norm``."""
+    largest = 0.0
+    for k in range(v.shape[0]):
+        square = v[k, 0] * v[k, 0] + v[k, 1] * v[k, 1] + v[k, 2] * v[k, 2]
+        if square != square:
+            return math.nan
+        largest = max(largest, square)
+    return math.sqrt(largest)
+
+
+@_compiled
+def close_pairs(centres: np.ndarray, first: np.ndarray, second: np.ndarray, cutoff: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Of the module pairs (``first``, ``second``) (K,), the positions of those whose centroids
+    ``centres`` (N, 3) are at most ``cutoff`` apart, m, with their offsets c_i − c_j (P, 3) and
+    squared lengths (P,): ``collision.broad.BroadPhase.candidates``' brute-force path."""
+    limit = cutoff * cutoff
+    keep = np.empty(first.shape[0], np.int64)
+    offsets = np.empty((first.shape[0], 3))
+    lengths2 = np.empty(first.shape[0])
+    count = 0
+    for k in range(first.shape[0]):
+        i, j = first[k], second[k]
+        d0, d1, d2 = centres[i, 0] - centres[j, 0], centres[i, 1] - centres[j, 1], centres[i, 2] - centres[j, 2]
+        square = d0 * d0 + d1 * d1 + d2 * d2
+        if square <= limit:
+            keep[count] = k
+            offsets[count, 0], offsets[count, 1], offsets[count, 2] = d0, d1, d2
+            lengths2[count] = square
+            count += 1
+    return keep[:count], offsets[:count], lengths2[:count]
+
+
+@_compiled
+def centroid_axis_gaps(modules: np.ndarray, pairs: np.ndarray, offsets: np.ndarray, lengths2: np.ndarray) -> np.ndarray:
+    """(K,) lower bounds of the distance of module ``pairs`` (K, 2) of ``modules`` (N, 4, 3):
+    the gap between their corners' projections on the centroid axis u = (c_i − c_j)/‖·‖ from
+    the ``offsets`` (K, 3) and ``lengths2`` (K,): ``collision.narrow.axis_gaps``."""
+    gaps = np.empty(pairs.shape[0])
+    for k in range(pairs.shape[0]):
+        scale = max(math.sqrt(lengths2[k]), 1e-300)
+        u0, u1, u2 = offsets[k, 0] / scale, offsets[k, 1] / scale, offsets[k, 2] / scale
+        low = math.inf
+        high = -math.inf
+        i, j = pairs[k, 0], pairs[k, 1]
+        for v in range(4):
+            low = min(low, modules[i, v, 0] * u0 + modules[i, v, 1] * u1 + modules[i, v, 2] * u2)
+            high = max(high, modules[j, v, 0] * u0 + modules[j, v, 1] * u1 + modules[j, v, 2] * u2)
+        gaps[k] = low - high
+    return gaps
+
+
+@_compiled
+def constant_loads(loads: np.ndarray, q: np.ndarray, total: np.ndarray) -> float:
+    """Adds constant vertex ``loads`` (V, 3) N into ``total``; returns their energy −F·q (J) at
+    ``q`` (V, 3) m."""
+    energy = 0.0
+    for v in range(q.shape[0]):
+        for c in range(3):
+            total[v, c] += loads[v, c]
+            energy -= loads[v, c] * q[v, c]
+    return energy
+
+
+@_compiled
+def viscous_drag(q: np.ndarray, q0: np.ndarray, damping: float, total: np.ndarray) -> float:
+    """Adds the drag −(b/dt)(q − q₀) (N) of ``damping`` b/dt (N/m) into ``total``; returns its
+    energy ½(b/dt)|q − q₀|² (J)."""
+    squares = 0.0
+    for v in range(q.shape[0]):
+        for c in range(3):
+            moved = q[v, c] - q0[v, c]
+            total[v, c] -= damping * moved
+            squares += moved * moved
+    return 0.5 * damping * squares
+
+
+@_compiled
+def split_far_pairs(
+    vertex_blocks: np.ndarray, ends: np.ndarray, blocks: np.ndarray, jac: np.ndarray, positions: np.ndarray, ut: np.ndarray, c: np.ndarray
+) -> None:
+    """The far vertex-pair couplings k·g gᵀ (g = [J_a, −J_b]) split for ``reduced.BandedCholesky``:
+    2B added to both ends' ``vertex_blocks`` (V, 3, 3) (in place), and −h B hᵀ (h = [J_a, J_b])
+    written as low-rank rows: ``ut`` rows 3f…3f + 2 (n columns, the permuted unknowns
+    ``positions`` (F, 12) of the pair's two modules) and ``c``'s diagonal block −B, for each
+    pair f of ``ends`` (F, 2) with ``blocks`` B (F, 3, 3) N/m."""
+    for f in range(ends.shape[0]):
+        a, b = ends[f, 0], ends[f, 1]
+        for r in range(3):
+            for s in range(3):
+                vertex_blocks[a, r, s] += 2.0 * blocks[f, r, s]
+        for r in range(3):
+            for s in range(3):
+                vertex_blocks[b, r, s] += 2.0 * blocks[f, r, s]
+        for r in range(3):
+            for col in range(6):
+                ut[3 * f + r, positions[f, col]] = jac[a, r, col]
+                ut[3 * f + r, positions[f, 6 + col]] = jac[b, r, col]
+            for s in range(3):
+                c[3 * f + r, 3 * f + s] = -blocks[f, r, s]

@@ -170,9 +170,7 @@ class Loads(Force):
         self.external = np.zeros_like(gravity)
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
-        loads = self.gravity + self.external
-        total += loads
-        return Term(-float(np.einsum("vk,vk->", loads, q)))
+        return Term(float(compiled.constant_loads(self.gravity + self.external, q, total)))
 
 
 class JointSprings(Force):
@@ -243,14 +241,11 @@ def tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float
     taut = (tendons.tensions > 0).nonzero()[0]
     u = tendons.directions.take(taut, axis=0)
     outer = u[:, :, None] * u[:, None, :]
-    if max_tension > 0.0:
-        lengths = tendons.lengths.take(taut)
-        tension = tendons.tensions.take(taut)
-        slope = saturated_tension(np.maximum(lengths - max_lengths.take(taut), 0.0), gamma_t, max_tension)[1]
-        geo_t = tension / np.maximum(lengths, 1e-15)
-        return taut, slope[:, None, None] * outer + geo_t[:, None, None] * (_EYE3 - outer)
-    geo = gamma_t * np.maximum(1.0 - max_lengths.take(taut) / np.maximum(tendons.lengths.take(taut), 1e-15), 0.0)
-    return taut, gamma_t * outer + geo[:, None, None] * (_EYE3 - outer)
+    lengths = tendons.lengths.take(taut)
+    tension = tendons.tensions.take(taut)
+    slope = saturated_tension(np.maximum(lengths - max_lengths.take(taut), 0.0), gamma_t, max_tension)[1]
+    geo_t = tension / np.maximum(lengths, 1e-15)
+    return taut, slope[:, None, None] * outer + geo_t[:, None, None] * (_EYE3 - outer)
 
 
 class Ground(Force):
@@ -330,9 +325,7 @@ class Drag(Force):
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
         assert self.q0 is not None, "begin_step first"
-        moved = q - self.q0
-        total -= self.damping * moved
-        return Term(0.5 * self.damping * float(np.einsum("vk,vk->", moved, moved)))
+        return Term(float(compiled.viscous_drag(q, self.q0, self.damping, total)))
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
         matrix.axes += self.damping

@@ -5,12 +5,12 @@ search (docs/simulator.md, "The step"). ``integrator.Simulator`` drives them.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import compiled
 from .forcing import Activation, Force, Term
 from .reduced import Factorization, RigidFrame, low_rank_solve
 
@@ -82,7 +82,7 @@ def energy_change(old: Iterate, new: Iterate) -> float:
 
 def largest_norm(v: np.ndarray) -> float:
     """Largest row norm of ``v`` (K, 3) (0 for K = 0; NaN if ``v`` holds one)."""
-    return math.sqrt(np.einsum("kc,kc->k", v, v).max(initial=0.0))
+    return float(compiled.largest_row_norm(np.ascontiguousarray(v, dtype=float)))
 
 
 def switched_move(plain: Direction, activations: Activation | None) -> np.ndarray | None:

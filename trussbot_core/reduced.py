@@ -396,15 +396,16 @@ class ReducedAssembler:
         # is then A plus a PSD term, so it is positive definite whenever A is (with the whole
         # coupling outside, the band can lose definiteness: the geometric stiffness of a
         # tendon's pull is balanced only by that tendon's own stiffness).
+        ut = np.zeros((n_low, self.n))  # Uᵀ, so that U = ut.T is in the Fortran order LAPACK takes
+        c = np.zeros((n_low, n_low))
         if len(far):
-            bp = self.pairs[self.joints :][far]
             full = np.zeros((len(diag_blocks), 3, 3))
             if diag_blocks.ndim == 2:
                 full[:, [0, 1, 2], [0, 1, 2]] = diag_blocks
             else:
                 full += diag_blocks
-            np.add.at(full, bp[:, 0], 2.0 * pair_blocks[far_at])
-            np.add.at(full, bp[:, 1], 2.0 * pair_blocks[far_at])
+            far_blocks = np.ascontiguousarray(pair_blocks[far_at], dtype=float)
+            compiled.split_far_pairs(full, self._block_pairs.take(far, axis=0), far_blocks, frame.jac, self._pair_positions.take(far, axis=0), ut, c)
             diag_blocks = full
         if rank_one is not None and len(rank_one[2]):
             pairs, grads, k = rank_one
@@ -413,13 +414,6 @@ class ReducedAssembler:
                 np.add.at(own, side, 2.0 * k[:, None, None] * part[:, :, None] * part[:, None, :])
             module_blocks = own
         band = self._scatter(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._band, (self.kd + 1) * self.n + 1, module_blocks, joint_blocks)
-        ut = np.zeros((n_low, self.n))  # Uᵀ, so that U = ut.T is in the Fortran order LAPACK takes
-        c = np.zeros((n_low, n_low))
-        if len(far):
-            g = np.concatenate([frame.jac.take(bp[:, 0], axis=0), frame.jac.take(bp[:, 1], axis=0)], axis=2)  # (F, 3, 12): h
-            cols = np.arange(3 * len(far)).reshape(-1, 3)
-            ut[cols[:, :, None], self._pair_positions[far][:, None, :]] = g
-            c[cols[:, :, None], cols[:, None, :]] = -pair_blocks[far_at]
         if rank_one is not None:
             pairs, grads, k = rank_one
             single = 3 * len(far) + np.arange(len(k))

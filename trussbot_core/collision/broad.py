@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .. import compiled
+
 __all__ = ["BRUTE_FORCE_MAX_MODULES", "BroadPhase", "brute_force_pairs"]
 
 BRUTE_FORCE_MAX_MODULES = 40
@@ -61,11 +63,8 @@ class BroadPhase:
         (N, 3) at most ``cutoff`` apart, m, with their centroid offsets c_i − c_j (K, 3), m, and
         squared lengths (K,), m²."""
         if self._all_pairs is not None:
-            # take(axis=0), not fancy indexing: the same rows for less call overhead (docs/performance.md)
-            offsets = cent.take(self._all_i, axis=0) - cent.take(self._all_j, axis=0)
-            lengths2 = np.einsum("kc,kc->k", offsets, offsets)
-            keep = (lengths2 <= cutoff * cutoff).nonzero()[0]
-            return self._all_pairs.take(keep, axis=0), offsets.take(keep, axis=0), lengths2[keep]
+            keep, offsets, lengths2 = compiled.close_pairs(np.ascontiguousarray(cent, dtype=float), self._all_i, self._all_j, cutoff)
+            return self._all_pairs.take(keep, axis=0), offsets, lengths2
         pairs = cKDTree(cent).query_pairs(cutoff, output_type="ndarray")
         pairs = np.sort(pairs.astype(np.int64).reshape(-1, 2), axis=1)
         if self.excluded.size and pairs.size:

@@ -12,6 +12,7 @@ from typing import Literal, cast
 
 import numpy as np
 
+from .. import compiled
 from ..barrier import DEFAULT_BETA_MAX, barrier_open, barrier_with_derivative, check_range
 from ..kernels import norms
 from .broad import BroadPhase
@@ -138,7 +139,7 @@ class SelfCollision:
     def _cutoff(self, rel: np.ndarray) -> float:
         """Cutoff from the corners relative to their centroids ``rel`` (N, 4, 3), m; with
         ``regular_side`` also checks R against the regular circumradius s·√6/4."""
-        radius = math.sqrt(float((rel**2).sum(axis=-1).max()))
+        radius = float(compiled.largest_row_norm(np.ascontiguousarray(rel, dtype=float).reshape(-1, 3)))
         if self.regular_side is not None and abs(radius - self.regular_side * _CIRCUMRADIUS) > 1e-6 * self.regular_side:
             raise ValueError(
                 f"regular_side={self.regular_side} m but a module corner is {radius} m from its centroid "

@@ -13,6 +13,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from .. import compiled
 from ..kernels import norms
 from .exact import TET_EDGES, ExactNarrow, segment_closest_points
 
@@ -32,10 +33,8 @@ def separation_lower_bounds(mods: np.ndarray, centroids: np.ndarray, pairs: np.n
 def axis_gaps(mods: np.ndarray, pairs: np.ndarray, offsets: np.ndarray, lengths2: np.ndarray) -> np.ndarray:
     """:func:`separation_lower_bounds` from the centroid offsets c_i − c_j (K, 3), m, of the
     ``pairs`` and their squared lengths (K,), m²: corners projected on u = (c_i − c_j)/‖·‖
-    (corner index first, so the min / max run over the leading axis, not a short last one)."""
-    u = offsets / np.maximum(np.sqrt(lengths2), 1e-300)[:, None]
-    proj = np.einsum("kpvc,kc->pvk", mods.take(pairs, axis=0), u)  # (2, 4, K): corners of i, then of j
-    return np.asarray(proj[0].min(axis=0) - proj[1].max(axis=0))
+    (one compiled loop: ``compiled.centroid_axis_gaps``)."""
+    return np.asarray(compiled.centroid_axis_gaps(np.ascontiguousarray(mods, dtype=float), np.ascontiguousarray(pairs, dtype=np.int64), np.ascontiguousarray(offsets, dtype=float), np.ascontiguousarray(lengths2, dtype=float)))
 
 
 class CoalNarrow:
