@@ -187,6 +187,36 @@ def test_close_pairs_and_axis_gaps_are_their_numpy_forms() -> None:
     np.testing.assert_allclose(compiled.centroid_axis_gaps(modules, pairs, offsets, lengths2), proj[0].min(axis=0) - proj[1].max(axis=0), rtol=0.0, atol=1e-16)
 
 
+@pytest.mark.parametrize("witness_above", [0.0, np.inf])
+def test_barrier_pushes_are_the_numpy_scatter(witness_above: float) -> None:
+    """Directions (closest points for separated pairs, centroid axis otherwise, a fixed axis for
+    coincident centroids), corner shares and the scattered forces, against their numpy form."""
+    rng = np.random.default_rng(15)
+    a, n_modules = 6, 5
+    offsets = rng.normal(size=(a, 3))
+    offsets[2] = 0.0  # coincident centroids
+    points = rng.normal(size=(2 * a, 3))
+    distances = np.array([1e-3, -1e-4, 5e-4, 0.0, 2e-3, 1e-4])
+    beta = rng.uniform(0.5, 3.0, size=a)
+    masks = rng.integers(0, 2, size=(2 * a, 4)).astype(float)
+    masks[:, 0] = 1.0
+    sides = rng.integers(0, n_modules, size=2 * a).astype(np.int64)
+    forces, u, shares = compiled.barrier_pushes(offsets, points, distances, beta, masks, sides, 0.7, witness_above, n_modules)
+    axis = offsets.copy()
+    axis[2] = (1.0, 0.0, 0.0)
+    expected_u = axis / np.linalg.norm(axis, axis=1)[:, None]
+    w = points[:a] - points[a:]
+    use = distances > witness_above
+    expected_u[use] = w[use] / np.linalg.norm(w[use], axis=1)[:, None]
+    np.testing.assert_allclose(u, expected_u, rtol=0.0, atol=1e-15)
+    np.testing.assert_array_equal(shares, masks / masks.sum(axis=1, keepdims=True))
+    f = 0.7 * beta[:, None] * expected_u
+    expected = np.zeros((4 * n_modules, 3))
+    for row in range(2 * a):
+        expected[4 * sides[row] : 4 * sides[row] + 4] += shares[row][:, None] * (f[row] if row < a else -f[row - a])[None, :]
+    np.testing.assert_allclose(forces, expected, rtol=0.0, atol=1e-14)
+
+
 def test_geometric_stiffness_is_its_formula() -> None:
     """G = Σ (f·r)I − ½(f rᵀ + r fᵀ) per module, written out in numpy here."""
     rng = np.random.default_rng(6)

@@ -25,6 +25,7 @@ import numpy as np
 
 __all__ = [
     "anchored_friction",
+    "barrier_pushes",
     "centroid_axis_gaps",
     "close_pairs",
     "constant_loads",
@@ -525,3 +526,49 @@ def split_far_pairs(
                 ut[3 * f + r, positions[f, 6 + col]] = jac[b, r, col]
             for s in range(3):
                 c[3 * f + r, 3 * f + s] = -blocks[f, r, s]
+
+
+@_compiled
+def barrier_pushes(
+    offsets: np.ndarray,
+    points: np.ndarray,
+    distances: np.ndarray,
+    beta: np.ndarray,
+    masks: np.ndarray,
+    sides: np.ndarray,
+    gamma_beta: float,
+    witness_above: float,
+    n_modules: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The barrier forces of A module pairs within range: per pair the direction û (A, 3) —
+    the closest points' p_i − p_j where the pair is separated by more than ``witness_above``
+    (m; inf: never) and they are > 1e-12 apart, else the centroid offsets (any fixed axis for
+    coincident centroids) — the force γ_β·β·û on module i, −γ_β·β·û on j, spread over each
+    side's corners by its ``masks`` (2A, 4) (rows: the i sides, then the j sides, modules
+    ``sides`` (2A,)) normalised to shares (2A, 4); returns (forces (4N, 3) N, û, shares):
+    ``collision.contact.SelfCollision._forces``."""
+    a = offsets.shape[0]
+    u = np.empty((a, 3))
+    for k in range(a):
+        x0, x1, x2 = offsets[k, 0], offsets[k, 1], offsets[k, 2]
+        size = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        if size < 1e-15:  # coincident centroids (deep overlap): any fixed axis
+            x0, x1, x2, size = 1.0, 0.0, 0.0, 1.0
+        u[k, 0], u[k, 1], u[k, 2] = x0 / size, x1 / size, x2 / size
+        if distances[k] > witness_above:
+            w0, w1, w2 = points[k, 0] - points[a + k, 0], points[k, 1] - points[a + k, 1], points[k, 2] - points[a + k, 2]
+            w = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+            if w > 1e-12:
+                u[k, 0], u[k, 1], u[k, 2] = w0 / w, w1 / w, w2 / w
+    shares = np.empty((2 * a, 4))
+    forces = np.zeros((4 * n_modules, 3))
+    for row in range(2 * a):
+        k = row if row < a else row - a
+        sign = 1.0 if row < a else -1.0
+        total = masks[row, 0] + masks[row, 1] + masks[row, 2] + masks[row, 3]
+        for corner in range(4):
+            shares[row, corner] = masks[row, corner] / total
+            v = 4 * sides[row] + corner
+            for c in range(3):
+                forces[v, c] += shares[row, corner] * (sign * ((gamma_beta * beta[k]) * u[k, c]))
+    return forces, u, shares

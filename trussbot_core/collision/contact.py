@@ -14,7 +14,6 @@ import numpy as np
 
 from .. import compiled
 from ..barrier import DEFAULT_BETA_MAX, barrier_open, barrier_with_derivative, check_range
-from ..kernels import norms
 from .broad import BroadPhase
 from .features import FEATURE_TOLERANCE, barycentric_weights, feature_mask, regular_barycentric_weights
 from .narrow import BACKENDS, FrameNarrow, NarrowPhase, axis_gaps, near_points
@@ -31,7 +30,6 @@ DEFAULT_GAMMA_BETA = 1.0
 
 Direction = Literal["centroid", "witness", "contact"]
 
-_CORNER_COORDS = np.arange(12)  # flat x, y, z offsets of a module's 4 corners in q.ravel()
 _CIRCUMRADIUS = math.sqrt(6.0) / 4.0  # circumradius of the regular tetrahedron of unit edge
 
 
@@ -117,8 +115,6 @@ class SelfCollision:
             self._narrow = BACKENDS[backend]() if isinstance(backend, str) else backend
         #: how far a module reaches beyond its tetrahedron, m (bounds and cutoff widen by twice this)
         self._inflation = self._narrow.inflation if isinstance(self._narrow, FrameNarrow) else 0.0
-        #: (N, 12) flat indices into the (4N, 3) forces of each module's 12 corner coordinates
-        self._corner_coords = 12 * np.arange(self.n_modules)[:, None] + _CORNER_COORDS
         self.result: CollisionResult | None = None
 
     # -- phases --------------------------------------------------------------------------------
@@ -277,27 +273,20 @@ class SelfCollision:
         if not a:
             none = np.zeros((0, 4))
             return CollisionForces(np.zeros((self.n_modules * 4, 3)), np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, 3)), none, none)
-        axis = contacts.offsets
-        un = norms(axis)
-        if un.min() < 1e-15:
-            axis = axis.copy()
-            axis[un < 1e-15] = (1.0, 0.0, 0.0)  # coincident centroids (deep overlap): any fixed axis
-            un = norms(axis)
-        u = axis / un[:, None]
-        if self.direction in ("witness", "contact"):
-            # only for separated pairs: for overlaps, p_i − p_j points *into* the other body
-            w = contacts.points[:a] - contacts.points[a:]
-            wn = norms(w)
-            use = (contacts.distances > max(self.d_min, 0.0)) & (wn > 1e-12)
-            u[use] = w[use] / wn[use, None]
-        f = (self.gamma_beta * contacts.beta)[:, None] * u
-        # f_ij on the feature of module i, −f_ij on that of j, both sides at once: rows i then j
-        mask = contacts.masks
-        share = mask / mask.sum(axis=1, keepdims=True)  # (2A, 4): 1/|V_p| on the feature (weights: as they are)
-        coords = self._corner_coords.take(contacts.sides, axis=0).ravel()  # (2A·12,) flat x, y, z of the 4 corners
-        values = share[..., None] * np.concatenate([f, -f])[:, None, :]  # (2A, 4, 3)
-        out = np.bincount(coords, weights=values.ravel(), minlength=12 * self.n_modules)
-        return CollisionForces(out.reshape(-1, 3), contacts.pairs, contacts.slope, u, share[:a], share[a:])
+        # the contact points' direction only for separated pairs: for overlaps, p_i − p_j points *into* the other body
+        witness_above = max(self.d_min, 0.0) if self.direction in ("witness", "contact") else math.inf
+        forces, u, share = compiled.barrier_pushes(
+            np.ascontiguousarray(contacts.offsets, dtype=float),
+            np.ascontiguousarray(contacts.points, dtype=float),
+            np.ascontiguousarray(contacts.distances, dtype=float),
+            np.ascontiguousarray(contacts.beta, dtype=float),
+            np.ascontiguousarray(contacts.masks, dtype=float),
+            np.ascontiguousarray(contacts.sides, dtype=np.int64),
+            self.gamma_beta,
+            witness_above,
+            self.n_modules,
+        )
+        return CollisionForces(forces, contacts.pairs, contacts.slope, u, share[:a], share[a:])
 
     def forces(self, q: np.ndarray) -> np.ndarray:
         """Self-collision forces (4N, 3), N, on vertices ``q`` (4N, 3), m; see :attr:`result`."""
