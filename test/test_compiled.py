@@ -46,12 +46,52 @@ def test_tendon_pull_is_tendon_forces(n_tendons: int) -> None:
     max_lengths = ref.lengths * rng.uniform(0.8, 1.2, size=n_tendons)  # some taut, some slack
     ref = tendon_forces(q, pairs, max_lengths, 50.0)
     total = np.ones_like(q)
-    forces, tensions, lengths, directions, energy = compiled.tendon_pull(q, pairs, max_lengths, 50.0, total)
+    forces, tensions, lengths, directions, energy = compiled.tendon_pull(q, pairs, max_lengths, 50.0, 0.0, total)
     for got, want in ((forces, ref.forces), (tensions, ref.tensions), (lengths, ref.lengths), (directions, ref.directions), (total, 1.0 + ref.forces)):
         np.testing.assert_array_equal(got, want)
     stretch = np.maximum(ref.lengths - max_lengths, 0.0)
     assert energy == pytest.approx(25.0 * float(stretch @ stretch), rel=1e-14, abs=0.0)
     assert n_tendons < 2 or 0 < np.count_nonzero(tensions) < n_tendons
+
+
+def test_torque_limited_tendon_pull_is_tendon_forces() -> None:
+    """With a torque limit: tensions on the linear branch, at the knee and saturated, and the
+    energy of forces.saturated_tension."""
+    from trussbot_core.forces import saturated_tension
+
+    rng = np.random.default_rng(21)
+    q = rng.normal(scale=0.1, size=(40, 3))
+    pairs = np.array([rng.choice(40, size=2, replace=False) for _ in range(12)], np.int64)
+    lengths = tendon_forces(q, pairs, np.zeros(12), 5e4).lengths
+    max_lengths = lengths - rng.uniform(-2.0, 4.0, size=12) * 25.0 / 5e4  # slack, linear and saturated
+    ref = tendon_forces(q, pairs, max_lengths, 5e4, 25.0)
+    total = np.zeros_like(q)
+    forces, tensions, got_lengths, directions, energy = compiled.tendon_pull(q, pairs, max_lengths, 5e4, 25.0, total)
+    np.testing.assert_array_equal(directions, ref.directions)
+    np.testing.assert_allclose(tensions, ref.tensions, rtol=1e-14, atol=1e-13)
+    np.testing.assert_allclose(forces, ref.forces, rtol=1e-14, atol=1e-12)
+    np.testing.assert_array_equal(got_lengths, ref.lengths)
+    stretch = np.maximum(ref.lengths - max_lengths, 0.0)
+    assert energy == pytest.approx(float(saturated_tension(stretch, 5e4, 25.0)[2].sum()), rel=1e-13)
+    assert (tensions == 0).any() and (tensions > 0.9 * 25.0).any() and ((tensions > 0) & (tensions < 0.9 * 25.0)).any()
+
+
+def test_band_preload_is_the_joints_numpy_form() -> None:
+    from trussbot_core.joints import band_preload
+
+    rng = np.random.default_rng(22)
+    q = rng.normal(scale=1e-3, size=(40, 3))
+    pairs = np.array([[0, 1], [2, 5], [7, 3], [10, 11], [20, 30]], np.int64)
+    ref = band_preload(q[pairs[:, 0]] - q[pairs[:, 1]], 3.0, 1e-4)
+    total = np.zeros_like(q)
+    energy, forces, blocks = compiled.band_preload(q, pairs, 3.0, 1e-4, total)
+    assert energy == pytest.approx(ref.energy, rel=1e-13)
+    np.testing.assert_allclose(forces, ref.forces, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(blocks, ref.blocks, rtol=1e-13, atol=1e-10)
+    expected = np.zeros_like(q)
+    np.add.at(expected, pairs[:, 0], ref.forces)
+    np.add.at(expected, pairs[:, 1], -ref.forces)
+    np.testing.assert_allclose(total, expected, rtol=1e-14, atol=1e-15)
 
 
 def test_taut_tendon_blocks_are_the_tendon_hessian() -> None:
@@ -65,7 +105,7 @@ def test_taut_tendon_blocks_are_the_tendon_hessian() -> None:
     lengths = tendon_forces(q, pairs, np.zeros(12), 50.0).lengths
     max_lengths = lengths * rng.uniform(0.8, 1.2, size=12)
     ref = tendon_forces(q, pairs, max_lengths, 50.0)
-    taut, blocks = compiled.taut_tendon_blocks(ref.tensions, ref.lengths, ref.directions, max_lengths, 50.0)
+    taut, blocks = compiled.taut_tendon_blocks(ref.tensions, ref.lengths, ref.directions, max_lengths, 50.0, 0.0)
     expected_taut = (ref.tensions > 0).nonzero()[0]
     np.testing.assert_array_equal(taut, expected_taut)
     u = ref.directions[expected_taut]

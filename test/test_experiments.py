@@ -356,10 +356,12 @@ def test_simulate_sigterm_leaves_readable_summary(tmp_path: Path) -> None:
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.time() + 60
-        while time.time() < deadline:  # wait until stepping has begun
-            if (out / "summary.json").is_file() and proc.poll() is None:
-                time.sleep(1.5)
-                break
+        while time.time() < deadline and proc.poll() is None:  # wait until a checkpoint has counted steps
+            try:
+                if json.loads((out / "summary.json").read_text())["steps"] > 0:
+                    break
+            except (FileNotFoundError, json.JSONDecodeError, KeyError):
+                pass
             time.sleep(0.1)
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=60)

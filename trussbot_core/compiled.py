@@ -1,17 +1,16 @@
-"""The step's per-vertex loops compiled to machine code (numba), for the forces and moves that
-every Newton iterate evaluates.
+"""The step's inner loops compiled to machine code (numba): the forces, moves and matrix
+assembly that every Newton iterate evaluates.
 
 On the small arrays of one step (a few hundred vertices) numpy spends its time dispatching
-calls, not computing: the ground barrier at every vertex is ten array operations of ~5 µs each
-for ~1 µs of arithmetic. Each kernel here is one loop over the vertices, tendons or modules
-that computes what its numpy form computes (named in its docstring, and the reference its
-test compares it with): the same formulas in the same order, so forces agree with it to the
-bit where no sum is reordered, and to round-off (~1e-16 relative) where it is (energies,
-matrix products). Units and shapes as in the numpy forms: m, N, N/m, J; (V, 3) vertices.
+calls, not computing. Each kernel here is one loop over the vertices, tendons, pairs or
+modules that computes what its numpy form computes (named in its docstring; test/test_compiled.py
+compares the two, bench/bench_compiled.py times them): the same formulas, so forces agree to the
+bit where no sum is reordered and to round-off where one is (energies, matrix products). Units
+and shapes as in the numpy forms: m, N, N/m, J; vertices (V, 3).
 
 Compiled on first use and cached on disk next to this file (numba's ``cache=True``; a
-read-only install caches in the user's cache directory instead): the first process on a
-machine pays 5–10 s of compilation, later ones ~1 s to load (docs/performance.md).
+read-only install caches in the user's cache directory instead); scripts/setup.sh fills the
+cache, so that processes load the kernels instead of compiling them (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -23,8 +22,11 @@ from typing import Any, TypeVar, cast
 import numba
 import numpy as np
 
+from .forces import TENSION_KNEE
+
 __all__ = [
     "anchored_friction",
+    "band_preload",
     "barrier_pushes",
     "centroid_axis_gaps",
     "close_pairs",
@@ -81,13 +83,30 @@ def ground_barrier(q: np.ndarray, height: float, gamma_n: float, d_min: float, d
 
 
 @_compiled
+def _saturation(stretch: float, gamma_t: float, max_tension: float) -> tuple[float, float, float]:
+    """Tension T (N), its slope dT/de (N/m) and energy (J) of one tendon stretched by
+    ``stretch`` e ≥ 0 (m): γ_t·e, or with a torque limit ``max_tension`` > 0 its smooth
+    saturation above the knee (``forces.saturated_tension``'s formulas, one tendon)."""
+    if max_tension > 0.0:
+        knee = TENSION_KNEE * max_tension
+        c = max_tension - knee
+        e1 = knee / gamma_t
+        if stretch > e1:
+            over = stretch - e1
+            decay = math.exp(-gamma_t * over / c)
+            energy = 0.5 * gamma_t * e1 * e1 + (max_tension * over - (c * c / gamma_t) * (1.0 - decay))
+            return max_tension - c * decay, gamma_t * decay, energy
+    return gamma_t * stretch, gamma_t, 0.5 * gamma_t * stretch * stretch
+
+
+@_compiled
 def tendon_pull(
-    q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gamma_t: float, total: np.ndarray
+    q: np.ndarray, pairs: np.ndarray, max_lengths: np.ndarray, gamma_t: float, max_tension: float, total: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-    """Linear one-sided tendons (eq. 7) between vertex ``pairs`` (T, 2): forces (V, 3) N (also
-    added into ``total``), tensions γ_t·max(L − l_k, 0) (T,) N, lengths L (T,) m, unit
-    directions a → b (T, 3) and the energy ½γ_tΣ stretch² J: ``forces.tendon_forces`` without
-    a torque limit, its forces to the bit."""
+    """One-sided tendons (eq. 7) between vertex ``pairs`` (T, 2), torque-limited above
+    ``max_tension`` N (0: linear): forces (V, 3) N (also added into ``total``), tensions (T,) N,
+    lengths L (T,) m, unit directions a → b (T, 3) and the energy J: ``forces.tendon_forces``,
+    its forces to the bit on the linear branch."""
     n_t = pairs.shape[0]
     forces = np.zeros(q.shape)
     tensions = np.empty(n_t)
@@ -101,12 +120,12 @@ def tendon_pull(
         length = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         scale = max(length, 1e-15)
         directions[t, 0], directions[t, 1], directions[t, 2] = d0 / scale, d1 / scale, d2 / scale
-        stretch = max(length - max_lengths[t], 0.0)
-        tensions[t] = gamma_t * stretch
+        tension, _, work = _saturation(max(length - max_lengths[t], 0.0), gamma_t, max_tension)
+        tensions[t] = tension
         lengths[t] = length
-        energy += stretch * stretch
+        energy += work
         for c in range(3):
-            pulls[t, c] = tensions[t] * directions[t, c]
+            pulls[t, c] = tension * directions[t, c]
     for t in range(n_t):  # np.add.at's order: the a ends, then the b ends
         for c in range(3):
             forces[pairs[t, 0], c] += pulls[t, c]
@@ -116,7 +135,7 @@ def tendon_pull(
     for v in range(q.shape[0]):
         for c in range(3):
             total[v, c] += forces[v, c]
-    return forces, tensions, lengths, directions, 0.5 * gamma_t * energy
+    return forces, tensions, lengths, directions, energy
 
 
 @_compiled
@@ -399,11 +418,12 @@ def scatter_reduced_blocks(
 
 @_compiled
 def taut_tendon_blocks(
-    tensions: np.ndarray, lengths: np.ndarray, directions: np.ndarray, max_lengths: np.ndarray, gamma_t: float
+    tensions: np.ndarray, lengths: np.ndarray, directions: np.ndarray, max_lengths: np.ndarray, gamma_t: float, max_tension: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The taut linear tendons (tension > 0) and their Hessian blocks (K, 3, 3) N/m,
-    γ_t ûûᵀ + γ_t max(1 − l_k/L, 0)(I − ûûᵀ), from :func:`tendon_pull`'s tensions, lengths L
-    and directions û: ``forcing.tendon_blocks`` without a torque limit."""
+    """The taut tendons (tension > 0) and their Hessian blocks (K, 3, 3) N/m from
+    :func:`tendon_pull`'s tensions, lengths L and directions û: γ_t ûûᵀ + γ_t max(1 − l_k/L, 0)
+    (I − ûûᵀ), or torque-limited (``max_tension`` > 0) dT/dL ûûᵀ + (T/L)(I − ûûᵀ):
+    ``forcing.tendon_blocks``."""
     count = 0
     for t in range(tensions.shape[0]):
         if tensions[t] > 0.0:
@@ -415,13 +435,48 @@ def taut_tendon_blocks(
         if not tensions[t] > 0.0:
             continue
         taut[k] = t
-        geometric = gamma_t * max(1.0 - max_lengths[t] / max(lengths[t], 1e-15), 0.0)
+        if max_tension > 0.0:
+            slope = _saturation(max(lengths[t] - max_lengths[t], 0.0), gamma_t, max_tension)[1]
+            geometric = tensions[t] / max(lengths[t], 1e-15)
+        else:
+            slope = gamma_t
+            geometric = gamma_t * max(1.0 - max_lengths[t] / max(lengths[t], 1e-15), 0.0)
         for r in range(3):
             for c in range(3):
                 outer = directions[t, r] * directions[t, c]
-                blocks[k, r, c] = gamma_t * outer + geometric * ((1.0 if r == c else 0.0) - outer)
+                blocks[k, r, c] = slope * outer + geometric * ((1.0 if r == c else 0.0) - outer)
         k += 1
     return taut, blocks
+
+
+@_compiled
+def band_preload(q: np.ndarray, pairs: np.ndarray, preload: float, closure: float, total: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """The rubber bands' preload at joints ``pairs`` (M, 2) of ``q`` (V, 3): energy
+    F0Σ(s − δ) J (s = √(g² + δ²), g the gap), forces −(F0/s)d on each first vertex (M, 3) N
+    (added into ``total``, the opposite on the second) and the gap Hessian blocks
+    (F0/s)(I − ddᵀ/s²) (M, 3, 3) N/m: ``joints.band_preload``."""
+    n = pairs.shape[0]
+    forces = np.empty((n, 3))
+    blocks = np.empty((n, 3, 3))
+    energy = 0.0
+    for m in range(n):
+        a, b = pairs[m, 0], pairs[m, 1]
+        d0, d1, d2 = q[a, 0] - q[b, 0], q[a, 1] - q[b, 1], q[a, 2] - q[b, 2]
+        s = math.sqrt((d0 * d0 + d1 * d1 + d2 * d2) + closure * closure)
+        energy += s - closure
+        pull = preload / s
+        gap = (d0, d1, d2)
+        for r in range(3):
+            forces[m, r] = -pull * gap[r]
+            for c in range(3):
+                blocks[m, r, c] = pull * ((1.0 if r == c else 0.0) - (gap[r] / s) * (gap[c] / s))
+    for m in range(n):
+        for r in range(3):
+            total[pairs[m, 0], r] += forces[m, r]
+    for m in range(n):
+        for r in range(3):
+            total[pairs[m, 1], r] += -forces[m, r]
+    return preload * energy, forces, blocks
 
 
 @_compiled

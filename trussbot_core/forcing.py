@@ -30,7 +30,6 @@ from .forces import (
     AnchoredFriction,
     TendonForces,
     ground_contact,
-    saturated_tension,
     slid_anchors,
     stalled_lengths,
     tendon_forces,
@@ -43,8 +42,6 @@ from .springs import SpringModel
 #: Tangential stiffness of a sticking ground contact, N/m (its elastic give: force / k_f).
 STICK_STIFFNESS = 1e4
 
-_EYE3 = np.eye(3)
-_EYE3.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -199,13 +196,8 @@ class Tendons(Force):
         self.max_tension = max_tension
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
-        if self.max_tension <= 0.0:  # linear tendons: one compiled loop
-            forces, tensions, lengths, directions, energy = compiled.tendon_pull(q, self.pairs, self.max_lengths, self.gamma_t, total)
-            return Term(energy, TendonForces(forces, tensions, lengths, directions))
-        tendons = tendon_forces(q, self.pairs, self.max_lengths, self.gamma_t, self.max_tension)
-        total += tendons.forces
-        stretch = np.maximum(tendons.lengths - self.max_lengths, 0.0)
-        return Term(float(saturated_tension(stretch, self.gamma_t, self.max_tension)[2].sum()), tendons)
+        forces, tensions, lengths, directions, energy = compiled.tendon_pull(q, self.pairs, self.max_lengths, self.gamma_t, self.max_tension, total)
+        return Term(energy, TendonForces(forces, tensions, lengths, directions))
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
         matrix.pair_blocks.append(tendon_blocks(term.data, self.max_lengths, self.gamma_t, self.max_tension))
@@ -238,14 +230,7 @@ def tendon_blocks(tendons: TendonForces, max_lengths: np.ndarray, gamma_t: float
     """Stiffness of the taut tendons: (indices (K,), Hessian blocks (K, 3, 3) N/m)
     γ_t·ûûᵀ + γ_t·max(1 − l_k/L, 0)·(I − ûûᵀ) (the tension's geometric term); slack ones add
     nothing. Torque-limited (``max_tension`` > 0): dT/dL·ûûᵀ + (T/L)(I − ûûᵀ)."""
-    taut = (tendons.tensions > 0).nonzero()[0]
-    u = tendons.directions.take(taut, axis=0)
-    outer = u[:, :, None] * u[:, None, :]
-    lengths = tendons.lengths.take(taut)
-    tension = tendons.tensions.take(taut)
-    slope = saturated_tension(np.maximum(lengths - max_lengths.take(taut), 0.0), gamma_t, max_tension)[1]
-    geo_t = tension / np.maximum(lengths, 1e-15)
-    return taut, slope[:, None, None] * outer + geo_t[:, None, None] * (_EYE3 - outer)
+    return compiled.taut_tendon_blocks(tendons.tensions, tendons.lengths, tendons.directions, max_lengths, gamma_t, max_tension)
 
 
 class Ground(Force):

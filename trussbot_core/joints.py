@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import compiled
 from .forcing import Force, StepMatrix, Term
 from .reduced import RigidFrame
 
@@ -60,16 +61,14 @@ class JointPreload(Force):
     the joints again after the tendons when a preload is set)."""
 
     def __init__(self, pairs: np.ndarray, preload: float, closure: float, pair_offset: int) -> None:
-        self.pairs = pairs
+        self.pairs = np.ascontiguousarray(pairs, dtype=np.int64)
         self.preload = preload
         self.closure = closure
         self.pair_offset = pair_offset
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
-        band = band_preload(q.take(self.pairs[:, 0], axis=0) - q.take(self.pairs[:, 1], axis=0), self.preload, self.closure)
-        np.add.at(total, self.pairs[:, 0], band.forces)
-        np.add.at(total, self.pairs[:, 1], -band.forces)
-        return Term(band.energy, band)
+        energy, forces, blocks = compiled.band_preload(q, self.pairs, self.preload, self.closure, total)
+        return Term(energy, BandPreload(energy, forces, blocks))
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
         matrix.pair_blocks.append((self.pair_offset + np.arange(len(self.pairs)), term.data.blocks))

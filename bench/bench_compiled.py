@@ -1,0 +1,109 @@
+"""Benchmark: the compiled kernels of ``trussbot_core.compiled`` against the numpy forms they
+replaced, on an iterate of the everting ring's gait (one process; each pair checked to agree
+first, as test/test_compiled.py does).
+
+Run: ``python bench/bench_compiled.py [--repeat 5] [--number 2000] [--steps 300]``.
+
+The state is ``ring-mm-gravity`` after ``--steps`` steps of its gait (124 vertices, 31 modules,
+its tendons, ground contacts and friction anchors). Times are the best of ``--repeat`` runs of
+``--number`` calls, µs a call, including numba's dispatch; ratio = numpy / compiled. The
+projected rigid move's numpy row is the exact move plus the batched Kabsch projection (an SVD
+per module), which it equals; the numpy Newton–Schulz form it replaced is gone (it cost
+~360 µs a call in the simulator, docs/performance.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import timeit
+from collections.abc import Callable
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_sim import run_gait
+
+from trussbot_core import compiled
+from trussbot_core.barrier import DEFAULT_BETA_MAX, barrier_potential
+from trussbot_core.config import load_scenario
+from trussbot_core.forces import anchored_friction, ground_contact, tendon_forces
+from trussbot_core.forcing import STICK_STIFFNESS
+from trussbot_core.integrator import Simulator
+from trussbot_core.rigid import move_modules, project_modules
+
+
+def best_us(fn: Callable[[], object], repeat: int, number: int) -> float:
+    """Best time of one call of ``fn`` over ``repeat`` runs of ``number`` calls, µs."""
+    return min(timeit.repeat(fn, repeat=repeat, number=number)) / number * 1e6
+
+
+def numpy_ground(q: np.ndarray, gamma_n: float, d_min: float, d_max: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """The ground's normal force, stiffness and energy as the numpy forms compute them."""
+    contact = ground_contact(q, gamma_n, d_min, d_max)
+    return contact.normal, contact.stiffness, gamma_n * float(barrier_potential(contact.heights, d_min, d_max).sum())
+
+
+def kabsch_move(q: np.ndarray, xi: np.ndarray, templates: np.ndarray) -> np.ndarray:
+    """The exact rigid move then the batched-Kabsch projection (SVD), in numpy: what the
+    compiled Newton–Schulz move equals to round-off."""
+    return project_modules(move_modules(q, xi), templates)
+
+
+def numpy_geometric(force: np.ndarray, arms: np.ndarray) -> np.ndarray:
+    """G = Σ (f·r)I − ½(f rᵀ + r fᵀ) per module in numpy."""
+    f, r = force.reshape(-1, 4, 3), arms.reshape(-1, 4, 3)
+    outer = np.swapaxes(f, 1, 2) @ r
+    return np.asarray(np.einsum("nvk,nvk->n", f, r)[:, None, None] * np.eye(3) - 0.5 * (outer + np.swapaxes(outer, 1, 2)))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--number", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=300)
+    args = ap.parse_args()
+    sim = Simulator(load_scenario("ring-mm-gravity"))
+    run_gait(sim, args.steps)
+    q, p = sim.q, sim.params
+    it = sim._evaluate(q)
+    springs, tendons = sim._springs, sim._tendon_force
+    assert sim._friction is not None
+    start = sim._friction.start
+    rng = np.random.default_rng(0)
+    xi = rng.normal(scale=1e-5, size=6 * sim.truss.n_modules)
+    scales = sim._template_scales.reshape(-1)
+    sink = np.zeros_like(q)
+    cases: list[tuple[str, Callable[[], Any], Callable[[], Any]]] = [
+        ("ground barrier", partial(compiled.ground_barrier, q, 0.0, p.gamma_n, p.ground_d_min, p.ground_d_max, DEFAULT_BETA_MAX), partial(numpy_ground, q, p.gamma_n, p.ground_d_min, p.ground_d_max)),
+        ("tendons", partial(compiled.tendon_pull, q, tendons.pairs, tendons.max_lengths, p.gamma_t, 0.0, sink), partial(tendon_forces, q, tendons.pairs, tendons.max_lengths, p.gamma_t)),
+        ("joint springs", partial(springs.add_joint_forces, q, sink), partial(springs.energy_gradient, q, False)),
+        ("friction", partial(compiled.anchored_friction, q, start.at, start.anchors, start.caps, STICK_STIFFNESS, sink), partial(anchored_friction, q[start.at, :2], start.anchors, start.caps, STICK_STIFFNESS)),
+        ("projected rigid move", partial(compiled.polar_move, it.frame.centre, it.frame.r, xi, sim._templates, scales, 1e-8), partial(kabsch_move, q, xi, sim._templates)),
+        ("geometric stiffness", partial(compiled.geometric_stiffness, it.force, it.frame.r), partial(numpy_geometric, it.force, it.frame.r)),
+    ]
+    checks = {
+        "ground barrier": lambda got, want: np.testing.assert_allclose(got[0], want[0], rtol=0.0, atol=0.0),
+        "tendons": lambda got, want: np.testing.assert_array_equal(got[0], want.forces),
+        "friction": lambda got, want: np.testing.assert_array_equal(got[0], want.forces),
+        "projected rigid move": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-15),
+        "geometric stiffness": lambda got, want: np.testing.assert_allclose(got[:, 3:, 3:], want, rtol=1e-13, atol=1e-15),
+    }
+    print(f"ring-mm-gravity after {args.steps} gait steps; µs a call, best of {args.repeat} × {args.number}")
+    print("| kernel | compiled µs | numpy µs | numpy / compiled |")
+    print("|---|---|---|---|")
+    for name, kernel, reference in cases:
+        if name in checks:
+            checks[name](kernel(), reference())
+        t_kernel = best_us(kernel, args.repeat, args.number)
+        t_numpy = best_us(reference, args.repeat, args.number)
+        print(f"| {name} | {t_kernel:.1f} | {t_numpy:.1f} | {t_numpy / t_kernel:.1f} |")
+
+
+if __name__ == "__main__":
+    main()
