@@ -36,7 +36,7 @@ from .forces import (
 )
 from .kernels import cross
 from .params import ModelParams
-from .reduced import RigidFrame
+from .reduced import RigidFrame, diagonal_blocks
 from .springs import SpringModel
 
 #: Tangential stiffness of a sticking ground contact, N/m (its elastic give: force / k_f).
@@ -81,8 +81,7 @@ class StepMatrix:
     def full_blocks(self) -> np.ndarray:
         """(V, 3, 3) vertex blocks, created from ``axes`` on first use."""
         if self.blocks is None:
-            self.blocks = np.zeros((len(self.axes), 3, 3))
-            self.blocks[:, [0, 1, 2], [0, 1, 2]] = self.axes
+            self.blocks = diagonal_blocks(self.axes)
         return self.blocks
 
     def vertex_stiffness(self) -> np.ndarray:

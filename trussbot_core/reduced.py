@@ -83,6 +83,13 @@ class RigidFrame:
         return out
 
 
+def diagonal_blocks(axes: np.ndarray) -> np.ndarray:
+    """(V, 3, 3) new vertex blocks with per-axis stiffness ``axes`` (V, 3) N/m on their diagonals."""
+    blocks = np.zeros((len(axes), 3, 3))
+    blocks[:, [0, 1, 2], [0, 1, 2]] = axes
+    return blocks
+
+
 class Factorization(Protocol):
     def solve(self, rhs: np.ndarray) -> np.ndarray: ...
 
@@ -399,11 +406,7 @@ class ReducedAssembler:
         ut = np.zeros((n_low, self.n))  # Uᵀ, so that U = ut.T is in the Fortran order LAPACK takes
         c = np.zeros((n_low, n_low))
         if len(far):
-            full = np.zeros((len(diag_blocks), 3, 3))
-            if diag_blocks.ndim == 2:
-                full[:, [0, 1, 2], [0, 1, 2]] = diag_blocks
-            else:
-                full += diag_blocks
+            full = diagonal_blocks(diag_blocks) if diag_blocks.ndim == 2 else diag_blocks.copy()  # split_far_pairs adds into it
             far_blocks = np.ascontiguousarray(pair_blocks[far_at], dtype=float)
             compiled.split_far_pairs(full, self._block_pairs.take(far, axis=0), far_blocks, frame.jac, self._pair_positions.take(far, axis=0), ut, c)
             diag_blocks = full
@@ -452,11 +455,7 @@ class ReducedAssembler:
         layout) of the module diagonals, the joints and the block pairs ``which`` with
         ``pair_blocks``, in one compiled pass (``compiled.scatter_reduced_blocks``)."""
         out = np.zeros(size)
-        if diag_blocks.ndim == 2:  # per-axis stiffness as diagonal blocks
-            vertex = np.zeros((len(diag_blocks), 3, 3))
-            vertex[:, [0, 1, 2], [0, 1, 2]] = diag_blocks
-        else:
-            vertex = np.ascontiguousarray(diag_blocks)
+        vertex = diagonal_blocks(diag_blocks) if diag_blocks.ndim == 2 else np.ascontiguousarray(diag_blocks)
         lower = slots.lower_joints
         compiled.scatter_reduced_blocks(
             out,
