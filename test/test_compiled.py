@@ -257,16 +257,30 @@ def test_barrier_pushes_are_the_numpy_scatter(witness_above: float) -> None:
     np.testing.assert_allclose(forces, expected, rtol=0.0, atol=1e-14)
 
 
-def test_geometric_stiffness_is_its_formula() -> None:
-    """G = Σ (f·r)I − ½(f rᵀ + r fᵀ) per module, written out in numpy here."""
-    rng = np.random.default_rng(6)
-    force, arms = rng.normal(size=(124, 3)), rng.normal(scale=0.02, size=(124, 3))
+def _geometric_formula(force: np.ndarray, arms: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) G = Σ (f·r)I − ½(f rᵀ + r fᵀ) per module, written out in numpy."""
     f, r = force.reshape(-1, 4, 3), arms.reshape(-1, 4, 3)
     outer = np.einsum("nvi,nvj->nij", f, r)
-    expected = np.einsum("nvk,nvk->n", f, r)[:, None, None] * np.eye(3) - 0.5 * (outer + np.swapaxes(outer, 1, 2))
+    return np.asarray(np.einsum("nvk,nvk->n", f, r)[:, None, None] * np.eye(3) - 0.5 * (outer + np.swapaxes(outer, 1, 2)))
+
+
+def test_geometric_stiffness_is_its_formula() -> None:
+    rng = np.random.default_rng(6)
+    force, arms = rng.normal(size=(124, 3)), rng.normal(scale=0.02, size=(124, 3))
+    expected = _geometric_formula(force, arms)
     blocks = compiled.geometric_stiffness(force, arms)
     np.testing.assert_allclose(blocks[:, 3:, 3:], expected, rtol=1e-14, atol=1e-16)
     assert not blocks[:, :3].any() and not blocks[:, :, :3].any()
+    # rigid.geometric_stiffness(project=True): the PSD part of each block, by its eigenvalues
+    from trussbot_core.rigid import geometric_stiffness
+
+    frame = RigidFrame(rng.normal(scale=0.02, size=(124, 3)))
+    expected = _geometric_formula(force, frame.r)
+    projected = geometric_stiffness(frame, force, project=True)
+    w, v = np.linalg.eigh(expected)
+    assert (w < -1e-6).any()  # the forces make some blocks indefinite: the projection acts
+    np.testing.assert_allclose(projected[:, 3:, 3:], (v * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(v, 1, 2), rtol=0.0, atol=1e-14)
+    assert np.linalg.eigvalsh(projected[:, 3:, 3:]).min() > -1e-14 and not projected[:, :3].any()
 
 
 def test_a_simulated_step_matches_the_numpy_forces() -> None:

@@ -89,9 +89,6 @@ def template_scales(templates: np.ndarray) -> np.ndarray:
     return np.asarray((np.einsum("nkj,nkj->n", templates, templates) / 3.0)[:, None, None])
 
 
-_EYE3 = np.eye(3)
-_EYE3.flags.writeable = False
-
 def move_and_project(
     frame: RigidFrame,
     xi: np.ndarray,
@@ -150,14 +147,8 @@ def geometric_stiffness(frame: RigidFrame, force: np.ndarray, project: bool) -> 
     (p_v = c + exp(θ) r_v: −f·∂²p/∂θ²), which a Hessian of the vertex-space terms alone misses;
     without it Newton's method cycles on a prestressed truss. ``project``: its PSD part
     (negative eigenvalues set to 0)."""
-    if not project:
-        return compiled.geometric_stiffness(force, frame.r)
-    f = force.reshape(-1, 4, 3)
-    r = frame.r.reshape(-1, 4, 3)
-    outer = np.swapaxes(f, 1, 2) @ r  # (N, 3, 3) Σ f rᵀ
-    g = np.einsum("nvk,nvk->n", f, r)[:, None, None] * _EYE3 - 0.5 * (outer + np.swapaxes(outer, 1, 2))
-    w, v = np.linalg.eigh(g)
-    g = (v * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(v, 1, 2)
-    blocks = np.zeros((len(g), 6, 6))
-    blocks[:, 3:, 3:] = g
+    blocks = compiled.geometric_stiffness(force, frame.r)
+    if project:
+        w, v = np.linalg.eigh(blocks[:, 3:, 3:])
+        blocks[:, 3:, 3:] = (v * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(v, 1, 2)
     return blocks
