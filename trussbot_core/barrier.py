@@ -129,8 +129,9 @@ def barrier_potential(d: np.ndarray, d_min: float, d_max: float, beta_max: float
     """Φ(d) = ∫_d^{d_max} β(s) ds (m), elementwise, of :func:`barrier`: the energy whose negative
     derivative is the barrier (−dΦ/dd = β). With g = d − d_min and D = d_max − d_min,
     Φ = D²/g − 2D·ln(D/g) − g on the uncapped range, 0 at and beyond d_max, continued linearly
-    (slope −β_max) below the gap g_cap = D/(1 + √β_max) where β is capped. Used by the step's
-    line search (energy = γ·Φ)."""
+    (slope −β_max) below the gap g_cap = D/(1 + √β_max) where β is capped. The ground's energy
+    in the step's line search (γ·Φ); the step computes it in ``compiled.ground_barrier``'s loop,
+    which is tested against this form."""
     check_range(d_min, d_max)
     span = d_max - d_min
     g_cap = span / (1.0 + math.sqrt(beta_max))

@@ -184,7 +184,8 @@ def anchored_friction(planar: np.ndarray, anchors: np.ndarray, caps: np.ndarray,
     semi-definite) the Newton loop uses: with the secant min(k_f, μ|N|/|u|)·I instead it
     converges only linearly while a contact slides. The caller
     moves a slipping vertex's anchor to within u₀ of it after the step (the plastic slide), so
-    a vertex held below the limit does not creep however many steps it is held.
+    a vertex held below the limit does not creep however many steps it is held. The step runs
+    the same formulas as ``compiled.anchored_friction``, which is tested against this form.
     """
     u = planar - anchors
     size = np.sqrt(np.einsum("ck,ck->c", u, u))

@@ -45,7 +45,8 @@ class BandPreload:
 
 def band_preload(gaps: np.ndarray, preload: float, closure: float) -> BandPreload:
     """The preload term of rubber-band joints with gap vectors ``gaps`` (M, 3) = p_a − p_b, m;
-    ``preload`` F0, N; ``closure`` δ, m (module docstring)."""
+    ``preload`` F0, N; ``closure`` δ, m (module docstring). The step runs the same formulas as
+    ``compiled.band_preload``, which is tested against this form."""
     g2 = np.einsum("mk,mk->m", gaps, gaps)
     s = np.sqrt(g2 + closure * closure)
     energy = preload * float((s - closure).sum())
