@@ -57,7 +57,7 @@ _SERIES_KEYS = ("tracked_angle_deg", "chain_lengths_m")
 
 
 class Interrupted(Exception):
-    """Raised inside a run by SIGTERM (and mapped from KeyboardInterrupt)."""
+    """Raised between two steps of a run after SIGTERM (and mapped from KeyboardInterrupt)."""
 
 
 def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -291,14 +291,26 @@ def run_simulate(args: argparse.Namespace) -> int:
             if k % 24 == 0:
                 bar.set_postfix_str(phase)
         record.checkpoint()
+        stop_if_asked()
 
-    def on_sigterm(signum: int, frame: Any) -> None:
-        raise Interrupted(f"signal {signal.Signals(signum).name}")
+    # SIGTERM and Ctrl-C are acted on between steps: an exception raised by the handler inside
+    # a step could surface in a compiled kernel's return as a SystemError instead
+    asked: list[str] = []
 
-    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    def on_signal(signum: int, frame: Any) -> None:
+        asked.append(signal.Signals(signum).name)
+
+    def stop_if_asked() -> None:
+        if asked and asked[0] == "SIGINT":
+            raise KeyboardInterrupt
+        if asked:
+            raise Interrupted(f"signal {asked[0]}")
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     code = 1
     try:
         result = experiments.get(experiment).run(scenario, args.steps, args.cycles, traj, on_step)
+        stop_if_asked()
         record.completed = result.completed
         record.reason = result.reason
         code = 0 if result.completed else 1
@@ -310,7 +322,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         record.reason = f"{type(exc).__name__}: {exc}"
         raise
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         if bar is not None:
             bar.close()
         if bag is not None:
