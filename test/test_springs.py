@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trussbot_core import springs, topology
+from trussbot_core import geometry, springs, topology
 
 K_EDGE, K_JOINT = 100.0, 0.14
 
@@ -52,3 +52,39 @@ def test_partner_path_equals_the_scatter_product() -> None:
         q = rng.normal(size=(truss.n_vertices, 3))
         _, grad = model.energy_gradient(q, edge_forces=False)
         assert np.array_equal(grad, scatter @ (q[c[:, 0]] - q[c[:, 1]]))
+
+
+def test_exact_hessian_is_the_gradients_derivative_and_the_clipped_one_psd() -> None:
+    """spring_hessian(clip_compressed=False) against central differences of spring_energy's
+    gradient on a state with stretched and compressed edges; the clipped form is PSD."""
+    truss = topology.ring(6, 1.0)
+    q = np.random.default_rng(3).normal(scale=0.6, size=(truss.n_vertices, 3))
+    stretch = np.linalg.norm(q[truss.edges()[:, 0]] - q[truss.edges()[:, 1]], axis=1) - truss.side
+    assert (stretch < 0).any() and (stretch > 0).any()
+    exact = springs.spring_hessian(truss, q, K_EDGE, K_JOINT, clip_compressed=False).toarray()
+    h = 1e-6
+    numeric = np.empty_like(exact)
+    for k in range(q.size):
+        dq = np.zeros(q.size)
+        dq[k] = h
+        plus = springs.spring_energy(truss, q + dq.reshape(q.shape), K_EDGE, K_JOINT)[1].ravel()
+        minus = springs.spring_energy(truss, q - dq.reshape(q.shape), K_EDGE, K_JOINT)[1].ravel()
+        numeric[:, k] = (plus - minus) / (2 * h)
+    np.testing.assert_allclose(exact, numeric, rtol=0.0, atol=1e-6 * K_EDGE)
+    clipped = springs.spring_hessian(truss, q, K_EDGE, K_JOINT).toarray()
+    assert np.linalg.eigvalsh(clipped).min() > -1e-9 * K_EDGE
+    assert np.linalg.eigvalsh(exact).min() < -1e-3 * K_JOINT  # the compressed edges' negative curvature the clip removes
+
+
+def test_relax_switches_to_the_exact_hessian_only_after_exact_after() -> None:
+    """With ``exact_after`` beyond the iterations taken the relaxation is the PSD one to the bit;
+    switched early it reaches equilibrium too (largest force below the tolerance)."""
+    truss = topology.ring(31, 1.0)
+    q0 = geometry.lobed_helix(31, 1.0, geometry.equal_four_bar_psi(), 3, 0.15, 2)
+    plain, e_plain, it_plain = springs.relax(truss, q0, K_EDGE, K_JOINT, gtol=1e-9, max_iter=2000)
+    late, _, it_late = springs.relax(truss, q0, K_EDGE, K_JOINT, gtol=1e-9, max_iter=2000, exact_after=it_plain)
+    assert np.array_equal(plain, late) and it_late == it_plain
+    early, e_early, it_early = springs.relax(truss, q0, K_EDGE, K_JOINT, gtol=1e-9, max_iter=2000, exact_after=it_plain // 2)
+    assert it_early < 2000
+    assert np.abs(springs.spring_energy(truss, early, K_EDGE, K_JOINT)[1]).max() < 1e-9 * K_EDGE
+    assert e_early == pytest.approx(e_plain, rel=1e-3)

@@ -32,17 +32,26 @@ from .topology import MODULE_EDGES, Truss, ring
 _OFFSET = 3
 
 
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+def _cross3(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """u × v for two (3,) vectors: np.cross's arithmetic, without its per-call axis handling
+    (the chain builder calls it thousands of times on single vectors)."""
+    return np.array([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
+
+
 def sphere_intersections(p1: np.ndarray, p2: np.ndarray, p3: np.ndarray, radius: float) -> np.ndarray:
     """Both points at distance ``radius`` from the three centres ``p1, p2, p3`` (each (3,)).
 
     Returns (2, 3): circumcentre ∓ height·unit normal. Raises ValueError if the spheres miss.
     """
     u, v = p2 - p1, p3 - p1
-    normal = np.cross(u, v)
+    normal = _cross3(u, v)
     nn = float(normal @ normal)
     if nn < 1e-300:
         raise ValueError("sphere centres are collinear")
-    centre = p1 + (np.cross(normal, u) * (v @ v) + np.cross(v, normal) * (u @ u)) / (2.0 * nn)
+    centre = p1 + (_cross3(normal, u) * (v @ v) + _cross3(v, normal) * (u @ u)) / (2.0 * nn)
     h2 = radius**2 - float((centre - p1) @ (centre - p1))
     if h2 < -1e-12 * radius**2:
         raise ValueError("spheres do not intersect: the chain cannot be built at this angle")
@@ -51,7 +60,8 @@ def sphere_intersections(p1: np.ndarray, p2: np.ndarray, p3: np.ndarray, radius:
 
 
 def _orientation(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, p3: np.ndarray) -> float:
-    return float(np.linalg.det(np.stack([p1 - p0, p2 - p0, p3 - p0])))
+    """Six times the signed volume of the tetrahedron p0 p1 p2 p3 (the triple product)."""
+    return float((p1 - p0) @ _cross3(p2 - p0, p3 - p0))
 
 
 def _seed(side: float, theta: float) -> np.ndarray:
@@ -64,9 +74,9 @@ def _seed(side: float, theta: float) -> np.ndarray:
     # a[-1]: circle of points at distance s from a[0] and a[-2], centred at their midpoint.
     mid = (a_0 + a_m2) / 2
     axis = (a_0 - a_m2) / np.linalg.norm(a_0 - a_m2)
-    ref = np.cross(axis, [0.0, 0.0, 1.0])
+    ref = _cross3(axis, _Z)
     ref /= np.linalg.norm(ref)
-    other = np.cross(axis, ref)
+    other = _cross3(axis, ref)
     r = np.sqrt(s**2 - float((a_0 - mid) @ (a_0 - mid)))
     a_m1 = mid + r * (np.cos(theta) * ref + np.sin(theta) * other)
     return np.stack([a_m3, a_m2, a_m1, a_0, a_1])
@@ -418,6 +428,11 @@ RING_STARTS: tuple[RingStart, ...] = (
 
 #: Relaxation tolerance of the ring (largest vertex force / (k_edge·side), side-1 units).
 RING_GTOL = 1e-11
+#: Iterations of the ring's relaxation with the PSD model before the exact Hessian
+#: (``springs.relax``): the 31-ring converges in 108 with the PSD model alone; the exact
+#: Hessian from the start walks a 40-ring to a far state (energy 8.6 instead of 3.0e-4), the
+#: PSD model alone takes it 15,515 iterations (105 s), switching after these 697 (7 s).
+RING_EXACT_AFTER = 200
 
 
 class RingAssemblyError(ValueError):
@@ -433,7 +448,7 @@ def _relax_ring(n_modules: int, start: RingStart, k_edge_mm: float, k_joint_mm: 
         q0 = bent_helix(n_modules, 1.0, psi, twist_turns=start.turns)
     # tight: largest vertex force 1e-9 (k_joint·gap ~ 2e-3) resolves the mechanism's
     # eigenvalue down to ~3e-11 (at 1.4e-7 it reads 2e-8)
-    q, _, _ = relax(ring(n_modules, 1.0), q0, k_edge_mm, k_joint_mm, gtol=RING_GTOL, max_iter=20000)
+    q, _, _ = relax(ring(n_modules, 1.0), q0, k_edge_mm, k_joint_mm, gtol=RING_GTOL, max_iter=20000, exact_after=RING_EXACT_AFTER)
     return q
 
 

@@ -143,12 +143,15 @@ def spring_energy(truss: Truss, q: np.ndarray, k_edge: float, k_joint: float) ->
     return energy, grad
 
 
-def spring_hessian(truss: Truss, q: np.ndarray, k_edge: float, k_joint: float, geometric: bool = True) -> sp.csr_matrix:
+def spring_hessian(
+    truss: Truss, q: np.ndarray, k_edge: float, k_joint: float, geometric: bool = True, clip_compressed: bool = True
+) -> sp.csr_matrix:
     """Hessian of E, shape (3V, 3V), N/m.
 
-    With ``geometric=False`` this is exactly K = AᵀCA at ``q``. The geometric term of a
-    stretched edge, k_edge (1 − s/L)(I − d̂d̂ᵀ), is clipped at zero for compressed edges so the
-    matrix stays positive semi-definite (a safe Newton model).
+    With ``geometric=False`` this is exactly K = AᵀCA at ``q``. The geometric term of an edge,
+    k_edge (1 − s/L)(I − d̂d̂ᵀ), is clipped at zero for compressed edges (``clip_compressed``)
+    so the matrix stays positive semi-definite (a safe Newton model); without the clip it is
+    the exact Hessian.
     """
     e = truss.edges()
     c = truss.connection_pairs()
@@ -158,7 +161,8 @@ def spring_hessian(truss: Truss, q: np.ndarray, k_edge: float, k_joint: float, g
     outer = u[:, :, None] * u[:, None, :]
     blocks = k_edge * outer
     if geometric:
-        factor = np.maximum(k_edge * (1.0 - truss.side / length), 0.0)
+        factor = k_edge * (1.0 - truss.side / length)
+        factor = np.maximum(factor, 0.0) if clip_compressed else factor
         blocks = blocks + factor[:, None, None] * (np.eye(3)[None] - outer)
     joint_blocks = np.broadcast_to(k_joint * np.eye(3), (len(c), 3, 3))
     n = truss.n_vertices
@@ -172,13 +176,17 @@ def relax(
     k_joint: float,
     gtol: float = 1e-9,
     max_iter: int = 300,
+    exact_after: int | None = None,
 ) -> tuple[np.ndarray, float, int]:
     """Minimise the spring energy from ``q0`` by Levenberg–Marquardt-damped Newton (sparse LU).
 
     The damping λ (N/m) shrinks after every accepted step and grows after a rejected one, so
-    rigid motions and the ring's soft mechanism never get unbounded steps. Returns
-    (q (V, 3), energy J, iterations); stops when the largest vertex force is below
-    ``gtol · k_edge · side`` (N).
+    rigid motions and the ring's soft mechanism never get unbounded steps. The model is the
+    PSD Hessian (compressed edges' geometric terms clipped): safe far from equilibrium, but on
+    a prestressed truss whose compressed edges it leaves out it converges only linearly; after
+    ``exact_after`` iterations (None: never) it is the exact Hessian, the damping keeping the
+    steps descending. Returns (q (V, 3), energy J, iterations); stops when the largest vertex
+    force is below ``gtol · k_edge · side`` (N).
     """
     q = q0.copy()
     energy, grad = spring_energy(truss, q, k_edge, k_joint)
@@ -189,7 +197,7 @@ def relax(
     for it in range(1, max_iter + 1):
         if np.max(np.abs(grad)) < gtol * k_edge * truss.side:
             break
-        hess = spring_hessian(truss, q, k_edge, k_joint)
+        hess = spring_hessian(truss, q, k_edge, k_joint, clip_compressed=exact_after is None or it <= exact_after)
         while True:
             step = -spla.spsolve((hess + damping * eye).tocsc(), grad.ravel()).reshape(q.shape)
             trial = q + step
