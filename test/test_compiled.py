@@ -12,9 +12,18 @@ from trussbot_core.barrier import DEFAULT_BETA_MAX, barrier_potential
 from trussbot_core.config import load_scenario
 from trussbot_core.forces import anchored_friction, ground_contact, tendon_forces
 from trussbot_core.forcing import STICK_STIFFNESS
+from trussbot_core.geometry import edge_lengths
 from trussbot_core.integrator import Simulator
 from trussbot_core.reduced import RigidFrame
-from trussbot_core.rigid import module_orientations, move_and_project, move_modules, project_modules, regular_template, template_scales
+from trussbot_core.rigid import (
+    extrapolate_motion,
+    module_orientations,
+    move_and_project,
+    move_modules,
+    project_modules,
+    regular_template,
+    template_scales,
+)
 from trussbot_core.springs import SpringModel
 
 D_MIN, D_MAX = 1e-4, 2e-3
@@ -171,6 +180,35 @@ def test_polar_move_is_kabsch_of_the_moved_ring() -> None:
     deformed = RigidFrame(rigid + rng.normal(scale=1e-4, size=rigid.shape))
     assert not compiled.polar_move(deformed.centre, deformed.r, xi, templates, template_scales(templates).ravel(), 1e-8)[1]
     np.testing.assert_array_equal(move_and_project(frame, xi, templates), placed)
+
+
+def test_polar_extrapolation_is_the_svd_extrapolation() -> None:
+    """The compiled extrapolation (one Newton–Schulz step) against the numpy form (Kabsch SVD of
+    the moved corners) on a ring moved by a random rigid motion, and the SVD fallback where a
+    module is not rigid."""
+    q0 = load_scenario("ring").q0
+    orient = module_orientations(q0)
+    side = float(np.linalg.norm(q0[1] - q0[0]))
+    base = regular_template(side)
+    templates = np.where(orient[:, None, None] > 0, base[None], base[[1, 0, 2, 3]][None])
+    scales = template_scales(templates)
+    before = project_modules(q0, templates)
+    rng = np.random.default_rng(9)
+    xi = np.concatenate([rng.normal(scale=1e-3, size=(31, 3)), rng.normal(scale=0.05, size=(31, 3))], axis=1).ravel()
+    now = project_modules(move_modules(before, xi), templates)
+    placed, polar = compiled.polar_extrapolation(before, now, templates, scales.ravel(), 1e-8)
+    assert polar
+    m0, m1 = before.reshape(-1, 4, 3), now.reshape(-1, 4, 3)
+    c0, c1 = m0.mean(axis=1, keepdims=True), m1.mean(axis=1, keepdims=True)
+    t_t = np.swapaxes(templates, 1, 2)
+    step = np.swapaxes((t_t @ (m0 - c0)) / scales, 1, 2) @ ((t_t @ (m1 - c1)) / scales)
+    reference = project_modules(((m1 - c1) @ step + (2.0 * c1 - c0)).reshape(-1, 3), templates)
+    np.testing.assert_allclose(placed, reference, rtol=0.0, atol=1e-15)
+    np.testing.assert_array_equal(extrapolate_motion(before, now, templates, scales), placed)
+    np.testing.assert_allclose(placed.reshape(-1, 4, 3).mean(axis=1), (2.0 * c1 - c0)[:, 0], rtol=0.0, atol=1e-15)
+    deformed = now + rng.normal(scale=1e-4, size=now.shape)
+    assert not compiled.polar_extrapolation(before, deformed, templates, scales.ravel(), 1e-8)[1]
+    np.testing.assert_allclose(edge_lengths(extrapolate_motion(before, deformed, templates, scales)), side, rtol=1e-12)
 
 
 def test_rigid_frame_is_centroids_arms_and_jacobians() -> None:

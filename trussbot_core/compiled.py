@@ -224,6 +224,35 @@ def _rotation_transposed(theta: np.ndarray, out: np.ndarray) -> None:
 
 
 @_compiled
+def _place_polar(h: np.ndarray, templates: np.ndarray, i: int, origin: np.ndarray, tolerance: float, out: np.ndarray) -> bool:
+    """Module ``i``'s template turned by the polar factor of ``h`` (3, 3) (one Newton–Schulz
+    step h(3I − hᵀh)/2) and placed at ``origin`` (3,), written into rows 4i…4i+3 of ``out``;
+    False (nothing written) where |hᵀh − I| > ``tolerance`` or det h ≤ 0 (the step would not
+    give a rotation to machine precision)."""
+    hth = np.empty((3, 3))
+    polar = np.empty((3, 3))
+    worst = 0.0
+    for r in range(3):
+        for c in range(3):
+            hth[r, c] = h[0, r] * h[0, c] + h[1, r] * h[1, c] + h[2, r] * h[2, c]
+            worst = max(worst, abs(hth[r, c] - (1.0 if r == c else 0.0)))
+    det = h[0, 0] * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1]) - h[0, 1] * (h[1, 0] * h[2, 2] - h[1, 2] * h[2, 0]) + h[0, 2] * (h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0])
+    if not (worst <= tolerance) or det <= 0.0:
+        return False
+    for r in range(3):
+        for c in range(3):
+            polar[r, c] = (
+                h[r, 0] * ((1.5 if c == 0 else 0.0) - 0.5 * hth[0, c])
+                + h[r, 1] * ((1.5 if c == 1 else 0.0) - 0.5 * hth[1, c])
+                + h[r, 2] * ((1.5 if c == 2 else 0.0) - 0.5 * hth[2, c])
+            )
+    for k in range(4):
+        for c in range(3):
+            out[4 * i + k, c] = templates[i, k, 0] * polar[0, c] + templates[i, k, 1] * polar[1, c] + templates[i, k, 2] * polar[2, c] + origin[c]
+    return True
+
+
+@_compiled
 def polar_move(
     centre: np.ndarray, arms: np.ndarray, xi: np.ndarray, templates: np.ndarray, scales: np.ndarray, tolerance: float
 ) -> tuple[np.ndarray, bool]:
@@ -237,8 +266,7 @@ def polar_move(
     rot_t = np.empty((3, 3))
     row = np.empty(3)
     h = np.empty((3, 3))
-    hth = np.empty((3, 3))
-    polar = np.empty((3, 3))
+    origin = np.empty(3)
     for i in range(n):
         _rotation_transposed(xi[6 * i + 3 : 6 * i + 6], rot_t)
         for r in range(3):  # h = (Tᵀ·arms)·Rᵀ / σ
@@ -249,26 +277,56 @@ def polar_move(
                     row[c] += t * arms[4 * i + k, c]
             for c in range(3):
                 h[r, c] = (row[0] * rot_t[0, c] + row[1] * rot_t[1, c] + row[2] * rot_t[2, c]) / scales[i]
-        worst = 0.0
-        for r in range(3):
-            for c in range(3):
-                hth[r, c] = h[0, r] * h[0, c] + h[1, r] * h[1, c] + h[2, r] * h[2, c]
-                worst = max(worst, abs(hth[r, c] - (1.0 if r == c else 0.0)))
-        det = h[0, 0] * (h[1, 1] * h[2, 2] - h[1, 2] * h[2, 1]) - h[0, 1] * (h[1, 0] * h[2, 2] - h[1, 2] * h[2, 0]) + h[0, 2] * (h[1, 0] * h[2, 1] - h[1, 1] * h[2, 0])
-        if not (worst <= tolerance) or det <= 0.0:
+        for c in range(3):
+            origin[c] = centre[i, c] + xi[6 * i + c]
+        if not _place_polar(h, templates, i, origin, tolerance, out):
             return out, False
-        for r in range(3):  # the polar factor: one Newton–Schulz step h(3I − hᵀh)/2
+    return out, True
+
+
+@_compiled
+def _placement_rotation(m: np.ndarray, templates: np.ndarray, i: int, scale: float, centre: np.ndarray, rot: np.ndarray) -> None:
+    """Module ``i``'s centroid (3,) of corners ``m`` (4N, 3) into ``centre`` and its placement
+    rotation in row form, Tᵀ(m − c)/σ (arms = T·rot), into ``rot`` (3, 3)."""
+    for c in range(3):
+        centre[c] = 0.25 * m[4 * i, c] + 0.25 * m[4 * i + 1, c] + 0.25 * m[4 * i + 2, c] + 0.25 * m[4 * i + 3, c]
+    for r in range(3):
+        for c in range(3):
+            acc = 0.0
+            for k in range(4):
+                acc += templates[i, k, r] * (m[4 * i + k, c] - centre[c])
+            rot[r, c] = acc / scale
+
+
+@_compiled
+def polar_extrapolation(before: np.ndarray, now: np.ndarray, templates: np.ndarray, scales: np.ndarray, tolerance: float) -> tuple[np.ndarray, bool]:
+    """Every module of ``now`` (4N, 3) moved on once more by the rigid motion that took it from
+    ``before`` (4N, 3), projected onto its template (``rigid.extrapolate_motion``'s Newton–Schulz
+    path): centroid 2c₁ − c₀, rotation (row form) R₁R₀ᵀR₁, the polar factor of R₁·(R₀ᵀR₁) by
+    one Newton–Schulz step. ``templates`` (N, 4, 3), ``scales`` (N,) σ. Returns ((4N, 3)
+    vertices, True), or (unfinished, False) as :func:`polar_move` (the caller takes the SVD)."""
+    n = templates.shape[0]
+    out = np.empty((4 * n, 3))
+    c0 = np.empty(3)
+    c1 = np.empty(3)
+    rot0 = np.empty((3, 3))
+    rot1 = np.empty((3, 3))
+    step = np.empty((3, 3))
+    h = np.empty((3, 3))
+    origin = np.empty(3)
+    for i in range(n):
+        _placement_rotation(before, templates, i, scales[i], c0, rot0)
+        _placement_rotation(now, templates, i, scales[i], c1, rot1)
+        for a in range(3):  # step = rot0ᵀ rot1: the last step's rotation, row form
+            for b in range(3):
+                step[a, b] = rot0[0, a] * rot1[0, b] + rot0[1, a] * rot1[1, b] + rot0[2, a] * rot1[2, b]
+        for r in range(3):  # h = Tᵀ((m₁ − c₁)·step)/σ = rot1·step
             for c in range(3):
-                polar[r, c] = (
-                    h[r, 0] * ((1.5 if c == 0 else 0.0) - 0.5 * hth[0, c])
-                    + h[r, 1] * ((1.5 if c == 1 else 0.0) - 0.5 * hth[1, c])
-                    + h[r, 2] * ((1.5 if c == 2 else 0.0) - 0.5 * hth[2, c])
-                )
-        for k in range(4):
-            for c in range(3):
-                out[4 * i + k, c] = (
-                    templates[i, k, 0] * polar[0, c] + templates[i, k, 1] * polar[1, c] + templates[i, k, 2] * polar[2, c] + (centre[i, c] + xi[6 * i + c])
-                )
+                h[r, c] = rot1[r, 0] * step[0, c] + rot1[r, 1] * step[1, c] + rot1[r, 2] * step[2, c]
+        for c in range(3):
+            origin[c] = 2.0 * c1[c] - c0[c]
+        if not _place_polar(h, templates, i, origin, tolerance, out):
+            return out, False
     return out, True
 
 

@@ -128,13 +128,20 @@ def extrapolate_motion(
     """(4N, 3): the modules of ``now`` (4N, 3) moved on once more by the rigid motion that took
     them from ``before``: centroid c + (c − c_before), rotation R·R_beforeᵀ applied again about
     c (each module's placement rotation recovered from its ``templates`` (N, 4, 3), TᵀT = σI),
-    then projected onto the templates (rigid to round-off). ``scales`` (N, 1, 1) m² and
-    ``transposed`` (N, 3, 4) m: the templates' :func:`template_scales` and C-contiguous
-    transposes Tᵀ, if precomputed."""
+    then projected onto the templates (rigid to round-off). Rigid inputs take one compiled loop
+    (``compiled.polar_extrapolation``: the projection is one Newton–Schulz step, as in
+    :func:`move_and_project`); others the SVD. ``scales`` (N, 1, 1) m² and ``transposed``
+    (N, 3, 4) m: the templates' :func:`template_scales` and C-contiguous transposes Tᵀ, if
+    precomputed."""
+    scales = template_scales(templates) if scales is None else scales
+    placed, polar = compiled.polar_extrapolation(
+        np.ascontiguousarray(before, dtype=float), np.ascontiguousarray(now, dtype=float), templates, scales.reshape(-1), POLAR_TOLERANCE
+    )
+    if polar:
+        return placed
     m0, m1 = before.reshape(-1, 4, 3), now.reshape(-1, 4, 3)
     c0, c1 = m0.mean(axis=1, keepdims=True), m1.mean(axis=1, keepdims=True)
     t_t = np.swapaxes(templates, 1, 2) if transposed is None else transposed
-    scales = template_scales(templates) if scales is None else scales
     rot0, rot1 = (t_t @ (m0 - c0)) / scales, (t_t @ (m1 - c1)) / scales  # row form: arms = T @ rot
     step = np.swapaxes(rot0, 1, 2) @ rot1
     return project_modules(((m1 - c1) @ step + (2.0 * c1 - c0)).reshape(-1, 3), templates)
