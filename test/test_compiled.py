@@ -126,6 +126,26 @@ def test_taut_tendon_blocks_are_the_tendon_hessian() -> None:
     np.testing.assert_allclose(tendon_blocks(limited, max_lengths, 50.0, 1e6)[1], blocks, rtol=1e-12, atol=1e-12)
 
 
+def test_stretched_slack_is_the_linearised_stretch_test() -> None:
+    """The slack tendons whose linearised length change under a move exceeds their slack,
+    û·(δp_b − δp_a) + (L − l) > 0, written out in numpy, with their stretches L − l."""
+    rng = np.random.default_rng(12)
+    q = rng.normal(scale=0.1, size=(40, 3))
+    pairs = np.array([rng.choice(40, size=2, replace=False) for _ in range(30)], np.int64)
+    lengths = tendon_forces(q, pairs, np.zeros(30), 50.0).lengths
+    max_lengths = lengths * rng.uniform(0.8, 1.2, size=30)
+    ref = tendon_forces(q, pairs, max_lengths, 50.0)
+    for scale in (1e-3, 3e-2, 1.0):
+        dq = rng.normal(scale=scale, size=q.shape)
+        taken, stretch = compiled.stretched_slack(ref.tensions, ref.lengths, ref.directions, max_lengths, pairs, dq)
+        rate = np.einsum("kc,kc->k", ref.directions, dq[pairs[:, 1]] - dq[pairs[:, 0]])
+        expected = ((ref.tensions <= 0.0) & (ref.lengths - max_lengths + rate > 0.0)).nonzero()[0]
+        np.testing.assert_array_equal(taken, expected)
+        np.testing.assert_array_equal(stretch, ref.lengths[expected] - max_lengths[expected])
+        assert np.all(stretch <= 0.0)
+    assert 0 < len(taken) < (ref.tensions <= 0.0).sum()  # the largest move stretches some slack tendons, not all
+
+
 def test_joint_springs_is_the_spring_model() -> None:
     scenario = load_scenario("ring")
     springs = SpringModel(scenario.truss, 1e5, 300.0)

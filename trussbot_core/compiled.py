@@ -475,6 +475,29 @@ def scatter_reduced_blocks(
 
 
 @_compiled
+def stretched_slack(
+    tensions: np.ndarray, lengths: np.ndarray, directions: np.ndarray, max_lengths: np.ndarray, pairs: np.ndarray, dq: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The slack tendons (tension ≤ 0) that the move ``dq`` (V, 3) m would stretch: their
+    linearised length change û·(δp_b − δp_a) exceeds their slack l_k − L. Returns their indices
+    (K,) and stretches L − l_k (K,) m (≤ 0) at the iterate (``forcing.Tendons.activations``)."""
+    taken = np.empty(len(tensions), np.int64)
+    stretch = np.empty(len(tensions))
+    count = 0
+    for k in range(len(tensions)):
+        if tensions[k] > 0.0:
+            continue
+        a, b = pairs[k, 0], pairs[k, 1]
+        e = lengths[k] - max_lengths[k]
+        rate = directions[k, 0] * (dq[b, 0] - dq[a, 0]) + directions[k, 1] * (dq[b, 1] - dq[a, 1]) + directions[k, 2] * (dq[b, 2] - dq[a, 2])
+        if e + rate > 0.0:
+            taken[count] = k
+            stretch[count] = e
+            count += 1
+    return taken[:count].copy(), stretch[:count].copy()
+
+
+@_compiled
 def taut_tendon_blocks(
     tensions: np.ndarray, lengths: np.ndarray, directions: np.ndarray, max_lengths: np.ndarray, gamma_t: float, max_tension: float
 ) -> tuple[np.ndarray, np.ndarray]:

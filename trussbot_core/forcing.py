@@ -205,19 +205,14 @@ class Tendons(Force):
         """The slack tendons that the move ``dq`` would stretch (its linearised change of their
         length, û·(δp_b − δp_a), exceeds their slack), at their stiffness as they go taut."""
         tendons: TendonForces = term.data
-        slack = (tendons.tensions <= 0.0).nonzero()[0]
-        if not len(slack):
+        taken, stretch = compiled.stretched_slack(tendons.tensions, tendons.lengths, tendons.directions, self.max_lengths, self.pairs, np.ascontiguousarray(dq, dtype=float))
+        if not len(taken):
             return None
-        a, b = self.pairs.take(slack, axis=0).T
-        u = tendons.directions.take(slack, axis=0)
-        stretch = tendons.lengths.take(slack) - self.max_lengths.take(slack)
-        taken = stretch + np.einsum("kc,kc->k", u, dq.take(b, axis=0) - dq.take(a, axis=0)) > 0.0
-        if not taken.any():
-            return None
-        a, b, u = a[taken], b[taken], u[taken]
+        a, b = self.pairs.take(taken, axis=0).T
+        u = tendons.directions.take(taken, axis=0)
         rows = frame.direction_rows(b, u) - frame.direction_rows(a, u)
         # a tendon going taut starts on the linear branch of its tension (the knee is above zero)
-        return Activation(rows, np.full(len(u), self.gamma_t), stretch[taken])
+        return Activation(rows, np.full(len(u), self.gamma_t), stretch)
 
     def end_step(self, q: np.ndarray) -> None:
         if self.max_tension > 0.0:
