@@ -188,7 +188,11 @@ def test_two_modules_pushed_together_never_interpenetrate() -> None:
     sim.external_forces[4:, 0] = -2.0 / 4  # 2 N on module 1 towards module 0
     sim.external_forces[:4, 0] = 2.0 / 4
     distances = []
-    for _ in range(300):
+    # 120 steps: the gap closes from 10 mm to the barrier's balance by step ~60 and stays there
+    # (2.1–2.9e-5 m at every 30th step of a 300-step run). Free in space, the pair is not at
+    # equilibrium in any step: the push's torque about the contact turns it against the small
+    # drag alone, so every step ends at newton_max_iter (~0.15 s a step).
+    for _ in range(120):
         info = sim.step()
         distances.append(info.min_collision_distance)
     assert np.isfinite(distances[-1])
