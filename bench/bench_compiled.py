@@ -62,6 +62,25 @@ def numpy_geometric(force: np.ndarray, arms: np.ndarray) -> np.ndarray:
     return np.asarray(np.einsum("nvk,nvk->n", f, r)[:, None, None] * np.eye(3) - 0.5 * (outer + np.swapaxes(outer, 1, 2)))
 
 
+def svd_extrapolation(before: np.ndarray, now: np.ndarray, templates: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """The last step's rigid motion applied once more, projected by the batched Kabsch SVD:
+    ``rigid.extrapolate_motion``'s numpy form, which the compiled extrapolation equals."""
+    m0, m1 = before.reshape(-1, 4, 3), now.reshape(-1, 4, 3)
+    c0, c1 = m0.mean(axis=1, keepdims=True), m1.mean(axis=1, keepdims=True)
+    t_t = np.swapaxes(templates, 1, 2)
+    step = np.swapaxes((t_t @ (m0 - c0)) / scales, 1, 2) @ ((t_t @ (m1 - c1)) / scales)
+    return project_modules(((m1 - c1) @ step + (2.0 * c1 - c0)).reshape(-1, 3), templates)
+
+
+def numpy_slack(tensions: np.ndarray, lengths: np.ndarray, directions: np.ndarray, max_lengths: np.ndarray, pairs: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """The slack tendons a move ``dq`` would stretch, as ``Tendons.activations`` found them in numpy."""
+    slack = (tensions <= 0.0).nonzero()[0]
+    a, b = pairs.take(slack, axis=0).T
+    stretch = lengths.take(slack) - max_lengths.take(slack)
+    rate = np.einsum("kc,kc->k", directions.take(slack, axis=0), dq.take(b, axis=0) - dq.take(a, axis=0))
+    return np.asarray(slack[stretch + rate > 0.0])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -79,6 +98,10 @@ def main() -> None:
     xi = rng.normal(scale=1e-5, size=6 * sim.truss.n_modules)
     scales = sim._template_scales.reshape(-1)
     sink = np.zeros_like(q)
+    assert sim._previous_q is not None
+    before = sim._previous_q
+    pull = it.terms[sim.forces.index(tendons)].data
+    dq = it.frame.expand(rng.normal(scale=1e-2, size=6 * sim.truss.n_modules))
     cases: list[tuple[str, Callable[[], Any], Callable[[], Any]]] = [
         ("ground barrier", partial(compiled.ground_barrier, q, 0.0, p.gamma_n, p.ground_d_min, p.ground_d_max, DEFAULT_BETA_MAX), partial(numpy_ground, q, p.gamma_n, p.ground_d_min, p.ground_d_max)),
         ("tendons", partial(compiled.tendon_pull, q, tendons.pairs, tendons.max_lengths, p.gamma_t, 0.0, sink), partial(tendon_forces, q, tendons.pairs, tendons.max_lengths, p.gamma_t)),
@@ -86,6 +109,12 @@ def main() -> None:
         ("friction", partial(compiled.anchored_friction, q, start.at, start.anchors, start.caps, STICK_STIFFNESS, sink), partial(anchored_friction, q[start.at, :2], start.anchors, start.caps, STICK_STIFFNESS)),
         ("projected rigid move", partial(compiled.polar_move, it.frame.centre, it.frame.r, xi, sim._templates, scales, 1e-8), partial(kabsch_move, q, xi, sim._templates)),
         ("geometric stiffness", partial(compiled.geometric_stiffness, it.force, it.frame.r), partial(numpy_geometric, it.force, it.frame.r)),
+        ("motion extrapolation", partial(compiled.polar_extrapolation, before, q, sim._templates, scales, 1e-8), partial(svd_extrapolation, before, q, sim._templates, sim._template_scales)),
+        (
+            "slack tendons a move stretches",
+            partial(compiled.stretched_slack, pull.tensions, pull.lengths, pull.directions, tendons.max_lengths, tendons.pairs, dq),
+            partial(numpy_slack, pull.tensions, pull.lengths, pull.directions, tendons.max_lengths, tendons.pairs, dq),
+        ),
     ]
     checks = {
         "ground barrier": lambda got, want: np.testing.assert_allclose(got[0], want[0], rtol=0.0, atol=0.0),
@@ -93,6 +122,8 @@ def main() -> None:
         "friction": lambda got, want: np.testing.assert_array_equal(got[0], want.forces),
         "projected rigid move": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-15),
         "geometric stiffness": lambda got, want: np.testing.assert_allclose(got[:, 3:, 3:], want, rtol=1e-13, atol=1e-15),
+        "motion extrapolation": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-15),
+        "slack tendons a move stretches": lambda got, want: np.testing.assert_array_equal(got[0], want),
     }
     print(f"ring-mm-gravity after {args.steps} gait steps; µs a call, best of {args.repeat} × {args.number}")
     print("| kernel | compiled µs | numpy µs | numpy / compiled |")
