@@ -625,3 +625,49 @@ def test_push_together_never_interpenetrates(backend: str, push: float, mobility
     # settles at the barrier equilibrium gap: β(d) = push/γ_β
     d_eq = (D_MAX - D_MIN) / (1.0 + np.sqrt(push))
     assert d[-1] == pytest.approx(d_eq, rel=1e-3)
+
+
+@pytest.mark.parametrize("maker", [edge_edge, vertex_face, face_face], ids=["edge-edge", "vertex-face", "face-face"])
+def test_contact_gradients_compiled_path_is_the_general_path(maker: Maker) -> None:
+    """Regular modules pushed along the contact normal with no pair penetrating take one
+    compiled loop (``compiled.open_barrier_contacts``): its contacts, forces and gap gradients
+    equal the general path's (``contact_forces`` and ``gap_gradients``) to round-off, for three
+    contact features at gaps across (d_min, d_max), each turned as a whole, with a third module
+    out of range. A penetrating pair takes the general path (the same results by construction);
+    the gradient rows are the gap's derivative (a small rigid move, except for parallel faces)."""
+    from trussbot_core.collision.contact import gap_gradients
+
+    sc = SelfCollision(3, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, "coal", direction="contact", regular_side=S)
+    for k, gap in enumerate((1e-5, 4e-4, 1.5e-3, -1e-4)):
+        a, b = maker(gap)
+        turn = rot(40 + k)
+        third = b + np.array([0.0, 0.0, 3.0 * S])  # out of range of both
+        q = np.concatenate([a, b, third]) @ turn.T
+        frame = RigidFrame(q)
+        fast, grads = sc.contact_gradients(q, frame.centre, frame.r)
+        fast_result = sc.result
+        general = sc.contact_forces(q, frame.centre, frame.r)
+        assert fast_result is not None and sc.result is not None
+        assert len(fast.pairs) == 1 and (gap > 0) == (fast_result.n_penetrating == 0)
+        np.testing.assert_array_equal(fast.pairs, general.pairs)
+        for got, want in (
+            (fast.forces, general.forces),
+            (fast.directions, general.directions),
+            (fast.shares_i, general.shares_i),
+            (fast.shares_j, general.shares_j),
+            (fast.slopes, general.slopes),
+            (fast_result.contacts.beta, sc.result.contacts.beta),
+            (fast_result.contacts.masks, sc.result.contacts.masks),
+            (grads, gap_gradients(general, frame.r.reshape(-1, 4, 3))),
+        ):
+            np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-14 * max(float(np.abs(want).max()), 1e-300))
+        if maker is face_face:  # parallel faces: the gap is not differentiable in a rotation
+            continue
+        # the gradient is the gap's: a small rigid move ξ changes the distance by g·ξ
+        xi = np.random.default_rng(k).normal(scale=1e-7, size=18)
+        moved = RigidFrame(q).expand(xi) + q
+        d0 = fast_result.distances[0]
+        sc.detect(moved)
+        assert sc.result is not None
+        if gap > 0:
+            np.testing.assert_allclose(sc.result.distances[0] - d0, grads[0] @ np.concatenate([xi[:6], xi[6:12]]), rtol=1e-3, atol=1e-12)

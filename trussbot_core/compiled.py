@@ -708,3 +708,70 @@ def barrier_pushes(
             for c in range(3):
                 forces[v, c] += shares[row, corner] * (sign * ((gamma_beta * beta[k]) * u[k, c]))
     return forces, u, shares
+
+
+@_compiled
+def open_barrier_contacts(
+    rel: np.ndarray,
+    cent: np.ndarray,
+    sides: np.ndarray,
+    points: np.ndarray,
+    distances: np.ndarray,
+    offsets: np.ndarray,
+    d_min: float,
+    d_max: float,
+    beta_max: float,
+    side: float,
+    gamma_beta: float,
+    n_modules: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The A pairs within range of regular modules, none of them penetrating (every distance in
+    (d_min, d_max)), pushed along the contact normal at their closest points: what
+    ``SelfCollision``'s contacts, forces and ``gap_gradients`` compute in numpy, in one loop.
+    ``rel`` (N, 4, 3) corners relative to the centroids ``cent`` (N, 3), m; ``sides`` (2A,)
+    modules i then j; ``points`` (2A, 3) closest points, m; ``distances`` (A,) m; ``offsets``
+    (A, 3) c_i − c_j, m; ``side`` the modules' edge, m. Returns β and dβ/dd (A,) (the rational
+    barrier, ``barrier.barrier_open``), the masks (2A, 4) (the closest points' clipped
+    barycentric weights, normalised), and :func:`barrier_pushes`' forces (4N, 3) N, û (A, 3)
+    and shares (2A, 4), and the gaps' gradients (A, 12) in module coordinates (û, Σ w r × û of
+    module i, then −û, −Σ w r × û of module j)."""
+    a = distances.shape[0]
+    beta = np.empty(a)
+    slope = np.empty(a)
+    span = -2.0 * (d_max - d_min)
+    for k in range(a):
+        gap = distances[k] - d_min
+        ratio = (d_max - distances[k]) / gap
+        square = ratio * ratio
+        slope[k] = ratio * span / (gap * gap) if square < beta_max else 0.0
+        beta[k] = min(square, beta_max)
+    masks = np.empty((2 * a, 4))
+    scale = 2.0 / (side * side)
+    for row in range(2 * a):
+        m = sides[row]
+        o0, o1, o2 = points[row, 0] - cent[m, 0], points[row, 1] - cent[m, 1], points[row, 2] - cent[m, 2]
+        total = 0.0
+        for b in range(4):
+            w = 0.25 + scale * (rel[m, b, 0] * o0 + rel[m, b, 1] * o1 + rel[m, b, 2] * o2)
+            masks[row, b] = max(w, 0.0)
+            total += masks[row, b]
+        for b in range(4):
+            masks[row, b] = masks[row, b] / total
+    forces, u, shares = barrier_pushes(offsets, points, distances, beta, masks, sides, gamma_beta, max(d_min, 0.0), n_modules)
+    grads = np.empty((a, 12))
+    for row in range(2 * a):
+        k = row if row < a else row - a
+        m = sides[row]
+        sign = 1.0 if row < a else -1.0
+        r0 = r1 = r2 = 0.0
+        for b in range(4):
+            r0 += shares[row, b] * rel[m, b, 0]
+            r1 += shares[row, b] * rel[m, b, 1]
+            r2 += shares[row, b] * rel[m, b, 2]
+        u0, u1, u2 = u[k, 0], u[k, 1], u[k, 2]
+        col = 0 if row < a else 6
+        grads[k, col], grads[k, col + 1], grads[k, col + 2] = sign * u0, sign * u1, sign * u2
+        grads[k, col + 3] = sign * (r1 * u2 - r2 * u1)
+        grads[k, col + 4] = sign * (r2 * u0 - r0 * u2)
+        grads[k, col + 5] = sign * (r0 * u1 - r1 * u0)
+    return beta, slope, masks, forces, u, shares, grads

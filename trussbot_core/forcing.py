@@ -34,7 +34,6 @@ from .forces import (
     stalled_lengths,
     tendon_forces,
 )
-from .kernels import cross
 from .params import ModelParams
 from .reduced import RigidFrame, diagonal_blocks
 from .springs import SpringModel
@@ -265,24 +264,16 @@ class SelfContact(Force):
         self.gamma_beta = gamma_beta
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
-        contact = self.detector.contact_forces(q, frame.centre, frame.r)
+        contact, grads = self.detector.contact_gradients(q, frame.centre, frame.r)
         res = self.detector.result
         if res is None or len(res.pairs) == 0:
             return Term(0.0, ContactState(res, 0, np.inf, None))
         dmin = float(res.min_distance)
-        pairs, u = contact.pairs, contact.directions
-        if not len(pairs):  # no pair within range: no force
+        if not len(contact.pairs):  # no pair within range: no force
             return Term(0.0, ContactState(res, 0, dmin, None))
         total += contact.forces
-        r = frame.r.reshape(-1, 4, 3)
-        # gap rate = Σ_a wi_a û·δp_a − Σ_b wj_b û·δp_b; per module: û·δt + (Σ w r × û)·δθ;
-        # both sides at once: rows 0..K−1 module i, K..2K−1 module j
-        arms = np.einsum("ka,kac->kc", np.concatenate([contact.shares_i, contact.shares_j]), r.take(pairs.T.ravel(), axis=0))
-        lever = cross(arms, np.concatenate([u, u]))
-        k = len(pairs)
-        grads = np.concatenate([u, lever[:k], -u, -lever[k:]], axis=1)
         stiff = -self.gamma_beta * contact.slopes
-        return Term(0.0, ContactState(res, len(pairs), dmin, (pairs, grads, stiff)), contact.forces)
+        return Term(0.0, ContactState(res, len(contact.pairs), dmin, (contact.pairs, grads, stiff)), contact.forces)
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
         if term.data.rank_one is not None:

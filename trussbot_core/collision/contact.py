@@ -14,12 +14,13 @@ import numpy as np
 
 from .. import compiled
 from ..barrier import DEFAULT_BETA_MAX, barrier_open, barrier_with_derivative, check_range
+from ..kernels import cross
 from .broad import BroadPhase
 from .features import FEATURE_TOLERANCE, barycentric_weights, feature_mask, regular_barycentric_weights
 from .narrow import BACKENDS, FrameNarrow, NarrowPhase, axis_gaps, near_points
 from .result import NO_CONTACTS, CollisionForces, CollisionResult, Contacts
 
-__all__ = ["DEFAULT_D_MAX", "DEFAULT_D_MIN", "DEFAULT_GAMMA_BETA", "SelfCollision"]
+__all__ = ["DEFAULT_D_MAX", "DEFAULT_D_MIN", "DEFAULT_GAMMA_BETA", "SelfCollision", "gap_gradients"]
 
 DEFAULT_D_MIN = 0.0
 """Default d_min, m: solid tetrahedra may touch but not overlap."""
@@ -199,15 +200,30 @@ class SelfCollision:
         with what the forces of its pairs within d_max need (its :class:`Contacts`); ``cent``
         (N, 3) their centroids and ``rel`` (N, 4, 3) the corners relative to them, m (default:
         computed)."""
+        cent, rel = self._centred(mods, cent, rel)
+        pairs, offsets, d, exact, act, points = self._resolve(mods, cent, rel)
+        contacts = self._contacts(mods, rel, cent, pairs, offsets, d, act, points) if len(act) else NO_CONTACTS
+        self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, contacts)
+        return self.result
+
+    @staticmethod
+    def _centred(mods: np.ndarray, cent: np.ndarray | None, rel: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The centroids (N, 3) and corners relative to them (N, 4, 3) of ``mods``, m, where not given."""
         if cent is None:
             cent = mods.sum(axis=1) * 0.25
         if rel is None:
             rel = mods - cent[:, None]
+        return cent, rel
+
+    def _resolve(
+        self, mods: np.ndarray, cent: np.ndarray, rel: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Broad phase, separating-axis bound and narrow phase: the candidate pairs (K, 2), their
+        centroid offsets (K, 3), distances (K,) and exactness (K,), the rows (A,) within d_max
+        and their closest points (2A, 3), m."""
         pairs, offsets, lengths2 = self._broad(rel, cent)
         d, exact, act, points = self._distances(mods, pairs, offsets, lengths2)
-        contacts = self._contacts(mods, rel, cent, pairs, offsets, d, act, points) if len(act) else NO_CONTACTS
-        self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, contacts)
-        return self.result
+        return pairs, offsets, d, exact, act, points
 
     def _contacts(
         self, mods: np.ndarray, rel: np.ndarray, cent: np.ndarray, pairs: np.ndarray, offsets: np.ndarray,
@@ -309,7 +325,47 @@ class SelfCollision:
             raise ValueError(f"arms must have shape ({4 * self.n_modules}, 3), got {arms.shape}")
         return self._forces(self._detect(mods, centroids, None if arms is None else arms.reshape(self.n_modules, 4, 3)).contacts)
 
+    def contact_gradients(self, q: np.ndarray, centroids: np.ndarray, arms: np.ndarray) -> tuple[CollisionForces, np.ndarray]:
+        """:meth:`contact_forces` of vertices ``q`` (4N, 3) with their module ``centroids``
+        (N, 3) and ``arms`` (4N, 3), m, and the gradients (A, 12) of the pairs' gaps in module
+        coordinates (:func:`gap_gradients`). Regular modules pushed along the contact normal
+        with no pair penetrating (a step's usual state) take one compiled loop for contacts,
+        forces and gradients (``compiled.open_barrier_contacts``); others the general path."""
+        mods = self._modules(q)
+        rel = arms.reshape(self.n_modules, 4, 3)
+        pairs, offsets, d, exact, act, points = self._resolve(mods, centroids, rel)
+        if not len(act):
+            self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, NO_CONTACTS)
+            return self._forces(NO_CONTACTS), np.zeros((0, 12))
+        if self.regular_side is None or self.direction != "contact" or not d.take(act).min() > self.d_min:
+            contacts = self._contacts(mods, rel, centroids, pairs, offsets, d, act, points)
+            self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, contacts)
+            forces = self._forces(contacts)
+            return forces, gap_gradients(forces, rel)
+        pairs_act = pairs.take(act, axis=0)
+        sides = np.ascontiguousarray(pairs_act.T).ravel()
+        d_act, offsets_act = d.take(act), offsets.take(act, axis=0)
+        beta, slope, masks, vertex_forces, u, shares, grads = compiled.open_barrier_contacts(
+            np.ascontiguousarray(rel), np.ascontiguousarray(centroids), sides, np.ascontiguousarray(points), d_act, offsets_act,
+            self.d_min, self.d_max, self.beta_max, self.regular_side, self.gamma_beta, self.n_modules,
+        )  # fmt: skip
+        contacts = Contacts(act, pairs_act, sides, d_act, offsets_act, beta, slope, masks, points, 0)
+        self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, contacts)
+        a = len(act)
+        return CollisionForces(vertex_forces, pairs_act, slope, u, shares[:a], shares[a:]), grads
+
     @property
     def min_distance(self) -> float:
         """Smallest pair distance of the last :meth:`detect` / :meth:`forces`, m (inf if none)."""
         return self.result.min_distance if self.result is not None else float("inf")
+
+
+def gap_gradients(forces: CollisionForces, rel: np.ndarray) -> np.ndarray:
+    """(A, 12) the gradients of the pairs' gaps in module coordinates: the gap's rate is
+    Σ_a w_a û·δp_a on module i minus the same on module j, i.e. per module û·δt + (Σ w r × û)·δθ,
+    so the rows are (û, Σ w r × û, −û, −Σ w r × û), with the force shares w (``forces``) and the
+    corners relative to their centroids ``rel`` (N, 4, 3), m."""
+    k = len(forces.pairs)
+    arms = np.einsum("ka,kac->kc", np.concatenate([forces.shares_i, forces.shares_j]), rel.take(forces.pairs.T.ravel(), axis=0))
+    lever = cross(arms, np.concatenate([forces.directions, forces.directions]))
+    return np.concatenate([forces.directions, lever[:k], -forces.directions, -lever[k:]], axis=1)
