@@ -319,11 +319,15 @@ class SelfCollision:
         minus its module's centroid (e.g. ``reduced.RigidFrame(q)``'s ``centre`` and ``r``);
         the result is that of ``contact_forces(q)`` when they hold those bits."""
         mods = self._modules(q)
+        self._check_frame(centroids, arms)
+        return self._forces(self._detect(mods, centroids, None if arms is None else arms.reshape(self.n_modules, 4, 3)).contacts)
+
+    def _check_frame(self, centroids: np.ndarray | None, arms: np.ndarray | None) -> None:
+        """ValueError unless ``centroids`` is (N, 3) and ``arms`` (4N, 3) (or None)."""
         if centroids is not None and centroids.shape != (self.n_modules, 3):
             raise ValueError(f"centroids must have shape ({self.n_modules}, 3), got {centroids.shape}")
         if arms is not None and arms.shape != (4 * self.n_modules, 3):
             raise ValueError(f"arms must have shape ({4 * self.n_modules}, 3), got {arms.shape}")
-        return self._forces(self._detect(mods, centroids, None if arms is None else arms.reshape(self.n_modules, 4, 3)).contacts)
 
     def contact_gradients(self, q: np.ndarray, centroids: np.ndarray, arms: np.ndarray) -> tuple[CollisionForces, np.ndarray]:
         """:meth:`contact_forces` of vertices ``q`` (4N, 3) with their module ``centroids``
@@ -332,6 +336,7 @@ class SelfCollision:
         with no pair penetrating (a step's usual state) take one compiled loop for contacts,
         forces and gradients (``compiled.open_barrier_contacts``); others the general path."""
         mods = self._modules(q)
+        self._check_frame(centroids, arms)
         rel = arms.reshape(self.n_modules, 4, 3)
         pairs, offsets, d, exact, act, points = self._resolve(mods, centroids, rel)
         if not len(act):
