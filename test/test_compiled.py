@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 from trussbot_core import compiled
 from trussbot_core.barrier import DEFAULT_BETA_MAX, barrier_potential
 from trussbot_core.config import load_scenario
-from trussbot_core.forces import anchored_friction, ground_contact, tendon_forces
+from trussbot_core.forces import TendonForces, anchored_friction, ground_contact, tendon_forces
 from trussbot_core.forcing import STICK_STIFFNESS
 from trussbot_core.geometry import edge_lengths
 from trussbot_core.integrator import Simulator
@@ -103,17 +103,22 @@ def test_band_preload_is_the_joints_numpy_form() -> None:
     np.testing.assert_allclose(total, expected, rtol=1e-14, atol=1e-15)
 
 
+def _random_tendons(rng: np.random.Generator, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, TendonForces]:
+    """``count`` tendons between random vertices of 40 (q (40, 3) m, pairs, maximum lengths
+    0.8–1.2 of their lengths: some taut, some slack) and their numpy ``tendon_forces`` at γ_t 50."""
+    q = rng.normal(scale=0.1, size=(40, 3))
+    pairs = np.array([rng.choice(40, size=2, replace=False) for _ in range(count)], np.int64)
+    lengths = tendon_forces(q, pairs, np.zeros(count), 50.0).lengths
+    max_lengths = lengths * rng.uniform(0.8, 1.2, size=count)
+    return q, pairs, max_lengths, tendon_forces(q, pairs, max_lengths, 50.0)
+
+
 def test_taut_tendon_blocks_are_the_tendon_hessian() -> None:
     """γ_t ûûᵀ + γ_t max(1 − l/L, 0)(I − ûûᵀ) for the taut tendons, written out in numpy here,
     and the blocks of the torque-limited form where that is still linear (tension below its knee)."""
     from trussbot_core.forcing import tendon_blocks
 
-    rng = np.random.default_rng(11)
-    q = rng.normal(scale=0.1, size=(40, 3))
-    pairs = np.array([rng.choice(40, size=2, replace=False) for _ in range(12)], np.int64)
-    lengths = tendon_forces(q, pairs, np.zeros(12), 50.0).lengths
-    max_lengths = lengths * rng.uniform(0.8, 1.2, size=12)
-    ref = tendon_forces(q, pairs, max_lengths, 50.0)
+    q, pairs, max_lengths, ref = _random_tendons(np.random.default_rng(11), 12)
     taut, blocks = compiled.taut_tendon_blocks(ref.tensions, ref.lengths, ref.directions, max_lengths, 50.0, 0.0)
     expected_taut = (ref.tensions > 0).nonzero()[0]
     np.testing.assert_array_equal(taut, expected_taut)
@@ -130,11 +135,7 @@ def test_stretched_slack_is_the_linearised_stretch_test() -> None:
     """The slack tendons whose linearised length change under a move exceeds their slack,
     û·(δp_b − δp_a) + (L − l) > 0, written out in numpy, with their stretches L − l."""
     rng = np.random.default_rng(12)
-    q = rng.normal(scale=0.1, size=(40, 3))
-    pairs = np.array([rng.choice(40, size=2, replace=False) for _ in range(30)], np.int64)
-    lengths = tendon_forces(q, pairs, np.zeros(30), 50.0).lengths
-    max_lengths = lengths * rng.uniform(0.8, 1.2, size=30)
-    ref = tendon_forces(q, pairs, max_lengths, 50.0)
+    q, pairs, max_lengths, ref = _random_tendons(rng, 30)
     for scale in (1e-3, 3e-2, 1.0):
         dq = rng.normal(scale=scale, size=q.shape)
         taken, stretch = compiled.stretched_slack(ref.tensions, ref.lengths, ref.directions, max_lengths, pairs, dq)
