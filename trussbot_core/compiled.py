@@ -35,10 +35,13 @@ __all__ = [
     "ground_barrier",
     "joint_springs",
     "largest_row_norm",
+    "open_barrier_contacts",
+    "polar_extrapolation",
     "polar_move",
     "rigid_frame",
     "scatter_reduced_blocks",
     "split_far_pairs",
+    "stretched_slack",
     "taut_tendon_blocks",
     "tendon_pull",
     "viscous_drag",
@@ -51,6 +54,17 @@ def _compiled(function: _F) -> _F:
     """``function`` compiled in nopython mode, cached on disk, IEEE arithmetic (no fastmath:
     the order of every operation is the source's)."""
     return cast(_F, numba.njit(cache=True, nogil=True)(function))
+
+
+@_compiled
+def _open_barrier(d: float, d_min: float, d_max: float, beta_max: float) -> tuple[float, float]:
+    """β and dβ/dd (1/m) of one distance ``d`` in (d_min, d_max], m: ``barrier.barrier_open``'s
+    formula and rounding, capped at ``beta_max`` (slope 0 there)."""
+    gap = d - d_min
+    ratio = (d_max - d) / gap
+    square = ratio * ratio
+    slope = ratio * (-2.0 * (d_max - d_min)) / (gap * gap) if square < beta_max else 0.0
+    return min(square, beta_max), slope
 
 
 @_compiled
@@ -69,11 +83,8 @@ def ground_barrier(q: np.ndarray, height: float, gamma_n: float, d_min: float, d
         d = q[v, 2] - height
         c = d if d < d_max else d_max  # np.fmin(d, d_max): NaN goes to d_max
         c = max(c, lowest)
-        gap = c - d_min
-        ratio = (d_max - c) / gap
-        square = ratio * ratio
-        slope = ratio * (-2.0 * span) / (gap * gap) if square < beta_max else 0.0
-        normal[v] = gamma_n * min(square, beta_max)
+        beta, slope = _open_barrier(c, d_min, d_max, beta_max)
+        normal[v] = gamma_n * beta
         stiffness[v] = -gamma_n * slope
         open_gap = min(d - d_min, span)
         g = max(open_gap, g_cap)
@@ -473,7 +484,6 @@ def scatter_reduced_blocks(
                 slot += 1
 
 
-
 @_compiled
 def stretched_slack(
     tensions: np.ndarray, lengths: np.ndarray, directions: np.ndarray, max_lengths: np.ndarray, pairs: np.ndarray, dq: np.ndarray
@@ -738,13 +748,8 @@ def open_barrier_contacts(
     a = distances.shape[0]
     beta = np.empty(a)
     slope = np.empty(a)
-    span = -2.0 * (d_max - d_min)
     for k in range(a):
-        gap = distances[k] - d_min
-        ratio = (d_max - distances[k]) / gap
-        square = ratio * ratio
-        slope[k] = ratio * span / (gap * gap) if square < beta_max else 0.0
-        beta[k] = min(square, beta_max)
+        beta[k], slope[k] = _open_barrier(distances[k], d_min, d_max, beta_max)
     masks = np.empty((2 * a, 4))
     scale = 2.0 / (side * side)
     for row in range(2 * a):
