@@ -35,7 +35,7 @@ from trussbot_core.config import load_scenario
 from trussbot_core.forces import anchored_friction, ground_contact, tendon_forces
 from trussbot_core.forcing import STICK_STIFFNESS
 from trussbot_core.integrator import Simulator
-from trussbot_core.rigid import move_modules, project_modules
+from trussbot_core.rigid import kabsch_extrapolation, move_modules, project_modules
 
 
 def best_us(fn: Callable[[], object], repeat: int, number: int) -> float:
@@ -60,16 +60,6 @@ def numpy_geometric(force: np.ndarray, arms: np.ndarray) -> np.ndarray:
     f, r = force.reshape(-1, 4, 3), arms.reshape(-1, 4, 3)
     outer = np.swapaxes(f, 1, 2) @ r
     return np.asarray(np.einsum("nvk,nvk->n", f, r)[:, None, None] * np.eye(3) - 0.5 * (outer + np.swapaxes(outer, 1, 2)))
-
-
-def svd_extrapolation(before: np.ndarray, now: np.ndarray, templates: np.ndarray, scales: np.ndarray) -> np.ndarray:
-    """The last step's rigid motion applied once more, projected by the batched Kabsch SVD:
-    ``rigid.extrapolate_motion``'s numpy form, which the compiled extrapolation equals."""
-    m0, m1 = before.reshape(-1, 4, 3), now.reshape(-1, 4, 3)
-    c0, c1 = m0.mean(axis=1, keepdims=True), m1.mean(axis=1, keepdims=True)
-    t_t = np.swapaxes(templates, 1, 2)
-    step = np.swapaxes((t_t @ (m0 - c0)) / scales, 1, 2) @ ((t_t @ (m1 - c1)) / scales)
-    return project_modules(((m1 - c1) @ step + (2.0 * c1 - c0)).reshape(-1, 3), templates)
 
 
 def numpy_slack(tensions: np.ndarray, lengths: np.ndarray, directions: np.ndarray, max_lengths: np.ndarray, pairs: np.ndarray, dq: np.ndarray) -> np.ndarray:
@@ -109,7 +99,7 @@ def main() -> None:
         ("friction", partial(compiled.anchored_friction, q, start.at, start.anchors, start.caps, STICK_STIFFNESS, sink), partial(anchored_friction, q[start.at, :2], start.anchors, start.caps, STICK_STIFFNESS)),
         ("projected rigid move", partial(compiled.polar_move, it.frame.centre, it.frame.r, xi, sim._templates, scales, 1e-8), partial(kabsch_move, q, xi, sim._templates)),
         ("geometric stiffness", partial(compiled.geometric_stiffness, it.force, it.frame.r), partial(numpy_geometric, it.force, it.frame.r)),
-        ("motion extrapolation", partial(compiled.polar_extrapolation, before, q, sim._templates, scales, 1e-8), partial(svd_extrapolation, before, q, sim._templates, sim._template_scales)),
+        ("motion extrapolation", partial(compiled.polar_extrapolation, before, q, sim._templates, scales, 1e-8), partial(kabsch_extrapolation, before, q, sim._templates, sim._template_scales)),
         (
             "slack tendons a move stretches",
             partial(compiled.stretched_slack, pull.tensions, pull.lengths, pull.directions, tendons.max_lengths, tendons.pairs, dq),

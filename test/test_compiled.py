@@ -17,6 +17,7 @@ from trussbot_core.integrator import Simulator
 from trussbot_core.reduced import RigidFrame
 from trussbot_core.rigid import (
     extrapolate_motion,
+    kabsch_extrapolation,
     module_orientations,
     move_and_project,
     move_modules,
@@ -219,17 +220,15 @@ def test_polar_extrapolation_is_the_svd_extrapolation() -> None:
     now = project_modules(move_modules(before, xi), templates)
     placed, polar = compiled.polar_extrapolation(before, now, templates, scales.ravel(), 1e-8)
     assert polar
-    m0, m1 = before.reshape(-1, 4, 3), now.reshape(-1, 4, 3)
-    c0, c1 = m0.mean(axis=1, keepdims=True), m1.mean(axis=1, keepdims=True)
-    t_t = np.swapaxes(templates, 1, 2)
-    step = np.swapaxes((t_t @ (m0 - c0)) / scales, 1, 2) @ ((t_t @ (m1 - c1)) / scales)
-    reference = project_modules(((m1 - c1) @ step + (2.0 * c1 - c0)).reshape(-1, 3), templates)
-    np.testing.assert_allclose(placed, reference, rtol=0.0, atol=1e-15)
+    np.testing.assert_allclose(placed, kabsch_extrapolation(before, now, templates, scales), rtol=0.0, atol=1e-15)
     np.testing.assert_array_equal(extrapolate_motion(before, now, templates, scales), placed)
-    np.testing.assert_allclose(placed.reshape(-1, 4, 3).mean(axis=1), (2.0 * c1 - c0)[:, 0], rtol=0.0, atol=1e-15)
+    c0, c1 = before.reshape(-1, 4, 3).mean(axis=1), now.reshape(-1, 4, 3).mean(axis=1)
+    np.testing.assert_allclose(placed.reshape(-1, 4, 3).mean(axis=1), 2.0 * c1 - c0, rtol=0.0, atol=1e-15)
     deformed = now + rng.normal(scale=1e-4, size=now.shape)
     assert not compiled.polar_extrapolation(before, deformed, templates, scales.ravel(), 1e-8)[1]
-    np.testing.assert_allclose(edge_lengths(extrapolate_motion(before, deformed, templates, scales)), side, rtol=1e-12)
+    fallback = extrapolate_motion(before, deformed, templates, scales)
+    np.testing.assert_array_equal(fallback, kabsch_extrapolation(before, deformed, templates, scales))
+    np.testing.assert_allclose(edge_lengths(fallback), side, rtol=1e-12)
 
 
 def test_rigid_frame_is_centroids_arms_and_jacobians() -> None:

@@ -20,6 +20,7 @@ __all__ = [
     "POLAR_TOLERANCE",
     "extrapolate_motion",
     "geometric_stiffness",
+    "kabsch_extrapolation",
     "module_orientations",
     "move_and_project",
     "move_modules",
@@ -137,8 +138,14 @@ def extrapolate_motion(
     placed, polar = compiled.polar_extrapolation(
         np.ascontiguousarray(before, dtype=float), np.ascontiguousarray(now, dtype=float), templates, scales.reshape(-1), POLAR_TOLERANCE
     )
-    if polar:
-        return placed
+    return placed if polar else kabsch_extrapolation(before, now, templates, scales, transposed)
+
+
+def kabsch_extrapolation(
+    before: np.ndarray, now: np.ndarray, templates: np.ndarray, scales: np.ndarray, transposed: np.ndarray | None = None
+) -> np.ndarray:
+    """:func:`extrapolate_motion` for any input, in numpy: the moved corners projected by the
+    batched Kabsch SVD (``project_modules``); the reference its compiled path is tested against."""
     m0, m1 = before.reshape(-1, 4, 3), now.reshape(-1, 4, 3)
     c0, c1 = m0.mean(axis=1, keepdims=True), m1.mean(axis=1, keepdims=True)
     t_t = np.swapaxes(templates, 1, 2) if transposed is None else transposed

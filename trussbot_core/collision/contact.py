@@ -339,11 +339,8 @@ class SelfCollision:
         self._check_frame(centroids, arms)
         rel = arms.reshape(self.n_modules, 4, 3)
         pairs, offsets, d, exact, act, points = self._resolve(mods, centroids, rel)
-        if not len(act):
-            self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, NO_CONTACTS)
-            return self._forces(NO_CONTACTS), np.zeros((0, 12))
-        if self.regular_side is None or self.direction != "contact" or not d.take(act).min() > self.d_min:
-            contacts = self._contacts(mods, rel, centroids, pairs, offsets, d, act, points)
+        if not len(act) or self.regular_side is None or self.direction != "contact" or not d.take(act).min() > self.d_min:
+            contacts = self._contacts(mods, rel, centroids, pairs, offsets, d, act, points) if len(act) else NO_CONTACTS
             self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, contacts)
             forces = self._forces(contacts)
             return forces, gap_gradients(forces, rel)
