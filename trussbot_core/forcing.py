@@ -42,7 +42,6 @@ from .springs import SpringModel
 STICK_STIFFNESS = 1e4
 
 
-
 @dataclass(frozen=True)
 class Term:
     """One force's contribution at an iterate: ``energy`` J; ``work_forces`` (V, 3) N for a

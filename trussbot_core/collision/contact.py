@@ -200,20 +200,14 @@ class SelfCollision:
         with what the forces of its pairs within d_max need (its :class:`Contacts`); ``cent``
         (N, 3) their centroids and ``rel`` (N, 4, 3) the corners relative to them, m (default:
         computed)."""
-        cent, rel = self._centred(mods, cent, rel)
-        pairs, offsets, d, exact, act, points = self._resolve(mods, cent, rel)
-        contacts = self._contacts(mods, rel, cent, pairs, offsets, d, act, points) if len(act) else NO_CONTACTS
-        self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, contacts)
-        return self.result
-
-    @staticmethod
-    def _centred(mods: np.ndarray, cent: np.ndarray | None, rel: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """The centroids (N, 3) and corners relative to them (N, 4, 3) of ``mods``, m, where not given."""
         if cent is None:
             cent = mods.sum(axis=1) * 0.25
         if rel is None:
             rel = mods - cent[:, None]
-        return cent, rel
+        pairs, offsets, d, exact, act, points = self._resolve(mods, cent, rel)
+        contacts = self._contacts(mods, rel, cent, pairs, offsets, d, act, points) if len(act) else NO_CONTACTS
+        self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, contacts)
+        return self.result
 
     def _resolve(
         self, mods: np.ndarray, cent: np.ndarray, rel: np.ndarray
