@@ -36,8 +36,9 @@ _Z = np.array([0.0, 0.0, 1.0])
 
 
 def _cross3(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """u × v for two (3,) vectors: np.cross's arithmetic, without its per-call axis handling
-    (the chain builder calls it thousands of times on single vectors)."""
+    """u × v for two (3,) vectors: np.cross's arithmetic (and ``kernels.cross``'s, the batched
+    form), without their per-call axis handling and stacking, ~5× slower on single vectors,
+    which the chain builder crosses thousands of times."""
     return np.array([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
 
 
@@ -429,9 +430,10 @@ RING_STARTS: tuple[RingStart, ...] = (
 #: Relaxation tolerance of the ring (largest vertex force / (k_edge·side), side-1 units).
 RING_GTOL = 1e-11
 #: Iterations of the ring's relaxation with the PSD model before the exact Hessian
-#: (``springs.relax``): the 31-ring converges in 108 with the PSD model alone; the exact
-#: Hessian from the start walks a 40-ring to a far state (energy 8.6 instead of 3.0e-4), the
-#: PSD model alone takes it 15,515 iterations (105 s), switching after these 697 (7 s).
+#: (``springs.relax``): late enough that the 31-ring has converged before (its start state is
+#: the PSD model's alone) and that other sizes are near equilibrium when it switches (the exact
+#: Hessian from the start walks them to far states), early enough to spare them the PSD
+#: model's linear convergence (docs/geometry.md has the iteration counts).
 RING_EXACT_AFTER = 200
 
 
