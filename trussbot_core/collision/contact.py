@@ -362,6 +362,8 @@ def gap_gradients(forces: CollisionForces, rel: np.ndarray) -> np.ndarray:
     so the rows are (û, Σ w r × û, −û, −Σ w r × û), with the force shares w (``forces``) and the
     corners relative to their centroids ``rel`` (N, 4, 3), m."""
     k = len(forces.pairs)
+    if not k:
+        return np.zeros((0, 12))
     arms = np.einsum("ka,kac->kc", np.concatenate([forces.shares_i, forces.shares_j]), rel.take(forces.pairs.T.ravel(), axis=0))
     lever = cross(arms, np.concatenate([forces.directions, forces.directions]))
     return np.concatenate([forces.directions, lever[:k], -forces.directions, -lever[k:]], axis=1)
