@@ -86,7 +86,7 @@ class RigidFrame:
 def diagonal_blocks(axes: np.ndarray) -> np.ndarray:
     """(V, 3, 3) new vertex blocks with per-axis stiffness ``axes`` (V, 3) N/m on their diagonals."""
     blocks = np.zeros((len(axes), 3, 3))
-    blocks[:, [0, 1, 2], [0, 1, 2]] = axes
+    blocks.reshape(-1, 9)[:, ::4] = axes  # the diagonals as a strided view (no fancy index)
     return blocks
 
 
