@@ -71,6 +71,11 @@ def numpy_slack(tensions: np.ndarray, lengths: np.ndarray, directions: np.ndarra
     return np.asarray(slack[stretch + rate > 0.0])
 
 
+def numpy_rank_one(mat: np.ndarray, dofs: np.ndarray, g: np.ndarray, k: np.ndarray) -> None:
+    """The rank-one terms scattered by ``np.add.at`` (what ``compiled.add_rank_one`` replaced)."""
+    np.add.at(mat.reshape(-1), (dofs[:, :, None] * mat.shape[0] + dofs[:, None, :]).ravel(), (k[:, None, None] * g[:, :, None] * g[:, None, :]).ravel())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -92,6 +97,8 @@ def main() -> None:
     before = sim._previous_q
     pull = it.terms[sim.forces.index(tendons)].data
     dq = it.frame.expand(rng.normal(scale=1e-2, size=6 * sim.truss.n_modules))
+    dense, rank_g, rank_k = np.zeros((48, 48)), rng.normal(size=(2, 12)), rng.uniform(1.0, 2.0, size=2)
+    rank_dofs = np.concatenate([np.arange(6) + 6 * np.array([[0], [2]]), np.arange(6) + 6 * np.array([[5], [3]])], axis=1)
     cases: list[tuple[str, Callable[[], Any], Callable[[], Any]]] = [
         ("ground barrier", partial(compiled.ground_barrier, q, 0.0, p.gamma_n, p.ground_d_min, p.ground_d_max, DEFAULT_BETA_MAX), partial(numpy_ground, q, p.gamma_n, p.ground_d_min, p.ground_d_max)),
         ("tendons", partial(compiled.tendon_pull, q, tendons.pairs, tendons.max_lengths, p.gamma_t, 0.0, sink), partial(tendon_forces, q, tendons.pairs, tendons.max_lengths, p.gamma_t)),
@@ -104,6 +111,11 @@ def main() -> None:
             "slack tendons a move stretches",
             partial(compiled.stretched_slack, pull.tensions, pull.lengths, pull.directions, tendons.max_lengths, tendons.pairs, dq),
             partial(numpy_slack, pull.tensions, pull.lengths, pull.directions, tendons.max_lengths, tendons.pairs, dq),
+        ),
+        (
+            "rank-one terms, 2 pairs into 48 × 48 (the gripper's dense matrix)",
+            partial(compiled.add_rank_one, dense, rank_dofs, rank_g, rank_k),
+            partial(numpy_rank_one, dense, rank_dofs, rank_g, rank_k),
         ),
     ]
     checks = {

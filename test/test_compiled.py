@@ -322,6 +322,20 @@ def _geometric_formula(force: np.ndarray, arms: np.ndarray) -> np.ndarray:
     return np.asarray(np.einsum("nvk,nvk->n", f, r)[:, None, None] * np.eye(3) - 0.5 * (outer + np.swapaxes(outer, 1, 2)))
 
 
+def test_add_rank_one_is_np_add_at() -> None:
+    """Pairs that share unknowns (repeated modules) sum in np.add.at's order: the same bits."""
+    rng = np.random.default_rng(12)
+    modules = np.array([[0, 3], [3, 0], [1, 3], [0, 3]])
+    dofs = np.concatenate([6 * modules[:, [0]] + np.arange(6), 6 * modules[:, [1]] + np.arange(6)], axis=1)
+    g, k = rng.normal(size=(4, 12)), rng.uniform(0.1, 10.0, size=4)
+    start = rng.normal(size=(24, 24))
+    expected = start.copy()
+    np.add.at(expected.reshape(-1), (dofs[:, :, None] * 24 + dofs[:, None, :]).ravel(), (k[:, None, None] * g[:, :, None] * g[:, None, :]).ravel())
+    got = start.copy()
+    compiled.add_rank_one(got, dofs, g, k)
+    assert np.array_equal(got, expected)
+
+
 def test_geometric_stiffness_is_its_formula() -> None:
     rng = np.random.default_rng(6)
     force, arms = rng.normal(size=(124, 3)), rng.normal(scale=0.02, size=(124, 3))

@@ -25,6 +25,7 @@ import numpy as np
 from .forces import TENSION_KNEE
 
 __all__ = [
+    "add_rank_one",
     "anchored_friction",
     "band_preload",
     "barrier_pushes",
@@ -647,6 +648,18 @@ def viscous_drag(q: np.ndarray, q0: np.ndarray, damping: float, total: np.ndarra
             total[v, c] -= damping * moved
             squares += moved * moved
     return 0.5 * damping * squares
+
+
+@_compiled
+def add_rank_one(mat: np.ndarray, dofs: np.ndarray, g: np.ndarray, k: np.ndarray) -> None:
+    """Add k_p g_p g_pᵀ (g (K, 12), k (K,)) into ``mat`` (n, n) on the unknowns ``dofs`` (K, 12)
+    of each pair p in turn: ``np.add.at`` of ``k[:, None, None] * g[:, :, None] * g[:, None, :]``
+    at those positions, the same products summed in the same order (the same bits)."""
+    for p in range(dofs.shape[0]):
+        for a in range(12):
+            scaled = k[p] * g[p, a]
+            for b in range(12):
+                mat[dofs[p, a], dofs[p, b]] += scaled * g[p, b]
 
 
 @_compiled

@@ -542,10 +542,8 @@ def _rank_one_dofs(pairs: np.ndarray) -> np.ndarray:
 
 
 def _add_rank_one(mat: np.ndarray, pairs: np.ndarray, g: np.ndarray, k: np.ndarray) -> None:
-    dofs = _rank_one_dofs(pairs)
-    vals = k[:, None, None] * g[:, :, None] * g[:, None, :]
-    flat = (dofs[:, :, None] * mat.shape[0] + dofs[:, None, :]).ravel()
-    np.add.at(mat.reshape(-1), flat, vals.ravel())
+    """Add k g gᵀ of each module pair (pairs (K, 2), g (K, 12), k (K,)) into the dense ``mat``."""
+    compiled.add_rank_one(mat, _rank_one_dofs(pairs), np.ascontiguousarray(g, dtype=float), np.ascontiguousarray(k, dtype=float))
 
 
 def _rank_one_sparse(n: int, pairs: np.ndarray, g: np.ndarray, k: np.ndarray) -> sp.csc_matrix:
