@@ -35,6 +35,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 RUNS = ("gripper", "ring")
+#: What a worker takes from a version's bench/bench_sim.py.
+WORKER_NEEDS = ("RUN_CONFIGS", "PAPER_SECONDS", "ITERATIONS", "run_gait", "run_gripper")
 #: Environment of every worker: one BLAS thread, as the benchmarks run.
 SINGLE_THREADED = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
@@ -116,6 +118,18 @@ def finish(worker: subprocess.Popen[str], label: str) -> Timing | None:
     return Timing(**json.loads(line)) if line.startswith("{") else None
 
 
+def both(workers: tuple[subprocess.Popen[str], subprocess.Popen[str]], what: str) -> tuple[Timing | None, Timing | None]:
+    """The old and new ``workers``' results (:func:`finish`); a failed or interrupted pair leaves
+    no worker behind."""
+    try:
+        return finish(workers[0], f"old {what}"), finish(workers[1], f"new {what}")
+    finally:
+        for w in workers:
+            if w.poll() is None:
+                w.kill()
+                w.wait()
+
+
 def worker(run: str, tree: Path, steps: int | None, cpu: int | None, warm_only: bool) -> None:
     """Time ``run`` with the ``trussbot_core`` and ``bench_sim`` of ``tree``; print a Timing as JSON."""
     if cpu is not None:
@@ -129,6 +143,9 @@ def worker(run: str, tree: Path, steps: int | None, cpu: int | None, warm_only: 
 
     if not Path(trussbot_core.__file__).resolve().is_relative_to(tree.resolve()):
         raise RuntimeError(f"trussbot_core came from {trussbot_core.__file__}, not from {tree}")
+    missing = [name for name in WORKER_NEEDS if not hasattr(bench_sim, name)]
+    if missing:
+        raise RuntimeError(f"its bench/bench_sim.py has no {', '.join(missing)}: the revision is older than this comparison can time")
     scenario = load_scenario(bench_sim.RUN_CONFIGS[run])
     runner = bench_sim.run_gait if run == "ring" else bench_sim.run_gripper
     count = steps if steps is not None else bench_sim.PAPER_SECONDS[run][0]
@@ -147,18 +164,15 @@ def compare(old: Path, new: Path, runs: list[str], rounds: int, steps: int | Non
     """Every round of every run, both versions at once; ``json_path`` rewritten after each."""
     pins = cores()
     for run in runs:  # both versions' kernels compiled to their caches first, untimed
-        warming = start_worker(old, run, steps, None, warm_only=True), start_worker(new, run, steps, None, warm_only=True)
-        for w, label in zip(warming, ("old", "new"), strict=True):
-            finish(w, f"{label} warm-up")
+        both((start_worker(old, run, steps, None, warm_only=True), start_worker(new, run, steps, None, warm_only=True)), "warm-up")
     results: list[Round] = []
     for k in range(rounds):
         for run in runs:
             cpu_old, cpu_new = (None, None) if pins is None else (pins[k % 2], pins[(k + 1) % 2])
-            workers = start_worker(old, run, steps, cpu_old), start_worker(new, run, steps, cpu_new)
-            timings = [finish(w, label) for w, label in zip(workers, ("old", "new"), strict=True)]
-            if timings[0] is None or timings[1] is None:
-                raise RuntimeError("a worker printed no timing")
-            results.append(Round(run, k + 1, timings[0], timings[1]))
+            old_timing, new_timing = both((start_worker(old, run, steps, cpu_old), start_worker(new, run, steps, cpu_new)), run)
+            if old_timing is None or new_timing is None:
+                raise RuntimeError(f"a {run} worker printed no timing")
+            results.append(Round(run, k + 1, old_timing, new_timing))
             print(row(results[-1]), flush=True)
             if json_path is not None:
                 write_json(json_path, results)
@@ -218,7 +232,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--warm-only", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        worker(args.worker, args.tree, args.steps, args.cpu, args.warm_only)
+        try:
+            worker(args.worker, args.tree, args.steps, args.cpu, args.warm_only)
+        except RuntimeError as exc:
+            sys.exit(str(exc))
         return
     if args.old is None:
         ap.error("give the baseline revision OLD")
@@ -228,11 +245,17 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as exc:
         ap.error(str(exc))
     with tempfile.TemporaryDirectory(prefix="trussbot-versions-") as tmp:
-        old_tree = export(old_commit, Path(tmp) / "old")
-        new_tree = export(new_commit, Path(tmp) / "new") if new_commit else REPO
+        try:
+            old_tree = export(old_commit, Path(tmp) / "old")
+            new_tree = export(new_commit, Path(tmp) / "new") if new_commit else REPO
+        except ValueError as exc:
+            ap.error(str(exc))
         print(f"old {args.old} ({old_commit[:12]}) against new {args.new or 'working tree'}" + (f" ({new_commit[:12]})" if new_commit else ""))
         print("\n| run | round | old s | new s | new / old | iterations old / new | same final state |\n|---|---|---|---|---|---|---|", flush=True)
-        results = compare(old_tree, new_tree, args.runs, args.rounds, args.steps, args.json)
+        try:
+            results = compare(old_tree, new_tree, args.runs, args.rounds, args.steps, args.json)
+        except RuntimeError as exc:
+            ap.exit(1, f"bench_versions: {exc}\n")
     print("\n" + "\n".join(summary(results)))
 
 

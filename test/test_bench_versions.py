@@ -85,3 +85,16 @@ def test_a_revision_that_is_none_is_named_before_any_work(capsys: pytest.Capture
         bv.main(["no-such-revision"])
     assert exit_info.value.code == 2
     assert "'no-such-revision' is not a commit" in capsys.readouterr().err
+
+
+def test_a_version_too_old_to_time_is_named(tmp_path: Path) -> None:
+    """A tree whose bench_sim lacks what the worker takes fails with the names it lacks."""
+    (tmp_path / "trussbot_core").mkdir()
+    (tmp_path / "trussbot_core" / "__init__.py").write_text("", encoding="utf-8")
+    (tmp_path / "trussbot_core" / "config.py").write_text("def load_scenario(name):\n    raise AssertionError\n", encoding="utf-8")
+    (tmp_path / "trussbot_core" / "integrator.py").write_text("class Simulator:\n    pass\n", encoding="utf-8")
+    (tmp_path / "bench").mkdir()
+    (tmp_path / "bench" / "bench_sim.py").write_text("PAPER_SECONDS = {}\n\ndef run_gait(sim, steps):\n    pass\n", encoding="utf-8")
+    with pytest.raises(RuntimeError, match="the old warm-up worker failed") as failure:
+        bv.finish(bv.start_worker(tmp_path, "gripper", 2, None, warm_only=True), "old warm-up")
+    assert "has no RUN_CONFIGS, ITERATIONS, run_gripper: the revision is older" in str(failure.value)
