@@ -17,7 +17,9 @@ from trussbot_core.integrator import Simulator
 from trussbot_core.reduced import RigidFrame
 from trussbot_core.rigid import (
     extrapolate_motion,
+    extrapolate_motion_quadratic,
     kabsch_extrapolation,
+    kabsch_quadratic_extrapolation,
     module_orientations,
     move_and_project,
     move_modules,
@@ -320,6 +322,45 @@ def _geometric_formula(force: np.ndarray, arms: np.ndarray) -> np.ndarray:
     f, r = force.reshape(-1, 4, 3), arms.reshape(-1, 4, 3)
     outer = np.einsum("nvi,nvj->nij", f, r)
     return np.asarray(np.einsum("nvk,nvk->n", f, r)[:, None, None] * np.eye(3) - 0.5 * (outer + np.swapaxes(outer, 1, 2)))
+
+
+def test_quadratic_extrapolation_continues_a_path_of_constant_acceleration() -> None:
+    """Modules turning about fixed axes by angles a + bk + ck² and moving their centroids as
+    u + vk + wk²: from the placements k = 0, 1, 2 the compiled second-order extrapolation lands
+    on the placement k = 3 itself (an independent construction), agrees with the numpy form,
+    and a module that is not rigid takes the SVD fallback."""
+    q0 = load_scenario("ring").q0
+    orient = module_orientations(q0)
+    side = float(np.linalg.norm(q0[1] - q0[0]))
+    base = regular_template(side)
+    templates = np.where(orient[:, None, None] > 0, base[None], base[[1, 0, 2, 3]][None])
+    scales = template_scales(templates)
+    start = project_modules(q0, templates).reshape(-1, 4, 3)
+    centres = start.mean(axis=1)
+    rng = np.random.default_rng(21)
+    axes = rng.normal(size=(31, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    a, b, c = (rng.normal(scale=s, size=(31, 1)) for s in (0.3, 0.05, 0.01))
+    u, v, w = (rng.normal(scale=s, size=(31, 3)) for s in (0.0, 2e-3, 3e-4))
+
+    def placement(k: int) -> np.ndarray:
+        turn = Rotation.from_rotvec(axes * (a + b * k + c * k * k)).as_matrix()  # (31, 3, 3)
+        arms = np.einsum("nij,nvj->nvi", turn, start - centres[:, None, :])
+        return (arms + (centres + u + v * k + w * k * k)[:, None, :]).reshape(-1, 3)
+
+    older, before, now, after = (placement(k) for k in range(4))
+    placed, polar = compiled.quadratic_extrapolation(older, before, now, templates, scales.ravel(), 1e-8)
+    assert polar
+    np.testing.assert_allclose(placed, after, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(placed, kabsch_quadratic_extrapolation(older, before, now, templates, scales), rtol=0.0, atol=1e-14)
+    np.testing.assert_array_equal(extrapolate_motion_quadratic(older, before, now, templates, scales), placed)
+    linear = extrapolate_motion(before, now, templates, scales)
+    assert np.abs(linear - after).max() > 1e3 * np.abs(placed - after).max()  # the curvature is what it adds
+    deformed = now + rng.normal(scale=1e-4, size=now.shape)
+    assert not compiled.quadratic_extrapolation(older, before, deformed, templates, scales.ravel(), 1e-8)[1]
+    fallback = extrapolate_motion_quadratic(older, before, deformed, templates, scales)
+    np.testing.assert_array_equal(fallback, kabsch_quadratic_extrapolation(older, before, deformed, templates, scales))
+    np.testing.assert_allclose(edge_lengths(fallback), side, rtol=1e-12)
 
 
 def test_add_rank_one_is_np_add_at() -> None:

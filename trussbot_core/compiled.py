@@ -39,6 +39,7 @@ __all__ = [
     "open_barrier_contacts",
     "polar_extrapolation",
     "polar_move",
+    "quadratic_extrapolation",
     "rigid_frame",
     "scatter_reduced_blocks",
     "split_far_pairs",
@@ -308,6 +309,63 @@ def _placement_rotation(m: np.ndarray, templates: np.ndarray, i: int, scale: flo
             for k in range(4):
                 acc += templates[i, k, r] * (m[4 * i + k, c] - centre[c])
             rot[r, c] = acc / scale
+
+
+@_compiled
+def _transposed_product(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """out = aᵀb for (3, 3) ``a``, ``b``."""
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = a[0, r] * b[0, c] + a[1, r] * b[1, c] + a[2, r] * b[2, c]
+
+
+@_compiled
+def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """out = ab for (3, 3) ``a``, ``b``."""
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = a[r, 0] * b[0, c] + a[r, 1] * b[1, c] + a[r, 2] * b[2, c]
+
+
+@_compiled
+def quadratic_extrapolation(
+    older: np.ndarray, before: np.ndarray, now: np.ndarray, templates: np.ndarray, scales: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, bool]:
+    """Every module of ``now`` (4N, 3) moved on by its last two steps' motions extrapolated to
+    second order (``rigid.extrapolate_motion`` with ``older``), projected onto its template:
+    centroid 3c₂ − 3c₁ + c₀ from the placements ``older``, ``before``, ``now`` (each (4N, 3));
+    rotation (row form) R₂·S₂·(S₁ᵀS₂), the last step's rotation S₂ = R₁ᵀR₂ turned on by its
+    change from the step before, S₁ = R₀ᵀR₁ (about a fixed axis: the angle 3θ₂ − 3θ₁ + θ₀),
+    polar factor by one Newton–Schulz step. ``templates`` (N, 4, 3), ``scales`` (N,) σ.
+    Returns ((4N, 3) vertices, True), or (unfinished, False) as :func:`polar_move`."""
+    n = templates.shape[0]
+    out = np.empty((4 * n, 3))
+    c0 = np.empty(3)
+    c1 = np.empty(3)
+    c2 = np.empty(3)
+    rot0 = np.empty((3, 3))
+    rot1 = np.empty((3, 3))
+    rot2 = np.empty((3, 3))
+    step1 = np.empty((3, 3))
+    step2 = np.empty((3, 3))
+    change = np.empty((3, 3))
+    step3 = np.empty((3, 3))
+    h = np.empty((3, 3))
+    origin = np.empty(3)
+    for i in range(n):
+        _placement_rotation(older, templates, i, scales[i], c0, rot0)
+        _placement_rotation(before, templates, i, scales[i], c1, rot1)
+        _placement_rotation(now, templates, i, scales[i], c2, rot2)
+        _transposed_product(rot0, rot1, step1)
+        _transposed_product(rot1, rot2, step2)
+        _transposed_product(step1, step2, change)
+        _product(step2, change, step3)
+        _product(rot2, step3, h)
+        for c in range(3):
+            origin[c] = 3.0 * c2[c] - 3.0 * c1[c] + c0[c]
+        if not _place_polar(h, templates, i, origin, tolerance, out):
+            return out, False
+    return out, True
 
 
 @_compiled

@@ -19,8 +19,10 @@ from .reduced import RigidFrame
 __all__ = [
     "POLAR_TOLERANCE",
     "extrapolate_motion",
+    "extrapolate_motion_quadratic",
     "geometric_stiffness",
     "kabsch_extrapolation",
+    "kabsch_quadratic_extrapolation",
     "module_orientations",
     "move_and_project",
     "move_modules",
@@ -152,6 +154,48 @@ def kabsch_extrapolation(
     rot0, rot1 = (t_t @ (m0 - c0)) / scales, (t_t @ (m1 - c1)) / scales  # row form: arms = T @ rot
     step = np.swapaxes(rot0, 1, 2) @ rot1
     return project_modules(((m1 - c1) @ step + (2.0 * c1 - c0)).reshape(-1, 3), templates)
+
+
+def extrapolate_motion_quadratic(
+    older: np.ndarray,
+    before: np.ndarray,
+    now: np.ndarray,
+    templates: np.ndarray,
+    scales: np.ndarray | None = None,
+    transposed: np.ndarray | None = None,
+) -> np.ndarray:
+    """(4N, 3): the modules of ``now`` (4N, 3) moved on by their last two steps' rigid motions
+    (from ``older`` to ``before`` to ``now``) extrapolated to second order, as a smooth path
+    continues: centroid 3c₂ − 3c₁ + c₀, and the last step's rotation S₂ turned on by its change
+    from the step before (S₂·S₁ᵀS₂ in row form; about a fixed axis the angle 3θ₂ − 3θ₁ + θ₀),
+    then projected onto the templates. Rigid inputs take one compiled loop
+    (``compiled.quadratic_extrapolation``), others :func:`kabsch_quadratic_extrapolation`;
+    ``scales``, ``transposed`` as in :func:`extrapolate_motion`."""
+    scales = template_scales(templates) if scales is None else scales
+    placed, polar = compiled.quadratic_extrapolation(
+        np.ascontiguousarray(older, dtype=float),
+        np.ascontiguousarray(before, dtype=float),
+        np.ascontiguousarray(now, dtype=float),
+        templates,
+        scales.reshape(-1),
+        POLAR_TOLERANCE,
+    )
+    return placed if polar else kabsch_quadratic_extrapolation(older, before, now, templates, scales, transposed)
+
+
+def kabsch_quadratic_extrapolation(
+    older: np.ndarray, before: np.ndarray, now: np.ndarray, templates: np.ndarray, scales: np.ndarray, transposed: np.ndarray | None = None
+) -> np.ndarray:
+    """:func:`extrapolate_motion_quadratic` for any input, in numpy (batched rotations, the
+    Kabsch SVD of ``project_modules``); the reference its compiled path is tested against."""
+    t_t = np.swapaxes(templates, 1, 2) if transposed is None else transposed
+    placements = [m.reshape(-1, 4, 3) for m in (older, before, now)]
+    centres = [m.mean(axis=1, keepdims=True) for m in placements]
+    rot0, rot1, rot2 = ((t_t @ (m - c)) / scales for m, c in zip(placements, centres, strict=True))  # row form
+    step1, step2 = np.swapaxes(rot0, 1, 2) @ rot1, np.swapaxes(rot1, 1, 2) @ rot2
+    step3 = step2 @ (np.swapaxes(step1, 1, 2) @ step2)
+    c0, c1, c2 = centres
+    return project_modules(((placements[2] - c2) @ step3 + (3.0 * c2 - 3.0 * c1 + c0)).reshape(-1, 3), templates)
 
 
 def geometric_stiffness(frame: RigidFrame, force: np.ndarray, project: bool) -> np.ndarray:
