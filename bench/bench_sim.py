@@ -6,7 +6,8 @@ Prints four tables:
 1. the paper's runs — gripper 2311 steps, ring 1200 steps (gait on) — wall time and steps/s,
    against the paper's MATLAB timings (25 s, 196.7 s on an i7-6700) and against a
    straightforward dense reference step of the same model run in this process (vertex-space
-   12N system with the edge springs, dense numpy solve, then projection);
+   12N system with the edge springs, dense numpy solve, then projection); each run once with
+   the default linear predictor and once with ``predictor: quadratic``;
 2. per-step cost against N (chains of N modules lying on the ground, gravity, friction,
    collision and two tendons on, timed once settled: ``settle_until_steady``), with the fitted
    exponent of cost ∝ N^p;
@@ -141,29 +142,33 @@ def run_gripper(sim: Simulator, steps: int) -> None:
 
 
 def paper_runs(quick: bool) -> list[dict[str, float | str]]:
+    """Each paper run with the default (linear) predictor, against MATLAB and the dense
+    reference, and again with ``predictor: quadratic`` (same process, same dense reference)."""
     rows: list[dict[str, float | str]] = []
     for name, runner in (("gripper", run_gripper), ("ring", run_gait)):
         steps, matlab = PAPER_SECONDS[name]
         scenario = load_scenario(RUN_CONFIGS[name])
-        wall = timed(partial(run_fresh, runner, scenario, steps), repeats=1 if quick else 3)
-        iterations = float(np.mean(ITERATIONS))
         ref = DenseReference(scenario)
         ref_steps = 20 if quick else 60
         ref_wall = timed(partial(repeat_step, ref.step, ref_steps), repeats=1) / ref_steps * steps
-        rows.append(
-            {
-                "run": name,
-                "steps": steps,
-                "wall_s": wall,
-                "steps_per_s": steps / wall,
-                "iterations_per_step": iterations,
-                "ms_per_iteration": 1e3 * wall / (iterations * steps),
-                "matlab_s": matlab,
-                "speedup_vs_matlab": matlab / wall,
-                "dense_reference_s": ref_wall,
-                "speedup_vs_dense": ref_wall / wall,
-            }
-        )
+        for predictor in ("linear", "quadratic"):
+            variant = dataclasses.replace(scenario, params=scenario.params.with_overrides(predictor=predictor))
+            wall = timed(partial(run_fresh, runner, variant, steps), repeats=1 if quick else 3)
+            iterations = float(np.mean(ITERATIONS))
+            rows.append(
+                {
+                    "run": name if predictor == "linear" else f"{name}, quadratic predictor",
+                    "steps": steps,
+                    "wall_s": wall,
+                    "steps_per_s": steps / wall,
+                    "iterations_per_step": iterations,
+                    "ms_per_iteration": 1e3 * wall / (iterations * steps),
+                    "matlab_s": matlab,
+                    "speedup_vs_matlab": matlab / wall,
+                    "dense_reference_s": ref_wall,
+                    "speedup_vs_dense": ref_wall / wall,
+                }
+            )
     return rows
 
 

@@ -89,6 +89,27 @@ def test_the_predictor_repeats_the_last_rigid_motion() -> None:
     np.testing.assert_allclose(extrapolate_motion(q0, q1, templates), move_modules(q1, xi), atol=1e-14)
 
 
+def test_the_quadratic_predictor_reaches_the_same_states_in_fewer_iterations() -> None:
+    """The ring's gait is a smooth path: begun from the last two steps' motions extrapolated to
+    second order, every one of its first 60 steps converges to the state the linear predictor's
+    run reaches (to the tolerance's scale, 1e-7 m) in fewer Newton iterations."""
+    from trussbot_core.scenarios import ring_schedule
+
+    sc = load_scenario("ring-mm-gravity")
+    runs = {name: Simulator(replace(sc, params=sc.params.with_overrides(predictor=name))) for name in ("linear", "quadratic")}
+    schedule = ring_schedule(sc, {})
+    iterations = {name: 0 for name in runs}
+    for k in range(60):
+        for name, sim in runs.items():
+            sim.set_tendon_lengths(schedule(k)[0])
+            info = sim.step()
+            assert info.converged, (name, k)
+            iterations[name] += info.iterations
+        assert np.abs(runs["linear"].q - runs["quadratic"].q).max() < 2e-6, k
+    print(f"\nring-mm-gravity gait steps 1-60: {iterations} Newton iterations")
+    assert iterations["quadratic"] < 0.95 * iterations["linear"], iterations
+
+
 def test_semi_smooth_tendons_reach_the_same_equilibria_in_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
     """The ring's contracted tendons sit taut by ~0.1 µm at equilibrium: without the tendons'
     kink in the model the loop cycles across it. From the same states, the step with it ends

@@ -87,6 +87,7 @@ from .newton import (
 from .reduced import BandedCholesky, DenseCholesky, Factorization, ReducedAssembler, RigidFrame, low_rank_solve
 from .rigid import (
     extrapolate_motion,
+    extrapolate_motion_quadratic,
     geometric_stiffness,
     module_orientations,
     move_and_project,
@@ -249,6 +250,7 @@ class Simulator:
             raise ValueError("q must be finite")
         self._q = project_modules(value, self._templates)
         self._previous_q: np.ndarray | None = None  # no motion to extrapolate from a placed state
+        self._older_q: np.ndarray | None = None  # the state a step before that (``predictor`` "quadratic")
         self._last_factorization: Factorization | None = None  # nor a previous step's matrix
 
     def reset(self) -> None:
@@ -520,7 +522,7 @@ class Simulator:
         max_gap = self._check(q_new)
         for force in self.forces:
             force.end_step(q_new)
-        self._previous_q, self._q = q0, q_new
+        self._older_q, self._previous_q, self._q = self._previous_q, q0, q_new
         self.steps += 1
         self.time = self.steps * p.dt
         self.last_info = self._step_info(it, q0, max_gap, iterations, update, converged)
@@ -540,18 +542,32 @@ class Simulator:
         return update if scale == 1.0 else math.inf
 
     def _predicted_start(self, start: Iterate) -> Iterate:
-        """The step's first iterate: the start ``start`` moved on by the last step's rigid motion
-        of every module (a quasi-static path moves smoothly, so the extrapolation begins the
-        Newton loop nearer its solution), if that lowers the energy and closes no collision gap
-        by more than half; else ``start`` itself."""
+        """The step's first iterate: the start ``start`` moved on along the path the last steps
+        took (a quasi-static path moves smoothly, so the extrapolation begins the Newton loop
+        nearer its solution), if that lowers the energy and closes no collision gap by more than
+        half; else ``start`` itself. ``predictor`` "linear": every module moved on by the last
+        step's rigid motion; "quadratic": by the last two steps' motions extrapolated to second
+        order (``rigid.extrapolate_motion_quadratic``), and where that is not taken (or there is
+        no step before the last) the linear one."""
         if self._previous_q is None:
             return start
+        if self.params.predictor == "quadratic" and self._older_q is not None:
+            curved = extrapolate_motion_quadratic(self._older_q, self._previous_q, start.q, self._templates, self._template_scales, self._templates_t)
+            taken = self._lower_start(start, curved)
+            if taken is not None:
+                return taken
         guess = extrapolate_motion(self._previous_q, start.q, self._templates, self._template_scales, self._templates_t)
+        taken = self._lower_start(start, guess)
+        return start if taken is None else taken
+
+    def _lower_start(self, start: Iterate, guess: np.ndarray) -> Iterate | None:
+        """The iterate at ``guess`` (4N, 3) if the move there from ``start`` closes no collision
+        gap by more than half and lowers the energy, else None."""
         contact = self._contact_state(start)
         if self._collision_step_limit(start.q, guess - start.q, None if contact is None else contact.result) < 1.0:
-            return start
+            return None
         trial = self._evaluate(guess)
-        return trial if energy_change(start, trial) < 0.0 else start
+        return trial if energy_change(start, trial) < 0.0 else None
 
     def _step_info(self, it: Iterate, q0: np.ndarray, max_gap: float, iterations: int, update: float, converged: bool) -> StepInfo:
         """The diagnostics of a step from ``q0`` that ended at the iterate ``it``."""

@@ -39,8 +39,11 @@ class ModelParams:
     gravity (m/s²); dt (s); drag (N·s/m per vertex, a small viscous regulariser of the step,
     see integrator); max_step (m, largest vertex displacement per Newton iteration: the trust
     region); newton_tol (m, the step is converged when a Newton update moves no vertex farther);
-    newton_max_iter (iterations per step at most); tendon_speed (m/s, the fastest a servo winds
-    or pays out a tendon: commanded lengths ramp at this speed);
+    newton_max_iter (iterations per step at most); predictor (the Newton loop's first iterate:
+    "linear", every module moved on by the last step's rigid motion, or "quadratic", by the
+    last two steps' motions extrapolated to second order, else the linear one; see
+    integrator); tendon_speed (m/s, the fastest a servo winds or pays out a tendon: commanded
+    lengths ramp at this speed);
     collision_d_min/d_max and ground_d_min/d_max (m, barrier ranges); ground_height (m);
     collision_direction ("contact": the contact normal at the closest points, the gradient of
     the gap; "centroid": the paper's eq. 8 along the centroid axis; see collision);
@@ -68,6 +71,7 @@ class ModelParams:
     max_step: float = 2e-3
     newton_tol: float = 1e-7
     newton_max_iter: int = 30
+    predictor: str = "linear"
     tendon_speed: float = TGY_1370A_TENDON_SPEED
     collision_d_min: float = 0.0
     collision_d_max: float = 2e-3
@@ -141,7 +145,11 @@ PARAM_NAMES = tuple(f.name for f in fields(ModelParams))
 BOOL_PARAMS = tuple(f.name for f in fields(ModelParams) if f.type in ("bool", bool))
 INT_PARAMS = tuple(f.name for f in fields(ModelParams) if f.type in ("int", int))
 #: name → allowed values of the string parameters.
-CHOICE_PARAMS: dict[str, tuple[str, ...]] = {"collision_direction": ("contact", "centroid", "witness"), "collision_shape": ("solid", "frame")}
+CHOICE_PARAMS: dict[str, tuple[str, ...]] = {
+    "collision_direction": ("contact", "centroid", "witness"),
+    "collision_shape": ("solid", "frame"),
+    "predictor": ("linear", "quadratic"),
+}
 
 
 class ParamError(ValueError):
