@@ -33,6 +33,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+# Nothing of trussbot_core is imported here: a worker must import the version it times, not this one.
 REPO = Path(__file__).resolve().parent.parent
 RUNS = ("gripper", "ring")
 #: What a worker takes from a version's bench/bench_sim.py.

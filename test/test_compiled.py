@@ -206,16 +206,22 @@ def test_polar_move_is_kabsch_of_the_moved_ring() -> None:
     np.testing.assert_array_equal(move_and_project(frame, xi, templates), placed)
 
 
-def test_polar_extrapolation_is_the_svd_extrapolation() -> None:
-    """The compiled extrapolation (one Newton–Schulz step) against the numpy form (Kabsch SVD of
-    the moved corners) on a ring moved by a random rigid motion, and the SVD fallback where a
-    module is not rigid."""
+def _ring_templates() -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    """The default ring's start q0 (4N, 3) m, its side m, its modules' templates (N, 4, 3) with
+    their orientations and their template_scales (N, 1, 1)."""
     q0 = load_scenario("ring").q0
     orient = module_orientations(q0)
     side = float(np.linalg.norm(q0[1] - q0[0]))
     base = regular_template(side)
     templates = np.where(orient[:, None, None] > 0, base[None], base[[1, 0, 2, 3]][None])
-    scales = template_scales(templates)
+    return q0, side, templates, template_scales(templates)
+
+
+def test_polar_extrapolation_is_the_svd_extrapolation() -> None:
+    """The compiled extrapolation (one Newton–Schulz step) against the numpy form (Kabsch SVD of
+    the moved corners) on a ring moved by a random rigid motion, and the SVD fallback where a
+    module is not rigid."""
+    q0, side, templates, scales = _ring_templates()
     before = project_modules(q0, templates)
     rng = np.random.default_rng(9)
     xi = np.concatenate([rng.normal(scale=1e-3, size=(31, 3)), rng.normal(scale=0.05, size=(31, 3))], axis=1).ravel()
@@ -329,12 +335,7 @@ def test_quadratic_extrapolation_continues_a_path_of_constant_acceleration() -> 
     u + vk + wk²: from the placements k = 0, 1, 2 the compiled second-order extrapolation lands
     on the placement k = 3 itself (an independent construction), agrees with the numpy form,
     and a module that is not rigid takes the SVD fallback."""
-    q0 = load_scenario("ring").q0
-    orient = module_orientations(q0)
-    side = float(np.linalg.norm(q0[1] - q0[0]))
-    base = regular_template(side)
-    templates = np.where(orient[:, None, None] > 0, base[None], base[[1, 0, 2, 3]][None])
-    scales = template_scales(templates)
+    q0, side, templates, scales = _ring_templates()
     start = project_modules(q0, templates).reshape(-1, 4, 3)
     centres = start.mean(axis=1)
     rng = np.random.default_rng(21)

@@ -387,12 +387,8 @@ def polar_extrapolation(before: np.ndarray, now: np.ndarray, templates: np.ndarr
     for i in range(n):
         _placement_rotation(before, templates, i, scales[i], c0, rot0)
         _placement_rotation(now, templates, i, scales[i], c1, rot1)
-        for a in range(3):  # step = rot0ᵀ rot1: the last step's rotation, row form
-            for b in range(3):
-                step[a, b] = rot0[0, a] * rot1[0, b] + rot0[1, a] * rot1[1, b] + rot0[2, a] * rot1[2, b]
-        for r in range(3):  # h = Tᵀ((m₁ − c₁)·step)/σ = rot1·step
-            for c in range(3):
-                h[r, c] = rot1[r, 0] * step[0, c] + rot1[r, 1] * step[1, c] + rot1[r, 2] * step[2, c]
+        _transposed_product(rot0, rot1, step)  # the last step's rotation, row form
+        _product(rot1, step, h)  # h = Tᵀ((m₁ − c₁)·step)/σ
         for c in range(3):
             origin[c] = 2.0 * c1[c] - c0[c]
         if not _place_polar(h, templates, i, origin, tolerance, out):
