@@ -35,7 +35,7 @@ from trussbot_core.config import load_scenario
 from trussbot_core.forces import anchored_friction, ground_contact, tendon_forces
 from trussbot_core.forcing import STICK_STIFFNESS
 from trussbot_core.integrator import Simulator
-from trussbot_core.rigid import kabsch_extrapolation, move_modules, project_modules
+from trussbot_core.rigid import kabsch_extrapolation, kabsch_quadratic_extrapolation, move_modules, project_modules
 
 
 def best_us(fn: Callable[[], object], repeat: int, number: int) -> float:
@@ -93,8 +93,8 @@ def main() -> None:
     xi = rng.normal(scale=1e-5, size=6 * sim.truss.n_modules)
     scales = sim._template_scales.reshape(-1)
     sink = np.zeros_like(q)
-    assert sim._previous_q is not None
-    before = sim._previous_q
+    assert sim._previous_q is not None and sim._older_q is not None
+    before, older = sim._previous_q, sim._older_q
     pull = it.terms[sim.forces.index(tendons)].data
     dq = it.frame.expand(rng.normal(scale=1e-2, size=6 * sim.truss.n_modules))
     dense, rank_g, rank_k = np.zeros((48, 48)), rng.normal(size=(2, 12)), rng.uniform(1.0, 2.0, size=2)
@@ -107,6 +107,11 @@ def main() -> None:
         ("projected rigid move", partial(compiled.polar_move, it.frame.centre, it.frame.r, xi, sim._templates, scales, 1e-8), partial(kabsch_move, q, xi, sim._templates)),
         ("geometric stiffness", partial(compiled.geometric_stiffness, it.force, it.frame.r), partial(numpy_geometric, it.force, it.frame.r)),
         ("motion extrapolation", partial(compiled.polar_extrapolation, before, q, sim._templates, scales, 1e-8), partial(kabsch_extrapolation, before, q, sim._templates, sim._template_scales)),
+        (
+            "second-order motion extrapolation",
+            partial(compiled.quadratic_extrapolation, older, before, q, sim._templates, scales, 1e-8),
+            partial(kabsch_quadratic_extrapolation, older, before, q, sim._templates, sim._template_scales),
+        ),
         (
             "slack tendons a move stretches",
             partial(compiled.stretched_slack, pull.tensions, pull.lengths, pull.directions, tendons.max_lengths, tendons.pairs, dq),
@@ -125,6 +130,7 @@ def main() -> None:
         "projected rigid move": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-15),
         "geometric stiffness": lambda got, want: np.testing.assert_allclose(got[:, 3:, 3:], want, rtol=1e-13, atol=1e-15),
         "motion extrapolation": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-15),
+        "second-order motion extrapolation": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-14),
         "slack tendons a move stretches": lambda got, want: np.testing.assert_array_equal(got[0], want),
     }
     print(f"ring-mm-gravity after {args.steps} gait steps; µs a call, best of {args.repeat} × {args.number}")
