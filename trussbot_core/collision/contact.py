@@ -204,7 +204,14 @@ class SelfCollision:
             cent = mods.sum(axis=1) * 0.25
         if rel is None:
             rel = mods - cent[:, None]
-        pairs, offsets, d, exact, act, points = self._resolve(mods, cent, rel)
+        return self._store(mods, rel, cent, *self._resolve(mods, cent, rel))
+
+    def _store(
+        self, mods: np.ndarray, rel: np.ndarray, cent: np.ndarray, pairs: np.ndarray, offsets: np.ndarray,
+        d: np.ndarray, exact: np.ndarray, act: np.ndarray, points: np.ndarray,
+    ) -> CollisionResult:  # fmt: skip
+        """The :class:`CollisionResult` of :meth:`_resolve`'s findings (with the general path's
+        :class:`Contacts` of the pairs within d_max), stored in :attr:`result`."""
         contacts = self._contacts(mods, rel, cent, pairs, offsets, d, act, points) if len(act) else NO_CONTACTS
         self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, contacts)
         return self.result
@@ -334,9 +341,7 @@ class SelfCollision:
         rel = arms.reshape(self.n_modules, 4, 3)
         pairs, offsets, d, exact, act, points = self._resolve(mods, centroids, rel)
         if not len(act) or self.regular_side is None or self.direction != "contact" or not d.take(act).min() > self.d_min:
-            contacts = self._contacts(mods, rel, centroids, pairs, offsets, d, act, points) if len(act) else NO_CONTACTS
-            self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, contacts)
-            forces = self._forces(contacts)
+            forces = self._forces(self._store(mods, rel, centroids, pairs, offsets, d, exact, act, points).contacts)
             return forces, gap_gradients(forces, rel)
         pairs_act = pairs.take(act, axis=0)
         sides = np.ascontiguousarray(pairs_act.T).ravel()
