@@ -155,3 +155,32 @@ def test_both_backends_serialise_to_the_same_messages(gripper) -> None:
     cloud = store.deserialize_cdr(serialize_message(conv.pointcloud2(conv.RclpyMessages(), sim.q, 42)),
                                   "sensor_msgs/msg/PointCloud2")
     np.testing.assert_allclose(conv.pointcloud2_xyz(cloud), sim.q, atol=1e-6)
+
+
+@pytest.mark.parametrize("case", ["gripper", "no tendons"])
+def test_marker_array_cdr_is_the_message_rosbags_serialises(gripper, case) -> None:
+    """The arrays written straight to CDR are, byte for byte, rosbags' own serialisation of the
+    message built from objects (an independent CDR writer: alignment, zero padding, every field
+    of Jazzy's Marker), for an array with per-point colours and for one with a DELETE."""
+    from trussbot_ros.offline_bag import typestore
+
+    sc, sim = gripper
+    pairs, tensions = (sc.truss.tendon_pairs(), sim.tendon_tensions()) if case == "gripper" else (np.zeros((0, 2), int), np.zeros(0))
+    args = (sim.q, sc.truss.edges(), pairs, tensions, 3_000_000_007)
+    kwargs = {"frame_id": "odom", "line_width": 0.003, "tension_scale": 0.5}
+    store = typestore()
+    expected = bytes(store.serialize_cdr(conv.marker_array(conv.RosbagsMessages(store), *args, **kwargs),
+                                         "visualization_msgs/msg/MarkerArray"))
+    assert conv.marker_array_cdr(*args, **kwargs) == expected
+
+
+def test_marker_array_cdr_deserialises_in_rclpy_to_the_built_message(gripper) -> None:
+    """rclpy reads the bytes back into the MarkerArray it builds from objects and serialises
+    itself (both read back, so that the colours are float32 on either side)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from visualization_msgs.msg import MarkerArray
+
+    sc, sim = gripper
+    args = (sim.q, sc.truss.edges(), sc.truss.tendon_pairs(), sim.tendon_tensions(), 42)
+    built = deserialize_message(serialize_message(conv.marker_array(conv.RclpyMessages(), *args)), MarkerArray)
+    assert deserialize_message(conv.marker_array_cdr(*args), MarkerArray) == built

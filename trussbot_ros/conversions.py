@@ -20,9 +20,12 @@ from __future__ import annotations
 import array
 import importlib
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
+
+from .cdr import CdrWriter
 
 FRAME_ID = "world"
 NS_EDGES, NS_FACES, NS_TENDONS = "edges", "faces", "tendons"
@@ -201,19 +204,52 @@ def tension_colours(tensions: np.ndarray, tension_scale: float) -> np.ndarray:
     return rgba
 
 
-def _marker(f: MessageFactory, hdr: Any, ns: str, kind: int, scale: tuple[float, float, float],
-            colour: Sequence[float], points: np.ndarray, colours: np.ndarray | None = None) -> Any:
+@dataclass(frozen=True)
+class MarkerContent:
+    """One marker of the truss's MarkerArray, as far as the three differ: namespace ``ns``,
+    ``kind`` (LINE_LIST or TRIANGLE_LIST), ``scale`` (m), ``colour`` RGBA, ``points`` (K, 3) m
+    and per-point ``colours`` (K, 4) RGBA or None. Empty points make it a DELETE."""
+
+    ns: str
+    kind: int
+    scale: tuple[float, float, float]
+    colour: tuple[float, float, float, float]
+    points: np.ndarray
+    colours: np.ndarray | None = None
+
+    @property
+    def action(self) -> int:
+        return ADD if len(self.points) else DELETE
+
+
+def marker_contents(q: np.ndarray, edges: np.ndarray, tendon_pairs: np.ndarray, tensions: np.ndarray, *,
+                    line_width: float = 0.002, tendon_width: float = 0.0015,
+                    tension_scale: float = 2.0) -> list[MarkerContent]:
+    """The edges, faces and tendons markers of the state ``q`` (V, 3) m: ``edges`` (E, 2) and
+    ``tendon_pairs`` (T, 2) vertex indices, ``tensions`` (T,) N."""
+    tendon_points = edge_segments(q, tendon_pairs).reshape(-1, 3)
+    colours = np.repeat(tension_colours(tensions, tension_scale), 2, axis=0)
+    return [
+        MarkerContent(NS_EDGES, LINE_LIST, (line_width,) * 3, EDGE_COLOUR, edge_segments(q, edges)),
+        MarkerContent(NS_FACES, TRIANGLE_LIST, (1.0, 1.0, 1.0), FACE_COLOUR, face_triangles(q)),
+        MarkerContent(NS_TENDONS, LINE_LIST, (tendon_width,) * 3, (1.0, 1.0, 1.0, 1.0), tendon_points, colours),
+    ]
+
+
+def _marker(f: MessageFactory, hdr: Any, content: MarkerContent) -> Any:
     pose = f.new("geometry_msgs/msg/Pose",
                  position=f.new("geometry_msgs/msg/Point", x=0.0, y=0.0, z=0.0),
                  orientation=f.new("geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=0.0, w=1.0))
-    r, g, b, a = (float(c) for c in colour)
+    r, g, b, a = (float(c) for c in content.colour)
+    sx, sy, sz = content.scale
     return f.new(
-        "visualization_msgs/msg/Marker", header=hdr, ns=ns, id=MARKER_ID, type=kind,
-        action=ADD if len(points) else DELETE, pose=pose,
-        scale=f.new("geometry_msgs/msg/Vector3", x=scale[0], y=scale[1], z=scale[2]),
+        "visualization_msgs/msg/Marker", header=hdr, ns=content.ns, id=MARKER_ID, type=content.kind,
+        action=content.action, pose=pose,
+        scale=f.new("geometry_msgs/msg/Vector3", x=sx, y=sy, z=sz),
         color=f.new("std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=a),
         lifetime=f.new("builtin_interfaces/msg/Duration", sec=0, nanosec=0), frame_locked=False,
-        points=f.points(points), colors=f.colours(colours) if colours is not None else [])
+        points=f.points(content.points),
+        colors=f.colours(content.colours) if content.colours is not None else [])
 
 
 def marker_array(f: MessageFactory, q: np.ndarray, edges: np.ndarray, tendon_pairs: np.ndarray,
@@ -225,16 +261,53 @@ def marker_array(f: MessageFactory, q: np.ndarray, edges: np.ndarray, tendon_pai
     ``edges`` (E, 2) and ``tendon_pairs`` (T, 2) are vertex indices; ``tensions`` (T,) N. A
     truss without tendons gets a DELETE for the ``tendons`` marker (same id every time)."""
     hdr = header(f, stamp_ns, frame_id)
-    tendon_points = edge_segments(q, tendon_pairs).reshape(-1, 3)
-    colours = np.repeat(tension_colours(tensions, tension_scale), 2, axis=0)
-    markers = [
-        _marker(f, hdr, NS_EDGES, LINE_LIST, (line_width, line_width, line_width), EDGE_COLOUR,
-                edge_segments(q, edges)),
-        _marker(f, hdr, NS_FACES, TRIANGLE_LIST, (1.0, 1.0, 1.0), FACE_COLOUR, face_triangles(q)),
-        _marker(f, hdr, NS_TENDONS, LINE_LIST, (tendon_width, tendon_width, tendon_width),
-                (1.0, 1.0, 1.0, 1.0), tendon_points, colours),
-    ]
-    return f.new("visualization_msgs/msg/MarkerArray", markers=markers)
+    contents = marker_contents(q, edges, tendon_pairs, tensions, line_width=line_width,
+                               tendon_width=tendon_width, tension_scale=tension_scale)
+    return f.new("visualization_msgs/msg/MarkerArray", markers=[_marker(f, hdr, c) for c in contents])
+
+
+def marker_array_cdr(q: np.ndarray, edges: np.ndarray, tendon_pairs: np.ndarray,
+                     tensions: np.ndarray, stamp_ns: int, *, frame_id: str = FRAME_ID,
+                     line_width: float = 0.002, tendon_width: float = 0.0015,
+                     tension_scale: float = 2.0) -> bytes:
+    """:func:`marker_array`'s message, serialised (CDR, ``trussbot_ros.cdr``) from its arrays
+    without a message object per point: what a publisher or a bag writer takes as it is."""
+    contents = marker_contents(q, edges, tendon_pairs, tensions, line_width=line_width,
+                               tendon_width=tendon_width, tension_scale=tension_scale)
+    w = CdrWriter()
+    w.uint32(len(contents))
+    for c in contents:
+        _write_marker(w, c, stamp_ns, frame_id)
+    return w.data()
+
+
+def _write_marker(w: CdrWriter, c: MarkerContent, stamp_ns: int, frame_id: str) -> None:
+    """One visualization_msgs/Marker (Jazzy's fields, in order) of ``c``; the fields the truss
+    does not use at their defaults."""
+    w.header(stamp_ns, frame_id)
+    w.string(c.ns)
+    for value in (MARKER_ID, c.kind, c.action):
+        w.int32(value)
+    w.float64s(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]))  # pose: origin, unit quaternion
+    w.float64s(np.asarray(c.scale, dtype=float))
+    w.float32s(np.asarray(c.colour, dtype=float))
+    w.time(0)  # lifetime: forever
+    w.boolean(False)  # frame_locked
+    w.uint32(len(c.points))
+    w.float64s(c.points)
+    colours = np.zeros((0, 4)) if c.colours is None else c.colours
+    w.uint32(len(colours))
+    w.float32s(colours)
+    w.string("")  # texture_resource
+    w.header(0, "")  # texture (sensor_msgs/CompressedImage): header, format, data
+    w.string("")
+    w.uint32(0)
+    w.uint32(0)  # uv_coordinates
+    w.string("")  # text
+    w.string("")  # mesh_resource
+    w.string("")  # mesh_file (visualization_msgs/MeshFile): filename, data
+    w.uint32(0)
+    w.boolean(False)  # mesh_use_embedded_materials
 
 
 # --------------------------------------------------------------------------- tendon messages

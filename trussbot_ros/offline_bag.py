@@ -125,9 +125,10 @@ class RunBagWriter:
             for topic, msgtype in TOPIC_TYPES.items()}
 
     def _write(self, topic: str, stamp_ns: int, msg: Any) -> None:
+        """Write ``msg`` (a typestore message, or its CDR bytes) on ``topic`` at ``stamp_ns``."""
         if self._writer is None:
             raise BagError(f"{self.path}: the bag is closed")
-        data = self.store.serialize_cdr(msg, TOPIC_TYPES[topic])
+        data = msg if isinstance(msg, bytes) else self.store.serialize_cdr(msg, TOPIC_TYPES[topic])
         self._writer.write(self._connections[topic], stamp_ns, data)
         self.counts[topic] += 1
 
@@ -140,8 +141,8 @@ class RunBagWriter:
         self._write(TOPIC_STATE, ns, conv.tendon_state(f, self.names, max_lengths, lengths,
                                                        tensions, ns, self.frame_id))
         if self.markers_every > 0 and self.frames % self.markers_every == 0:
-            self._write(TOPIC_MARKERS, ns, conv.marker_array(
-                f, q, self.edges, self.tendon_pairs, tensions, ns, frame_id=self.frame_id,
+            self._write(TOPIC_MARKERS, ns, conv.marker_array_cdr(
+                q, self.edges, self.tendon_pairs, tensions, ns, frame_id=self.frame_id,
                 tension_scale=self.tension_scale))
         self.frames += 1
 
