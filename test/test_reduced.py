@@ -229,3 +229,7 @@ def test_rigid_frame_centres_arms_and_jacobian_blocks() -> None:
     np.testing.assert_array_equal(frame.jac[:, :, :3], np.broadcast_to(np.eye(3), (4 * 31, 3, 3)))
     np.testing.assert_array_equal(frame.jac[:, :, 3:], -skew)
     np.testing.assert_array_equal(frame.jac.reshape(31, 12, 6), frame._module_jac)
+    # the shift metric Σ_v J_vᵀJ_v per module: the product the shifts took each time, kept
+    gram = frame.module_gram()
+    np.testing.assert_array_equal(gram, np.swapaxes(frame._module_jac, 1, 2) @ frame._module_jac)
+    assert frame.module_gram() is gram

@@ -52,6 +52,15 @@ class RigidFrame:
         self.n_modules = len(q) // 4
         self.centre, self.r, self.jac = compiled.rigid_frame(np.ascontiguousarray(q, dtype=float))
         self._module_jac = self.jac.reshape(self.n_modules, 12, 6)
+        self._module_gram: np.ndarray | None = None
+
+    def module_gram(self) -> np.ndarray:
+        """(N, 6, 6) Σ_v J_vᵀJ_v of each module: the metric of a Levenberg–Marquardt shift on the
+        vertex coordinates (``ReducedAssembler._shifted``), computed at its first use and kept:
+        every shift tried at this configuration takes it."""
+        if self._module_gram is None:
+            self._module_gram = np.swapaxes(self._module_jac, 1, 2) @ self._module_jac
+        return self._module_gram
 
     def reduce_forces(self, f: np.ndarray) -> np.ndarray:
         """Jᵀf (6N,): net force and torque about the centroid per module, for f (V, 3) N."""
@@ -431,8 +440,7 @@ class ReducedAssembler:
         (``values`` itself at σ = 0)."""
         if shift == 0.0:
             return values
-        module_jac = frame.jac.reshape(-1, 12, 6)
-        change = shift * (np.swapaxes(module_jac, 1, 2) @ module_jac)
+        change = shift * frame.module_gram()
         return values + np.bincount(slots.module_diagonals(self.n // 6).ravel(), weights=change.ravel(), minlength=len(values))
 
     def _pair_dofs(self, module_pairs: np.ndarray) -> np.ndarray:
