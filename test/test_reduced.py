@@ -233,3 +233,30 @@ def test_rigid_frame_centres_arms_and_jacobian_blocks() -> None:
     gram = frame.module_gram()
     np.testing.assert_array_equal(gram, np.swapaxes(frame._module_jac, 1, 2) @ frame._module_jac)
     assert frame.module_gram() is gram
+
+
+@pytest.mark.parametrize("first", range(8))
+def test_shift_bisection_finds_the_first_definite_shift_of_the_series(first: int) -> None:
+    """``_first_definite`` returns the first shift that factorizes, as the plain scan in turn
+    does, for increasing shifts where definiteness, once reached, stays (first = 7: none, the
+    largest shift's error raised), with the first shift, then at most ⌈log2(6)⌉ = 3 others."""
+    shifts = (0.0, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
+    tried: list[float] = []
+
+    def factorize(shift: float) -> float:
+        tried.append(shift)
+        if shifts.index(shift) < first:
+            raise np.linalg.LinAlgError(f"shift {shift}")
+        return shift
+
+    if first == len(shifts):
+        with pytest.raises(np.linalg.LinAlgError, match=r"shift 10\.0"):
+            reduced._first_definite(shifts, factorize)
+    else:
+        assert reduced._first_definite(shifts, factorize) == shifts[first]
+    assert tried[0] == 0.0 and len(tried) <= (1 if first == 0 else 4)
+    tried.clear()
+    decreasing = shifts[::-1]  # not increasing: tried in turn
+    if first < len(shifts):
+        assert reduced._first_definite(decreasing, factorize) == next(s for s in decreasing if shifts.index(s) >= first)
+        assert tried == list(decreasing[: len(tried)])

@@ -18,6 +18,7 @@ ordering).
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 from typing import NamedTuple, Protocol, TypeVar
 
@@ -536,13 +537,36 @@ _F = TypeVar("_F", bound="DenseCholesky | BandedCholesky")
 
 
 def _first_definite(shifts: Sequence[float], factorize: Callable[[float], _F]) -> _F:
-    """``factorize(σ)`` for the first shift σ of ``shifts`` whose matrix is positive definite."""
-    for shift in shifts[:-1]:
+    """``factorize(σ)`` for the first shift σ of ``shifts`` whose matrix is positive definite.
+
+    The shifted matrices are A + σM with M = JᵀJ positive definite, so along increasing
+    ``shifts`` definiteness, once reached, stays (in floating point too: the shifts differ by
+    factors far above the Cholesky's round-off): after the first shift (the one that usually
+    succeeds) fails, the first definite one of the others is found by bisection, which spares
+    factorizations where several shifts fail (all of four: three factorizations, not four;
+    seven: four)."""
+    if len(shifts) <= 2 or any(a >= b for a, b in itertools.pairwise(shifts)):
+        for shift in shifts[:-1]:
+            try:
+                return factorize(shift)
+            except np.linalg.LinAlgError:
+                continue
+        return factorize(shifts[-1])
+    try:
+        return factorize(shifts[0])
+    except np.linalg.LinAlgError as error:
+        failure = error
+    lo, hi = 1, len(shifts)  # the first definite shift is among shifts[lo:hi], if any
+    found: _F | None = None
+    while lo < hi:
+        mid = (lo + hi) // 2
         try:
-            return factorize(shift)
-        except np.linalg.LinAlgError:
-            continue
-    return factorize(shifts[-1])
+            found, hi = factorize(shifts[mid]), mid
+        except np.linalg.LinAlgError as error:
+            failure, lo = error, mid + 1
+    if found is None:
+        raise failure  # every shift failed, the largest last
+    return found
 
 
 def _rank_one_dofs(pairs: np.ndarray) -> np.ndarray:
