@@ -401,13 +401,11 @@ class ReducedAssembler:
         shifts: Sequence[float] = (0.0,),
     ) -> BandedCholesky | None:
         """Banded part + low-rank far terms; None if there are too many of those to pay off."""
-        is_far = self._far[which]
-        far_at = np.flatnonzero(is_far)  # positions in ``which`` / ``pair_blocks``
-        far = which[far_at]
-        n_low = 3 * len(far) + (0 if rank_one is None else len(rank_one[2]))
+        is_far = self._far.take(which)
+        far_at = is_far.nonzero()[0]  # positions in ``which`` / ``pair_blocks``
+        n_low = 3 * len(far_at) + (0 if rank_one is None else len(rank_one[2]))
         if n_low > min(self.n // 4, 2 * self.kd) or self._band is None:
             return None
-        near_at = np.flatnonzero(~is_far)
         # A far coupling k·g gᵀ (g = (g_i, g_j) on two modules' unknowns) is split as
         # 2k·(g_i g_iᵀ + g_j g_jᵀ) in the band minus the low-rank k·h hᵀ, h = (g_i, −g_j): the band
         # is then A plus a PSD term, so it is positive definite whenever A is (with the whole
@@ -415,21 +413,24 @@ class ReducedAssembler:
         # tendon's pull is balanced only by that tendon's own stiffness).
         ut = np.zeros((n_low, self.n))  # Uᵀ, so that U = ut.T is in the Fortran order LAPACK takes
         c = np.zeros((n_low, n_low))
-        if len(far):
+        if len(far_at):
+            far = which.take(far_at)
             full = diagonal_blocks(diag_blocks) if diag_blocks.ndim == 2 else diag_blocks.copy()  # split_far_pairs adds into it
-            far_blocks = np.ascontiguousarray(pair_blocks[far_at], dtype=float)
+            far_blocks = np.ascontiguousarray(pair_blocks.take(far_at, axis=0), dtype=float)
             compiled.split_far_pairs(full, self._block_pairs.take(far, axis=0), far_blocks, frame.jac, self._pair_positions.take(far, axis=0), ut, c)
             diag_blocks = full
+            near_at = (~is_far).nonzero()[0]
+            which, pair_blocks = which.take(near_at), pair_blocks.take(near_at, axis=0)
         if rank_one is not None and len(rank_one[2]):
             pairs, grads, k = rank_one
             own = np.zeros((self.n // 6, 6, 6)) if module_blocks is None else module_blocks.copy()
             for side, part in ((pairs[:, 0], grads[:, :6]), (pairs[:, 1], grads[:, 6:])):
                 np.add.at(own, side, 2.0 * k[:, None, None] * part[:, :, None] * part[:, None, :])
             module_blocks = own
-        band = self._scatter(frame, pair_blocks[near_at], which[near_at], diag_blocks, self._band, (self.kd + 1) * self.n + 1, module_blocks, joint_blocks)
+        band = self._scatter(frame, pair_blocks, which, diag_blocks, self._band, (self.kd + 1) * self.n + 1, module_blocks, joint_blocks)
         if rank_one is not None:
             pairs, grads, k = rank_one
-            single = 3 * len(far) + np.arange(len(k))
+            single = 3 * len(far_at) + np.arange(len(k))
             ut[single[:, None], self._pair_dofs(pairs)] = np.concatenate([grads[:, :6], -grads[:, 6:]], axis=1)
             c[single, single] = -k
         band_slots = self._band
