@@ -76,6 +76,12 @@ def numpy_rank_one(mat: np.ndarray, dofs: np.ndarray, g: np.ndarray, k: np.ndarr
     np.add.at(mat.reshape(-1), (dofs[:, :, None] * mat.shape[0] + dofs[:, None, :]).ravel(), (k[:, None, None] * g[:, :, None] * g[:, None, :]).ravel())
 
 
+def numpy_split_rank_one(blocks: np.ndarray, pairs: np.ndarray, g: np.ndarray, k: np.ndarray) -> None:
+    """The band's share of split rank-one terms by ``np.add.at`` (what ``compiled.add_split_rank_one`` replaced)."""
+    for side, part in ((pairs[:, 0], g[:, :6]), (pairs[:, 1], g[:, 6:])):
+        np.add.at(blocks, side, 2.0 * k[:, None, None] * part[:, :, None] * part[:, None, :])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -98,6 +104,7 @@ def main() -> None:
     pull = it.terms[sim.forces.index(tendons)].data
     dq = it.frame.expand(rng.normal(scale=1e-2, size=6 * sim.truss.n_modules))
     dense, rank_g, rank_k = np.zeros((48, 48)), rng.normal(size=(2, 12)), rng.uniform(1.0, 2.0, size=2)
+    module_blocks, rank_pairs = np.zeros((sim.truss.n_modules, 6, 6)), np.array([[0, 5], [2, 3]])
     rank_dofs = np.concatenate([np.arange(6) + 6 * np.array([[0], [2]]), np.arange(6) + 6 * np.array([[5], [3]])], axis=1)
     cases: list[tuple[str, Callable[[], Any], Callable[[], Any]]] = [
         ("ground barrier", partial(compiled.ground_barrier, q, 0.0, p.gamma_n, p.ground_d_min, p.ground_d_max, DEFAULT_BETA_MAX), partial(numpy_ground, q, p.gamma_n, p.ground_d_min, p.ground_d_max)),
@@ -121,6 +128,11 @@ def main() -> None:
             "rank-one terms, 2 pairs into 48 × 48 (the gripper's dense matrix)",
             partial(compiled.add_rank_one, dense, rank_dofs, rank_g, rank_k),
             partial(numpy_rank_one, dense, rank_dofs, rank_g, rank_k),
+        ),
+        (
+            "split rank-one terms, 2 pairs into the ring's 31 module blocks (its band)",
+            partial(compiled.add_split_rank_one, module_blocks, rank_pairs, rank_g, rank_k),
+            partial(numpy_split_rank_one, module_blocks, rank_pairs, rank_g, rank_k),
         ),
     ]
     checks = {

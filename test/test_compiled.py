@@ -378,6 +378,21 @@ def test_add_rank_one_is_np_add_at() -> None:
     assert np.array_equal(got, expected)
 
 
+def test_add_split_rank_one_is_np_add_at() -> None:
+    """The band's share 2k g_s g_sᵀ of split rank-one couplings, with modules repeated within and
+    across the two sides: ``np.add.at`` of the first halves, then the second, to the bit."""
+    rng = np.random.default_rng(13)
+    pairs = np.array([[0, 3], [3, 0], [1, 3], [0, 3]])
+    g, k = rng.normal(size=(4, 12)), rng.uniform(0.1, 10.0, size=4)
+    start = rng.normal(size=(5, 6, 6))
+    expected = start.copy()
+    for side, part in ((pairs[:, 0], g[:, :6]), (pairs[:, 1], g[:, 6:])):
+        np.add.at(expected, side, 2.0 * k[:, None, None] * part[:, :, None] * part[:, None, :])
+    got = start.copy()
+    compiled.add_split_rank_one(got, pairs, g, k)
+    assert np.array_equal(got, expected)
+
+
 def test_geometric_stiffness_is_its_formula() -> None:
     rng = np.random.default_rng(6)
     force, arms = rng.normal(size=(124, 3)), rng.normal(scale=0.02, size=(124, 3))

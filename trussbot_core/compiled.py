@@ -26,6 +26,7 @@ from .forces import TENSION_KNEE
 
 __all__ = [
     "add_rank_one",
+    "add_split_rank_one",
     "anchored_friction",
     "band_preload",
     "barrier_pushes",
@@ -714,6 +715,23 @@ def add_rank_one(mat: np.ndarray, dofs: np.ndarray, g: np.ndarray, k: np.ndarray
             scaled = k[p] * g[p, a]
             for b in range(12):
                 mat[dofs[p, a], dofs[p, b]] += scaled * g[p, b]
+
+
+@_compiled
+def add_split_rank_one(blocks: np.ndarray, pairs: np.ndarray, g: np.ndarray, k: np.ndarray) -> None:
+    """Add 2k_p g_s g_sᵀ into ``blocks`` (N, 6, 6) at module ``pairs[p, s]`` for both halves g_s
+    = g[p, 6s : 6s + 6] of each rank-one coupling p (``pairs`` (K, 2), g (K, 12), k (K,)): the
+    band's share of a coupling split for ``reduced.BandedCholesky``. ``np.add.at`` of
+    ``2.0 * k[:, None, None] * part[:, :, None] * part[:, None, :]`` for the first halves, then
+    the second: the same products summed in the same order (the same bits)."""
+    for side in range(2):
+        for p in range(pairs.shape[0]):
+            m = pairs[p, side]
+            twice = 2.0 * k[p]
+            for a in range(6):
+                scaled = twice * g[p, 6 * side + a]
+                for b in range(6):
+                    blocks[m, a, b] += scaled * g[p, 6 * side + b]
 
 
 @_compiled

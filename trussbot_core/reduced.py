@@ -423,9 +423,8 @@ class ReducedAssembler:
             which, pair_blocks = which.take(near_at), pair_blocks.take(near_at, axis=0)
         if rank_one is not None and len(rank_one[2]):
             pairs, grads, k = rank_one
-            own = np.zeros((self.n // 6, 6, 6)) if module_blocks is None else module_blocks.copy()
-            for side, part in ((pairs[:, 0], grads[:, :6]), (pairs[:, 1], grads[:, 6:])):
-                np.add.at(own, side, 2.0 * k[:, None, None] * part[:, :, None] * part[:, None, :])
+            own = np.zeros((self.n // 6, 6, 6)) if module_blocks is None else np.array(module_blocks, dtype=float, order="C")
+            compiled.add_split_rank_one(own, np.ascontiguousarray(pairs, dtype=np.int64), np.ascontiguousarray(grads, dtype=float), np.ascontiguousarray(k, dtype=float))
             module_blocks = own
         band = self._scatter(frame, pair_blocks, which, diag_blocks, self._band, (self.kd + 1) * self.n + 1, module_blocks, joint_blocks)
         if rank_one is not None:
