@@ -76,6 +76,11 @@ def numpy_rank_one(mat: np.ndarray, dofs: np.ndarray, g: np.ndarray, k: np.ndarr
     np.add.at(mat.reshape(-1), (dofs[:, :, None] * mat.shape[0] + dofs[:, None, :]).ravel(), (k[:, None, None] * g[:, :, None] * g[:, None, :]).ravel())
 
 
+def numpy_planar_blocks(blocks: np.ndarray, at: np.ndarray, stiffness: np.ndarray) -> None:
+    """The contacts' tangential blocks added by fancy indexing (what ``compiled.add_planar_blocks`` replaced)."""
+    blocks[at, :2, :2] += stiffness
+
+
 def numpy_split_rank_one(blocks: np.ndarray, pairs: np.ndarray, g: np.ndarray, k: np.ndarray) -> None:
     """The band's share of split rank-one terms by ``np.add.at`` (what ``compiled.add_split_rank_one`` replaced)."""
     for side, part in ((pairs[:, 0], g[:, :6]), (pairs[:, 1], g[:, 6:])):
@@ -104,6 +109,8 @@ def main() -> None:
     pull = it.terms[sim.forces.index(tendons)].data
     dq = it.frame.expand(rng.normal(scale=1e-2, size=6 * sim.truss.n_modules))
     dense, rank_g, rank_k = np.zeros((48, 48)), rng.normal(size=(2, 12)), rng.uniform(1.0, 2.0, size=2)
+    vertex_blocks = np.zeros((len(q), 3, 3))
+    contact_stiffness = compiled.anchored_friction(q, start.at, start.anchors, start.caps, STICK_STIFFNESS, sink)[1]
     module_blocks, rank_pairs = np.zeros((sim.truss.n_modules, 6, 6)), np.array([[0, 5], [2, 3]])
     rank_dofs = np.concatenate([np.arange(6) + 6 * np.array([[0], [2]]), np.arange(6) + 6 * np.array([[5], [3]])], axis=1)
     cases: list[tuple[str, Callable[[], Any], Callable[[], Any]]] = [
@@ -128,6 +135,11 @@ def main() -> None:
             "rank-one terms, 2 pairs into 48 × 48 (the gripper's dense matrix)",
             partial(compiled.add_rank_one, dense, rank_dofs, rank_g, rank_k),
             partial(numpy_rank_one, dense, rank_dofs, rank_g, rank_k),
+        ),
+        (
+            "friction's tangential blocks into the vertex blocks",
+            partial(compiled.add_planar_blocks, vertex_blocks, start.at, contact_stiffness),
+            partial(numpy_planar_blocks, vertex_blocks, start.at, contact_stiffness),
         ),
         (
             "split rank-one terms, 2 pairs into the ring's 31 module blocks (its band)",

@@ -378,6 +378,20 @@ def test_add_rank_one_is_np_add_at() -> None:
     assert np.array_equal(got, expected)
 
 
+def test_add_planar_blocks_is_the_numpy_sum() -> None:
+    """The contacts' (2, 2) tangential blocks added into their vertices' blocks: numpy's
+    ``blocks[at, :2, :2] += stiffness``, to the bit."""
+    rng = np.random.default_rng(14)
+    at = np.array([7, 2, 11, 0])
+    stiffness = rng.normal(size=(4, 2, 2))
+    start = rng.normal(size=(12, 3, 3))
+    expected = start.copy()
+    expected[at, :2, :2] += stiffness
+    got = start.copy()
+    compiled.add_planar_blocks(got, at, stiffness)
+    assert np.array_equal(got, expected)
+
+
 def test_add_split_rank_one_is_np_add_at() -> None:
     """The band's share 2k g_s g_sᵀ of split rank-one couplings, with modules repeated within and
     across the two sides: ``np.add.at`` of the first halves, then the second, to the bit."""

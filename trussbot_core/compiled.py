@@ -25,6 +25,7 @@ import numpy as np
 from .forces import TENSION_KNEE
 
 __all__ = [
+    "add_planar_blocks",
     "add_rank_one",
     "add_split_rank_one",
     "anchored_friction",
@@ -715,6 +716,18 @@ def add_rank_one(mat: np.ndarray, dofs: np.ndarray, g: np.ndarray, k: np.ndarray
             scaled = k[p] * g[p, a]
             for b in range(12):
                 mat[dofs[p, a], dofs[p, b]] += scaled * g[p, b]
+
+
+@_compiled
+def add_planar_blocks(blocks: np.ndarray, at: np.ndarray, stiffness: np.ndarray) -> None:
+    """``blocks[at, :2, :2] += stiffness``: the (C, 2, 2) tangential stiffness of the ground
+    contacts at the distinct vertices ``at`` (C,) added into their (V, 3, 3) vertex blocks, one
+    sum per entry as numpy's (the same bits)."""
+    for c in range(at.shape[0]):
+        v = at[c]
+        for r in range(2):
+            for s in range(2):
+                blocks[v, r, s] += stiffness[c, r, s]
 
 
 @_compiled

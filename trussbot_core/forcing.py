@@ -378,7 +378,7 @@ class GroundFriction(Force):
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
         friction: AnchoredFriction | None = term.data
         if friction is not None:  # full vertex blocks: the sliding contacts' tangent is anisotropic
-            matrix.full_blocks()[self.start.at, :2, :2] += friction.stiffness
+            compiled.add_planar_blocks(matrix.full_blocks(), self.start.at, friction.stiffness)
 
     def activations(self, term: Term, frame: RigidFrame, dq: np.ndarray) -> Activation | None:
         """The sliding contacts that the move ``dq`` would take back along their slip û to
