@@ -162,7 +162,7 @@ class BandedCholesky:
         if u.shape[1]:
             self._v = self._triangular(u, "N")
             gram = self._v.T @ self._v
-            capacitance = np.eye(u.shape[1]) + c @ gram
+            capacitance = _identity(u.shape[1]) + c @ gram
             if not _capacitance_definite(capacitance, gram, c):
                 raise np.linalg.LinAlgError("reduced matrix not positive definite (its low-rank part makes it indefinite)")
             _, _, self._k, info = _gesv(capacitance, c)
@@ -185,6 +185,19 @@ class BandedCholesky:
         return np.asarray(x.take(self.positions, axis=0).reshape(rhs.shape))
 
 
+_IDENTITIES: dict[int, np.ndarray] = {}
+
+
+def _identity(r: int) -> np.ndarray:
+    """The (r, r) identity (read-only), made once per size: the Woodbury terms take it at every
+    factorization."""
+    eye = _IDENTITIES.get(r)
+    if eye is None:
+        eye = _IDENTITIES[r] = np.eye(r)
+        eye.flags.writeable = False
+    return eye
+
+
 def _capacitance_definite(capacitance: np.ndarray, gram: np.ndarray, c: np.ndarray) -> bool:
     """Whether A = L(I + VCVᵀ)Lᵀ is positive definite: iff every eigenvalue of the capacitance
     I + C G (G = VᵀV, PSD; real, C symmetric) is positive (B's definiteness alone does not tell:
@@ -194,7 +207,7 @@ def _capacitance_definite(capacitance: np.ndarray, gram: np.ndarray, c: np.ndarr
     factor, info = _potrf(gram, lower=0, clean=1, overwrite_a=0)
     if info != 0:
         return bool(np.linalg.eigvals(capacitance).real.min() > 0.0)
-    symmetric = np.eye(len(c)) + factor @ c @ factor.T
+    symmetric = _identity(len(c)) + factor @ c @ factor.T
     return bool(_potrf(symmetric, lower=1, clean=0, overwrite_a=1)[1] == 0)
 
 
