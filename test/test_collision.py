@@ -627,6 +627,27 @@ def test_push_together_never_interpenetrates(backend: str, push: float, mobility
     assert d[-1] == pytest.approx(d_eq, rel=1e-3)
 
 
+def test_contact_gradients_with_no_pair_in_range_store_the_candidates_and_push_nothing() -> None:
+    """Candidates beyond d_max (and none at all): no force, no gradient row, the detection's
+    candidate pairs and distances stored as ``contact_forces`` stores them, and the shared empty
+    result read-only (no caller can change the next call's)."""
+    sc = SelfCollision(2, np.zeros((0, 2)), D_MIN, D_MAX, 1.0, "coal", direction="contact", regular_side=S)
+    a, b = edge_edge(5.0 * D_MAX)
+    for candidates, q in ((1, np.concatenate([a, b])), (0, np.concatenate([a, b + np.array([0.0, 0.0, 10.0 * S])]))):
+        frame = RigidFrame(q)
+        forces, grads = sc.contact_gradients(q, frame.centre, frame.r)
+        fast_result = sc.result
+        general = sc.contact_forces(q, frame.centre, frame.r)
+        assert fast_result is not None and sc.result is not None
+        assert grads.shape == (0, 12) and len(forces.pairs) == 0 and not forces.forces.any()
+        assert forces.forces.shape == general.forces.shape
+        np.testing.assert_array_equal(fast_result.pairs, sc.result.pairs)
+        np.testing.assert_array_equal(fast_result.distances, sc.result.distances)
+        assert len(fast_result.pairs) == candidates and len(fast_result.contacts.rows) == 0
+        with pytest.raises(ValueError, match="read-only"):
+            forces.forces[0, 0] = 1.0
+
+
 @pytest.mark.parametrize("maker", [edge_edge, vertex_face, face_face], ids=["edge-edge", "vertex-face", "face-face"])
 def test_contact_gradients_compiled_path_is_the_general_path(maker: Maker) -> None:
     """Regular modules pushed along the contact normal with no pair penetrating take one

@@ -117,6 +117,8 @@ class SelfCollision:
         #: how far a module reaches beyond its tetrahedron, m (bounds and cutoff widen by twice this)
         self._inflation = self._narrow.inflation if isinstance(self._narrow, FrameNarrow) else 0.0
         self.result: CollisionResult | None = None
+        #: the forces of no pair (read-only, shared by every call that finds none)
+        self._no_forces = _read_only_forces(self._forces(NO_CONTACTS))
 
     # -- phases --------------------------------------------------------------------------------
 
@@ -340,7 +342,10 @@ class SelfCollision:
         self._check_frame(centroids, arms)
         rel = arms.reshape(self.n_modules, 4, 3)
         pairs, offsets, d, exact, act, points = self._resolve(mods, centroids, rel)
-        if not len(act) or self.regular_side is None or self.direction != "contact" or not d.take(act).min() > self.d_min:
+        if not len(act):  # no pair within d_max (a step's most common state): no force at all
+            self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, NO_CONTACTS)
+            return self._no_forces, _NO_GRADIENTS
+        if self.regular_side is None or self.direction != "contact" or not d.take(act).min() > self.d_min:
             forces = self._forces(self._store(mods, rel, centroids, pairs, offsets, d, exact, act, points).contacts)
             return forces, gap_gradients(forces, rel)
         pairs_act = pairs.take(act, axis=0)
@@ -359,6 +364,17 @@ class SelfCollision:
     def min_distance(self) -> float:
         """Smallest pair distance of the last :meth:`detect` / :meth:`forces`, m (inf if none)."""
         return self.result.min_distance if self.result is not None else float("inf")
+
+
+_NO_GRADIENTS = np.zeros((0, 12))
+_NO_GRADIENTS.flags.writeable = False
+
+
+def _read_only_forces(forces: CollisionForces) -> CollisionForces:
+    """``forces`` with every array made read-only (a shared result no caller may change)."""
+    for values in vars(forces).values():
+        values.flags.writeable = False
+    return forces
 
 
 def gap_gradients(forces: CollisionForces, rel: np.ndarray) -> np.ndarray:
