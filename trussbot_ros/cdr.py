@@ -3,8 +3,8 @@ encoding rmw_fastrtps and rosbag2 use), for messages too large to build as messa
 the rate a node publishes them.
 
 A ``visualization_msgs/MarkerArray`` of the ring holds ~800 points; rclpy needs one
-``geometry_msgs/Point`` object per point and converts each again when it publishes, which costs
-milliseconds per array. :class:`CdrWriter` appends whole arrays instead (a sequence of points is
+``geometry_msgs/Point`` object per point and converts each again when it publishes, which
+dominates the cost of publishing such an array (``bench/bench_messages.py``). :class:`CdrWriter` appends whole arrays instead (a sequence of points is
 one aligned block of float64 triples), and ``rclpy`` publishes the resulting ``bytes`` as they
 are (``Publisher.publish`` takes a serialised message). The layout rules: every primitive is
 aligned to its size (at most 8) counted from the end of the 4-byte encapsulation header, padding

@@ -11,8 +11,10 @@
 
 The builders are message-library agnostic: they create messages through a
 :class:`MessageFactory`, either :class:`RclpyMessages` (the nodes) or :class:`RosbagsMessages`
-(rosbags typestore classes, for offline bags in ``trussbot_ros.offline_bag``). This module imports
-neither rclpy nor rosbags at module level.
+(rosbags typestore classes, for offline bags in ``trussbot_ros.offline_bag``).
+:func:`marker_array_cdr` writes the same MarkerArray as CDR bytes straight from its arrays
+(``trussbot_ros.cdr``), which a publisher or bag writer takes as they are: what sim_node and the
+offline bag writer publish. This module imports neither rclpy nor rosbags at module level.
 """
 
 from __future__ import annotations

@@ -297,8 +297,8 @@ class SimNode(GuardedNode):
         self.state_pub.publish(conv.tendon_state(
             f, sim.tendon_names, sim.tendon_max_lengths(), sim.tendon_lengths(), tensions, ns, self.frame_id))
         if markers:
-            # serialised from the arrays (conversions.marker_array_cdr): a message object per
-            # point would cost milliseconds per array
+            # serialised from the arrays (conversions.marker_array_cdr), not a message object
+            # per point
             self.markers_pub.publish(conv.marker_array_cdr(
                 sim.q, self._edges, self._tendon_pairs, tensions, ns, frame_id=self.frame_id,
                 tension_scale=float(self.p["tension_scale"])))
