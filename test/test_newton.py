@@ -159,3 +159,18 @@ def test_a_truss_at_rest_is_stepped_on_the_last_factorization() -> None:
     assert np.abs(a.q - b.q).max() <= sc.params.newton_tol
     a.set_tendon_lengths({sc.truss.tendons[0].name: 0.9 * sc.truss.tendons[0].length})
     assert a.step().iterations >= 1
+
+
+def test_an_iterates_reduced_force_and_a_moves_expansion_are_the_ones_recomputed() -> None:
+    """The kept Jᵀf of an iterate and the plain move's kept J ξ give what computing them again
+    gives, to the bit (the step reuses them instead)."""
+    sim = Simulator(load_scenario("gripper"))
+    for force in sim.forces:
+        force.begin_step(sim.q)
+    it = sim._evaluate(sim.q)
+    assert np.array_equal(it.reduced_force, it.frame.reduce_forces(it.force))
+    assert it.reduced_force is it.reduced_force and not it.reduced_force.flags.writeable
+    direction = sim._newton_direction(it)
+    if direction.moves is not None:
+        assert np.array_equal(direction.moves, it.frame.expand(direction.xi))
+    assert sim._move_length(it, direction.xi, direction.moves, direction.largest) == sim._move_length(it, direction.xi)

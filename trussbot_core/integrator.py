@@ -386,7 +386,7 @@ class Simulator:
         switch on one-sided terms of forces that ask for it always (slack tendons it would
         stretch: ``Force.activations``), it is solved again with them in the model
         (:meth:`_switched`). The factors are kept for a retry (:meth:`_retry_direction`)."""
-        rhs = it.frame.reduce_forces(it.force)
+        rhs = it.reduced_force
         factorization, matrix = self._definite_factorization(it)
         shift = factorization.shift if isinstance(factorization, DenseCholesky | BandedCholesky) else 0.0
         exact = shift == 0.0 and not matrix.project
@@ -400,7 +400,8 @@ class Simulator:
             x = x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
         elif len(stiffness) > 1:
             x = low_rank_solve(factorization, rhs, rows, stiffness)
-        direction = Direction(x, factorization, rhs, rows, stiffness, exact)
+        moves = it.frame.expand(x)
+        direction = Direction(x, factorization, rhs, rows, stiffness, exact, moves, largest_norm(moves))
         switched = self._switched(it, direction, retry=False)
         return direction if switched is None else Direction(switched, factorization, rhs, rows, stiffness, exact)
 
@@ -412,10 +413,13 @@ class Simulator:
     def _switched(self, it: Iterate, plain: Direction, retry: bool) -> np.ndarray | None:
         """ξ with the terms the plain move (capped at ``max_step``) would switch on, of the
         forces whose ``activate_on_retry`` is ``retry`` (:func:`~trussbot_core.newton.switched_move`)."""
-        dq = it.frame.expand(plain.xi)
-        update = largest_norm(dq)
+        if plain.moves is None:
+            dq = it.frame.expand(plain.xi)
+            update = largest_norm(dq)
+        else:
+            dq, update = plain.moves, plain.largest
         if update > self.params.max_step:
-            dq *= self.params.max_step / update
+            dq = dq * (self.params.max_step / update)  # a new array: ``plain.moves`` is kept as it is
         return switched_move(plain, joined_activations(self.forces, it, dq, retry))
 
     def _definite_factorization(self, it: Iterate) -> tuple[Factorization, StepMatrix]:
@@ -510,7 +514,7 @@ class Simulator:
             iterations += 1
             direction = self._newton_direction(it)
             self._last_factorization = direction.factorization if direction.exact else None
-            update, scale = self._move_length(it, direction.xi)
+            update, scale = self._move_length(it, direction.xi, direction.moves, direction.largest)
             if update <= p.newton_tol and scale == 1.0:
                 converged = True  # the iterate is within newton_tol of where Newton goes next: keep it
                 break
@@ -537,7 +541,7 @@ class Simulator:
         is taken as converged without a new factorization (StepInfo.iterations 0)."""
         if self._last_factorization is None or self._mode.mode is not None:
             return math.inf
-        xi = np.asarray(self._last_factorization.solve(start.frame.reduce_forces(start.force)))
+        xi = np.asarray(self._last_factorization.solve(start.reduced_force))
         update, scale = self._move_length(start, xi)
         return update if scale == 1.0 else math.inf
 
@@ -595,12 +599,16 @@ class Simulator:
             energy += it.terms[self.forces.index(self._preload)].energy
         return energy
 
-    def _move_length(self, it: Iterate, xi: np.ndarray) -> tuple[float, float]:
+    def _move_length(self, it: Iterate, xi: np.ndarray, moves: np.ndarray | None = None, largest: float = math.nan) -> tuple[float, float]:
         """The largest vertex move of ``xi`` at ``it`` (m) and the fraction of it the step may
-        take: capped at ``max_step`` (trust region) and by the collision-safe limit."""
+        take: capped at ``max_step`` (trust region) and by the collision-safe limit. ``moves``
+        (V, 3) m and ``largest`` m: J ``xi`` and its largest row norm, if already made."""
         p = self.params
-        dq = it.frame.expand(xi)
-        update = largest_norm(dq)
+        if moves is None:
+            dq = it.frame.expand(xi)
+            update = largest_norm(dq)
+        else:
+            dq, update = moves, largest
         if not np.isfinite(update):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite Newton update")
         scale = min(1.0, p.max_step / update) if update > 0 else 1.0

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -53,6 +54,14 @@ class Iterate:
     force: np.ndarray
     terms: tuple[Term, ...]
 
+    @cached_property
+    def reduced_force(self) -> np.ndarray:
+        """Jᵀ ``force`` (6N,), read-only: computed at its first use and kept, since the rest
+        check, the Newton move and each line search along it take the same one."""
+        reduced = self.frame.reduce_forces(self.force)
+        reduced.flags.writeable = False
+        return reduced
+
 
 @dataclass(frozen=True)
 class Direction:
@@ -67,6 +76,9 @@ class Direction:
     stiffness: np.ndarray
     #: the factorization is of the exact Hessian (no shift, G not projected)
     exact: bool
+    #: J ``xi`` (V, 3) m and its largest row norm, if already made (the move's check reuses them)
+    moves: np.ndarray | None = None
+    largest: float = float("nan")
 
 
 def energy_change(old: Iterate, new: Iterate) -> float:
@@ -120,7 +132,7 @@ def line_search(it: Iterate, xi: np.ndarray, scale: float, halvings: int, trial:
     condition, else the shortest (the barrier forces act along the contact direction, not
     exactly along the gradient of their potential, so near contacts the energy is a slightly
     inconsistent merit and must not stall the loop)."""
-    slope = float(it.frame.reduce_forces(it.force) @ xi)  # −dE/dα at α = 0 (> 0: descent)
+    slope = float(it.reduced_force @ xi)  # −dE/dα at α = 0 (> 0: descent)
     alpha = scale
     found = it
     for _ in range(halvings + 1):
