@@ -71,6 +71,19 @@ def numpy_slack(tensions: np.ndarray, lengths: np.ndarray, directions: np.ndarra
     return np.asarray(slack[stretch + rate > 0.0])
 
 
+def numpy_step_fraction(dq: np.ndarray, pairs: np.ndarray, distances: np.ndarray, d_min: float) -> float:
+    """The collision-safe fraction of a move in numpy (``Simulator._collision_step_limit`` with
+    every distance exact: what ``compiled.collision_step_fraction`` replaced)."""
+    motion = np.sqrt(((dq * dq) @ np.ones(3)).reshape(-1, 4).max(axis=1))
+    ends = motion.take(pairs)
+    closing = ends[:, 0] + ends[:, 1]
+    allowed = 0.5 * np.maximum(distances - d_min, 0.0)
+    limited = (closing > allowed).nonzero()[0]
+    if not len(limited):
+        return 1.0
+    return float(min(1.0, (allowed[limited] / closing[limited]).min()))
+
+
 def numpy_rank_one(mat: np.ndarray, dofs: np.ndarray, g: np.ndarray, k: np.ndarray) -> None:
     """The rank-one terms scattered by ``np.add.at`` (what ``compiled.add_rank_one`` replaced)."""
     np.add.at(mat.reshape(-1), (dofs[:, :, None] * mat.shape[0] + dofs[:, None, :]).ravel(), (k[:, None, None] * g[:, :, None] * g[:, None, :]).ravel())
@@ -113,6 +126,8 @@ def main() -> None:
     contact_stiffness = compiled.anchored_friction(q, start.at, start.anchors, start.caps, STICK_STIFFNESS, sink)[1]
     module_blocks, rank_pairs = np.zeros((sim.truss.n_modules, 6, 6)), np.array([[0, 5], [2, 3]])
     rank_dofs = np.concatenate([np.arange(6) + 6 * np.array([[0], [2]]), np.arange(6) + 6 * np.array([[5], [3]])], axis=1)
+    near_pairs = np.array([[0, 5], [2, 3], [4, 9]], np.int64)  # three candidate pairs that limit the move
+    near_d, near_exact = np.array([1e-3, 5e-3, 2e-4]), np.ones(3, bool)
     cases: list[tuple[str, Callable[[], Any], Callable[[], Any]]] = [
         ("ground barrier", partial(compiled.ground_barrier, q, 0.0, p.gamma_n, p.ground_d_min, p.ground_d_max, DEFAULT_BETA_MAX), partial(numpy_ground, q, p.gamma_n, p.ground_d_min, p.ground_d_max)),
         ("tendons", partial(compiled.tendon_pull, q, tendons.pairs, tendons.max_lengths, p.gamma_t, 0.0, sink), partial(tendon_forces, q, tendons.pairs, tendons.max_lengths, p.gamma_t)),
@@ -146,6 +161,11 @@ def main() -> None:
             partial(compiled.add_split_rank_one, module_blocks, rank_pairs, rank_g, rank_k),
             partial(numpy_split_rank_one, module_blocks, rank_pairs, rank_g, rank_k),
         ),
+        (
+            "collision-safe step fraction, 3 candidate pairs",
+            partial(compiled.collision_step_fraction, dq, near_pairs, near_d, near_exact, p.collision_d_min),
+            partial(numpy_step_fraction, dq, near_pairs, near_d, p.collision_d_min),
+        ),
     ]
     checks = {
         "ground barrier": lambda got, want: np.testing.assert_allclose(got[0], want[0], rtol=0.0, atol=0.0),
@@ -156,6 +176,7 @@ def main() -> None:
         "motion extrapolation": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-15),
         "second-order motion extrapolation": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-14),
         "slack tendons a move stretches": lambda got, want: np.testing.assert_array_equal(got[0], want),
+        "collision-safe step fraction, 3 candidate pairs": lambda got, want: np.testing.assert_array_equal(got[0], want),
     }
     print(f"ring-mm-gravity after {args.steps} gait steps; µs a call, best of {args.repeat} × {args.number}")
     print("| kernel | compiled µs | numpy µs | numpy / compiled |")

@@ -272,6 +272,47 @@ def test_largest_row_norm_is_numpys() -> None:
     assert np.isnan(compiled.largest_row_norm(v))
 
 
+def numpy_step_fraction(dq: np.ndarray, pairs: np.ndarray, distances: np.ndarray, exact: np.ndarray, d_min: float) -> tuple[float, bool]:
+    """``Simulator._collision_step_limit``'s numpy form with every distance taken as it is, and
+    whether a bounded (not exact) pair limits the move."""
+    motion = np.sqrt(((dq * dq) @ np.ones(3)).reshape(-1, 4).max(axis=1))
+    ends = motion.take(pairs)
+    closing = ends[:, 0] + ends[:, 1]
+    allowed = 0.5 * np.maximum(distances - d_min, 0.0)
+    limited = (closing > allowed).nonzero()[0]
+    bounded = bool((~exact.take(limited)).any())
+    if not len(limited):
+        return 1.0, bounded
+    return float(min(1.0, (allowed[limited] / closing[limited]).min())), bounded
+
+
+@pytest.mark.parametrize("case", ["plain", "nan move", "none limits", "bounded", "no pairs"])
+def test_collision_step_fraction_is_its_numpy_form(case: str) -> None:
+    """The collision-safe step fraction, to the bit, against the numpy form it replaced."""
+    rng = np.random.default_rng(21)
+    n = 8
+    dq = rng.normal(scale=1e-3, size=(4 * n, 3)) * rng.uniform(0.0, 2.0, size=(4 * n, 1))
+    first, second = np.triu_indices(n, 1)
+    pairs = np.ascontiguousarray(np.column_stack([first, second]), dtype=np.int64)
+    distances = rng.uniform(-1e-4, 4e-3, size=len(pairs))
+    distances[:3] = [1e-4, 0.0, -0.0]  # at d_min, at and below zero
+    exact = np.ones(len(pairs), bool)
+    if case == "nan move":
+        dq[5, 1] = np.nan
+    elif case == "none limits":
+        dq *= 1e-9
+        distances = np.abs(distances) + 1e-3
+    elif case == "bounded":
+        exact[rng.choice(len(pairs), size=6, replace=False)] = False
+    elif case == "no pairs":
+        pairs, distances, exact = pairs[:0], distances[:0], exact[:0]
+    got = compiled.collision_step_fraction(dq, pairs, distances, exact, 1e-4)
+    want = numpy_step_fraction(dq, pairs, distances, exact, 1e-4)
+    assert got[1] == want[1] and (got[1] or case != "bounded")
+    assert np.array_equal(np.float64(got[0]), np.float64(want[0])) and np.signbit(got[0]) == np.signbit(want[0])
+    assert (got[0] < 1.0) == (case in ("plain", "nan move", "bounded"))
+
+
 def test_close_pairs_and_axis_gaps_are_their_numpy_forms() -> None:
     """The brute-force broad phase's filter and the centroid-axis separation bound, against the
     numpy forms they replaced (written out here)."""

@@ -33,6 +33,7 @@ __all__ = [
     "barrier_pushes",
     "centroid_axis_gaps",
     "close_pairs",
+    "collision_step_fraction",
     "constant_loads",
     "geometric_stiffness",
     "ground_barrier",
@@ -638,6 +639,46 @@ def largest_row_norm(v: np.ndarray) -> float:
             return math.nan
         largest = max(largest, square)
     return math.sqrt(largest)
+
+
+@_compiled
+def collision_step_fraction(dq: np.ndarray, pairs: np.ndarray, distances: np.ndarray, exact: np.ndarray, d_min: float) -> tuple[float, bool]:
+    """The largest fraction (≤ 1) of the move ``dq`` (V, 3) m that closes no candidate pair's gap
+    by more than half, for ``pairs`` (K, 2) at ``distances`` (K,) m, and whether a pair whose
+    distance is only a bound (not ``exact`` (K,)) would limit it (then the caller resolves it
+    and takes the numpy form): ``integrator.Simulator._collision_step_limit``'s numpy form,
+    operation for operation (a module's travel the square root of its corners' largest
+    (x² + y²) + z², a pair's closing the sum of its two, allowed ½·max(d − d_min, 0)).
+    A NaN travel limits nothing, as there."""
+    n = dq.shape[0] // 4
+    motion = np.empty(n)
+    for i in range(n):
+        largest = 0.0
+        for v in range(4 * i, 4 * i + 4):
+            square = dq[v, 0] * dq[v, 0] + dq[v, 1] * dq[v, 1] + dq[v, 2] * dq[v, 2]
+            if square != square or square > largest:  # np.max: NaN propagates
+                largest = square
+            if largest != largest:
+                break
+        motion[i] = math.sqrt(largest)
+    fraction = math.nan
+    found = False
+    bounded = False
+    for k in range(pairs.shape[0]):
+        closing = motion[pairs[k, 0]] + motion[pairs[k, 1]]
+        gap = distances[k] - d_min
+        allowed = 0.5 * (gap if (gap >= 0.0 or gap != gap) else 0.0)  # np.maximum(gap, 0.0)
+        if closing > allowed:
+            bounded = bounded or not exact[k]
+            ratio = allowed / closing
+            if not found:
+                fraction = ratio
+                found = True
+            elif fraction == fraction and (ratio < fraction or ratio != ratio):  # the ratios' min: NaN propagates
+                fraction = ratio
+    if not found:
+        return 1.0, bounded
+    return (fraction if fraction < 1.0 else 1.0), bounded  # Python's min(1.0, ·): 1.0 for NaN
 
 
 @_compiled

@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from . import compiled
 from .blas import limit_blas_threads
 from .collision import CollisionResult, SelfCollision
 from .config import Scenario
@@ -442,11 +443,14 @@ class Simulator:
         detector = self._collision
         if detector is None or res is None or len(res.pairs) == 0:
             return 1.0
+        d_min = self.params.collision_d_min
+        fraction, bounded = compiled.collision_step_fraction(np.ascontiguousarray(dq, dtype=float), res.pairs, res.distances, res.exact, d_min)
+        if not bounded:  # every limiting pair's distance is exact: the numpy form below, in one compiled loop
+            return float(fraction)
         # (N,) largest corner travel; the row sums by a product with ones (in order: np.linalg.norm's bits)
         motion = np.sqrt(((dq * dq) @ _ONES3).reshape(-1, 4).max(axis=1))
         ends = motion.take(res.pairs)  # (K, 2)
         closing = ends[:, 0] + ends[:, 1]
-        d_min = self.params.collision_d_min
         allowed = 0.5 * np.maximum(res.distances - d_min, 0.0)
         limited = (closing > allowed).nonzero()[0]
         bounded = limited[~res.exact.take(limited)]
