@@ -84,6 +84,12 @@ def numpy_step_fraction(dq: np.ndarray, pairs: np.ndarray, distances: np.ndarray
     return float(min(1.0, (allowed[limited] / closing[limited]).min()))
 
 
+def numpy_extent(q: np.ndarray, centre: np.ndarray, conns: np.ndarray) -> tuple[float, float]:
+    """The state check's drift and widest joint gap in numpy (what ``compiled.state_extent`` replaced)."""
+    gap = q.take(conns[:, 0], axis=0) - q.take(conns[:, 1], axis=0)
+    return float(np.abs(q - centre).max()), float(np.sqrt((gap * gap) @ np.ones(3)).max())
+
+
 def numpy_rank_one(mat: np.ndarray, dofs: np.ndarray, g: np.ndarray, k: np.ndarray) -> None:
     """The rank-one terms scattered by ``np.add.at`` (what ``compiled.add_rank_one`` replaced)."""
     np.add.at(mat.reshape(-1), (dofs[:, :, None] * mat.shape[0] + dofs[:, None, :]).ravel(), (k[:, None, None] * g[:, :, None] * g[:, None, :]).ravel())
@@ -161,6 +167,12 @@ def main() -> None:
             partial(compiled.add_split_rank_one, module_blocks, rank_pairs, rank_g, rank_k),
             partial(numpy_split_rank_one, module_blocks, rank_pairs, rank_g, rank_k),
         ),
+        ("all finite", partial(compiled.all_finite, q), lambda: bool(np.isfinite(q).all())),
+        (
+            "state check: drift and widest joint gap",
+            partial(compiled.state_extent, q, sim._start_centroid, sim._conn_first, sim._conn_second),
+            partial(numpy_extent, q, sim._start_centroid, sim._conns),
+        ),
         (
             "collision-safe step fraction, 3 candidate pairs",
             partial(compiled.collision_step_fraction, dq, near_pairs, near_d, near_exact, p.collision_d_min),
@@ -176,6 +188,8 @@ def main() -> None:
         "motion extrapolation": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-15),
         "second-order motion extrapolation": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-14),
         "slack tendons a move stretches": lambda got, want: np.testing.assert_array_equal(got[0], want),
+        "all finite": lambda got, want: np.testing.assert_equal(got, want),
+        "state check: drift and widest joint gap": lambda got, want: np.testing.assert_array_equal(got, want),
         "collision-safe step fraction, 3 candidate pairs": lambda got, want: np.testing.assert_array_equal(got[0], want),
     }
     print(f"ring-mm-gravity after {args.steps} gait steps; µs a call, best of {args.repeat} × {args.number}")

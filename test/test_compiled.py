@@ -272,6 +272,25 @@ def test_largest_row_norm_is_numpys() -> None:
     assert np.isnan(compiled.largest_row_norm(v))
 
 
+def test_all_finite_and_state_extent_are_their_numpy_forms() -> None:
+    """The finiteness test and the state check's drift and widest joint gap, to the bit, against
+    ``np.isfinite(...).all()``, ``np.abs(q − c).max()`` and the gaps' largest row norm."""
+    rng = np.random.default_rng(22)
+    q = rng.normal(scale=0.3, size=(32, 3))
+    centre = q.mean(axis=0)
+    first, second = (np.ascontiguousarray(x, dtype=np.int64) for x in rng.integers(0, 32, size=(2, 9)))
+    assert compiled.all_finite(q) and compiled.all_finite(np.zeros((0, 3)))
+    drift, gap = compiled.state_extent(q, centre, first, second)
+    assert drift == float(np.abs(q - centre).max())
+    assert gap == float(np.linalg.norm(q[first] - q[second], axis=1).max())
+    assert compiled.state_extent(q, centre, first[:0], second[:0])[1] == 0.0
+    for bad in (np.nan, np.inf, -np.inf):
+        broken = q.copy()
+        broken[17, 2] = bad
+        assert not compiled.all_finite(broken) and not np.isfinite(broken).all()
+        assert np.isnan(compiled.state_extent(broken, centre, first, second)[0]) == np.isnan(np.abs(broken - centre).max())
+
+
 def numpy_step_fraction(dq: np.ndarray, pairs: np.ndarray, distances: np.ndarray, exact: np.ndarray, d_min: float) -> tuple[float, bool]:
     """``Simulator._collision_step_limit``'s numpy form with every distance taken as it is, and
     whether a bounded (not exact) pair limits the move."""

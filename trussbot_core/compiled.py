@@ -28,6 +28,7 @@ __all__ = [
     "add_planar_blocks",
     "add_rank_one",
     "add_split_rank_one",
+    "all_finite",
     "anchored_friction",
     "band_preload",
     "barrier_pushes",
@@ -46,6 +47,7 @@ __all__ = [
     "rigid_frame",
     "scatter_reduced_blocks",
     "split_far_pairs",
+    "state_extent",
     "stretched_slack",
     "taut_tendon_blocks",
     "tendon_pull",
@@ -639,6 +641,40 @@ def largest_row_norm(v: np.ndarray) -> float:
             return math.nan
         largest = max(largest, square)
     return math.sqrt(largest)
+
+
+@_compiled
+def all_finite(v: np.ndarray) -> bool:
+    """Whether every value of ``v`` (K, 3) is finite: ``np.isfinite(v).all()``."""
+    for k in range(v.shape[0]):
+        for c in range(v.shape[1]):
+            if not math.isfinite(v[k, c]):
+                return False
+    return True
+
+
+@_compiled
+def state_extent(q: np.ndarray, centre: np.ndarray, first: np.ndarray, second: np.ndarray) -> tuple[float, float]:
+    """The largest |q − ``centre``| over the coordinates of ``q`` (V, 3) m (NaN if one is:
+    ``np.abs(q − centre).max()``), and the largest row norm of q[``first``] − q[``second``]
+    (K,) (:func:`largest_row_norm` of the differences; 0 for K = 0): the state check's drift
+    and widest joint gap (``integrator.Simulator._check``)."""
+    drift = 0.0
+    for v in range(q.shape[0]):
+        for c in range(3):
+            x = abs(q[v, c] - centre[c])
+            if x != x:
+                return math.nan, math.nan
+            drift = max(drift, x)
+    largest = 0.0
+    for k in range(first.shape[0]):
+        a, b = first[k], second[k]
+        x, y, z = q[a, 0] - q[b, 0], q[a, 1] - q[b, 1], q[a, 2] - q[b, 2]
+        square = x * x + y * y + z * z
+        if square != square:
+            return drift, math.nan
+        largest = max(largest, square)
+    return drift, math.sqrt(largest)
 
 
 @_compiled

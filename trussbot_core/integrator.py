@@ -154,6 +154,8 @@ class Simulator:
         self._tendon_index = {n: k for k, n in enumerate(self.tendon_names)}
         self._springs = SpringModel(self.truss, self.params.k_edge, self.params.k_joint)
         self._conns = self.truss.connection_pairs()
+        self._conn_first = np.ascontiguousarray(self._conns[:, 0], dtype=np.int64)  # the state check's joint ends
+        self._conn_second = np.ascontiguousarray(self._conns[:, 1], dtype=np.int64)
         self._tendons = self.truss.tendon_pairs()
         # joints with a preload get a pair block of their own after the tendons' (joints.band_preload)
         banded_joints = self._conns if self.params.joint_preload > 0.0 else np.zeros((0, 2), np.int64)
@@ -480,7 +482,7 @@ class Simulator:
         """Move every tendon's maximum length towards its commanded target by at most
         ``tendon_speed``·dt (the servo winds at a finite speed)."""
         reach = self.params.tendon_speed * self.params.dt
-        self._max_lengths = self._max_lengths + np.clip(self._targets - self._max_lengths, -reach, reach)
+        self._max_lengths = self._max_lengths + np.minimum(np.maximum(self._targets - self._max_lengths, -reach), reach)  # np.clip's values, fewer calls
 
     def _evaluate(self, q: np.ndarray) -> Iterate:
         """Energy (J), total force (V, 3) N and every force's term at the iterate ``q`` of the
@@ -503,7 +505,7 @@ class Simulator:
     def _step(self) -> StepInfo:
         p = self.params
         q0 = self._q
-        if not np.isfinite(q0).all():
+        if not compiled.all_finite(q0):
             raise SimulationDiverged(f"step {self.steps + 1}: the state holds non-finite vertex positions")
         self._advance_tendons()
         for force in self.forces:
@@ -613,7 +615,7 @@ class Simulator:
             update = largest_norm(dq)
         else:
             dq, update = moves, largest
-        if not np.isfinite(update):
+        if not math.isfinite(update):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite Newton update")
         scale = min(1.0, p.max_step / update) if update > 0 else 1.0
         contact = self._contact_state(it)
@@ -632,16 +634,13 @@ class Simulator:
     def _check(self, q: np.ndarray) -> float:
         """Raise SimulationDiverged on a meaningless state; return the largest joint gap (m)."""
         side = self.truss.side
-        drift = float(np.abs(q - self._start_centroid).max())  # NaN if any coordinate is
-        if not np.isfinite(drift):
+        drift, gap = compiled.state_extent(q, self._start_centroid, self._conn_first, self._conn_second)  # drift NaN if any coordinate is
+        if not math.isfinite(drift):
             raise SimulationDiverged(f"step {self.steps + 1}: non-finite vertex positions")
         if drift > 1e3 * side * max(1, self.truss.n_modules):
             raise SimulationDiverged(f"step {self.steps + 1}: vertices ran away ({drift:.3g} m from the start along an axis)")
-        gap = 0.0
-        if len(self._conns):
-            gap = largest_norm(q.take(self._conns[:, 0], axis=0) - q.take(self._conns[:, 1], axis=0))
-            if gap > side:
-                raise SimulationDiverged(f"step {self.steps + 1}: a joint opened to {gap:.4g} m (> one side {side} m): the truss came apart")
+        if gap > side:  # 0 without joints
+            raise SimulationDiverged(f"step {self.steps + 1}: a joint opened to {gap:.4g} m (> one side {side} m): the truss came apart")
         return gap
 
     def edge_errors(self) -> np.ndarray:
