@@ -35,6 +35,7 @@ from trussbot_core.config import load_scenario
 from trussbot_core.forces import anchored_friction, ground_contact, tendon_forces
 from trussbot_core.forcing import STICK_STIFFNESS
 from trussbot_core.integrator import Simulator
+from trussbot_core.reduced import RigidFrame
 from trussbot_core.rigid import kabsch_extrapolation, kabsch_quadratic_extrapolation, move_modules, project_modules
 
 
@@ -90,6 +91,14 @@ def numpy_extent(q: np.ndarray, centre: np.ndarray, conns: np.ndarray) -> tuple[
     return float(np.abs(q - centre).max()), float(np.sqrt((gap * gap) @ np.ones(3)).max())
 
 
+def numpy_pair_rows(frame: RigidFrame, pairs: np.ndarray, taken: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """The taken tendons' reduced rows as two ``direction_rows`` and their difference (what
+    ``compiled.pair_direction_rows`` replaced)."""
+    a, b = pairs.take(taken, axis=0).T
+    u = directions.take(taken, axis=0)
+    return frame.direction_rows(b, u) - frame.direction_rows(a, u)
+
+
 def numpy_rank_one(mat: np.ndarray, dofs: np.ndarray, g: np.ndarray, k: np.ndarray) -> None:
     """The rank-one terms scattered by ``np.add.at`` (what ``compiled.add_rank_one`` replaced)."""
     np.add.at(mat.reshape(-1), (dofs[:, :, None] * mat.shape[0] + dofs[:, None, :]).ravel(), (k[:, None, None] * g[:, :, None] * g[:, None, :]).ravel())
@@ -132,6 +141,7 @@ def main() -> None:
     contact_stiffness = compiled.anchored_friction(q, start.at, start.anchors, start.caps, STICK_STIFFNESS, sink)[1]
     module_blocks, rank_pairs = np.zeros((sim.truss.n_modules, 6, 6)), np.array([[0, 5], [2, 3]])
     rank_dofs = np.concatenate([np.arange(6) + 6 * np.array([[0], [2]]), np.arange(6) + 6 * np.array([[5], [3]])], axis=1)
+    taut_four = np.arange(4, dtype=np.int64)  # the rows of the first four tendons
     near_pairs = np.array([[0, 5], [2, 3], [4, 9]], np.int64)  # three candidate pairs that limit the move
     near_d, near_exact = np.array([1e-3, 5e-3, 2e-4]), np.ones(3, bool)
     cases: list[tuple[str, Callable[[], Any], Callable[[], Any]]] = [
@@ -167,6 +177,11 @@ def main() -> None:
             partial(compiled.add_split_rank_one, module_blocks, rank_pairs, rank_g, rank_k),
             partial(numpy_split_rank_one, module_blocks, rank_pairs, rank_g, rank_k),
         ),
+        (
+            "reduced rows of 4 tendons a move stretches",
+            partial(compiled.pair_direction_rows, it.frame.jac, tendons.pairs, taut_four, pull.directions, sim.truss.n_modules),
+            partial(numpy_pair_rows, it.frame, tendons.pairs, taut_four, pull.directions),
+        ),
         ("all finite", partial(compiled.all_finite, q), lambda: bool(np.isfinite(q).all())),
         (
             "state check: drift and widest joint gap",
@@ -188,6 +203,7 @@ def main() -> None:
         "motion extrapolation": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-15),
         "second-order motion extrapolation": lambda got, want: np.testing.assert_allclose(got[0], want, rtol=0.0, atol=1e-14),
         "slack tendons a move stretches": lambda got, want: np.testing.assert_array_equal(got[0], want),
+        "reduced rows of 4 tendons a move stretches": lambda got, want: np.testing.assert_array_equal(got, want),
         "all finite": lambda got, want: np.testing.assert_equal(got, want),
         "state check: drift and widest joint gap": lambda got, want: np.testing.assert_array_equal(got, want),
         "collision-safe step fraction, 3 candidate pairs": lambda got, want: np.testing.assert_array_equal(got[0], want),

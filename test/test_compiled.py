@@ -272,6 +272,26 @@ def test_largest_row_norm_is_numpys() -> None:
     assert np.isnan(compiled.largest_row_norm(v))
 
 
+@pytest.mark.parametrize("planar", [False, True])
+def test_pair_direction_rows_are_the_difference_of_direction_rows(planar: bool) -> None:
+    """J_bᵀd − J_aᵀd per taken pair, to the bit (zeros' signs too), against the difference of
+    two ``RigidFrame.direction_rows`` (pairs within one module and across modules)."""
+    rng = np.random.default_rng(23)
+    q = rng.normal(scale=0.2, size=(40, 3))
+    frame = RigidFrame(q)
+    pairs = np.ascontiguousarray(np.concatenate([[[1, 2], [4, 4 * 9 + 3]], rng.integers(0, 40, size=(20, 2))]), dtype=np.int64)
+    directions = rng.normal(size=(len(pairs), 3))
+    if planar:
+        directions[:, 2] = 0.0
+    directions /= np.linalg.norm(directions, axis=1)[:, None]
+    taken = np.array([0, 1, 3, 7, 8, 15, 21], np.int64)
+    a, b = pairs[taken].T
+    want = frame.direction_rows(b, directions[taken]) - frame.direction_rows(a, directions[taken])
+    got = compiled.pair_direction_rows(frame.jac, pairs, taken, directions, 10)
+    assert got.shape == want.shape and got.tobytes() == want.tobytes()
+    assert compiled.pair_direction_rows(frame.jac, pairs, taken[:0], directions, 10).shape == (60, 0)
+
+
 def test_all_finite_and_state_extent_are_their_numpy_forms() -> None:
     """The finiteness test and the state check's drift and widest joint gap, to the bit, against
     ``np.isfinite(...).all()``, ``np.abs(q − c).max()`` and the gaps' largest row norm."""

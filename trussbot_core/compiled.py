@@ -41,6 +41,7 @@ __all__ = [
     "joint_springs",
     "largest_row_norm",
     "open_barrier_contacts",
+    "pair_direction_rows",
     "polar_extrapolation",
     "polar_move",
     "quadratic_extrapolation",
@@ -641,6 +642,27 @@ def largest_row_norm(v: np.ndarray) -> float:
             return math.nan
         largest = max(largest, square)
     return math.sqrt(largest)
+
+
+@_compiled
+def pair_direction_rows(jac: np.ndarray, pairs: np.ndarray, taken: np.ndarray, directions: np.ndarray, n_modules: int) -> np.ndarray:
+    """(6N, K): column k is J_bᵀd − J_aᵀd for the pair (a, b) = ``pairs[taken[k]]`` and its unit
+    ``directions[taken[k]]``, with the vertex Jacobians ``jac`` (V, 3, 6): what
+    ``RigidFrame.direction_rows(b, d) − RigidFrame.direction_rows(a, d)`` computes (each
+    J_vᵀd summed over the three coordinates in order, as its einsum; b's entries minus a's,
+    zero minus a's where only a's module has them)."""
+    out = np.zeros((6 * n_modules, taken.shape[0]))
+    for k in range(taken.shape[0]):
+        t = taken[k]
+        a, b = pairs[t, 0], pairs[t, 1]
+        d0, d1, d2 = directions[t, 0], directions[t, 1], directions[t, 2]
+        base = 6 * (b // 4)
+        for j in range(6):
+            out[base + j, k] = jac[b, 0, j] * d0 + jac[b, 1, j] * d1 + jac[b, 2, j] * d2
+        base = 6 * (a // 4)
+        for j in range(6):
+            out[base + j, k] = out[base + j, k] - (jac[a, 0, j] * d0 + jac[a, 1, j] * d1 + jac[a, 2, j] * d2)
+    return out
 
 
 @_compiled

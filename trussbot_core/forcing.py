@@ -206,11 +206,10 @@ class Tendons(Force):
         taken, stretch = compiled.stretched_slack(tendons.tensions, tendons.lengths, tendons.directions, self.max_lengths, self.pairs, np.ascontiguousarray(dq, dtype=float))
         if not len(taken):
             return None
-        a, b = self.pairs.take(taken, axis=0).T
-        u = tendons.directions.take(taken, axis=0)
-        rows = frame.direction_rows(b, u) - frame.direction_rows(a, u)
+        # û·(δp_b − δp_a) as reduced rows J_bᵀû − J_aᵀû, one compiled loop (compiled.pair_direction_rows)
+        rows = compiled.pair_direction_rows(frame.jac, self.pairs, taken, tendons.directions, frame.n_modules)
         # a tendon going taut starts on the linear branch of its tension (the knee is above zero)
-        return Activation(rows, np.full(len(u), self.gamma_t), stretch)
+        return Activation(rows, np.full(len(taken), self.gamma_t), stretch)
 
     def end_step(self, q: np.ndarray) -> None:
         if self.max_tension > 0.0:
