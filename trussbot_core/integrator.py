@@ -489,11 +489,11 @@ class Simulator:
         current step (each force summed in the order of :attr:`forces`)."""
         frame = RigidFrame(q)
         total = np.zeros(q.shape)
-        terms = tuple(force.evaluate(q, frame, total) for force in self.forces)
+        terms = [force.evaluate(q, frame, total) for force in self.forces]
         energy = 0.0
         for term in terms:
             energy += term.energy
-        return Iterate(q, frame, energy, total, terms)
+        return Iterate(q, frame, energy, total, tuple(terms))
 
     def _contact_state(self, it: Iterate) -> ContactState | None:
         """The self-collision force's findings at ``it`` (None without self-collision)."""

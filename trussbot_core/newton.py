@@ -62,6 +62,12 @@ class Iterate:
         reduced.flags.writeable = False
         return reduced
 
+    @cached_property
+    def work_forces(self) -> tuple[np.ndarray, ...]:
+        """The ``work_forces`` of the terms that have them, in force order (kept: the line
+        search compares every trial with the same iterate)."""
+        return tuple(t.work_forces for t in self.terms if t.work_forces is not None)
+
 
 @dataclass(frozen=True)
 class Direction:
@@ -86,7 +92,7 @@ def energy_change(old: Iterate, new: Iterate) -> float:
     not a potential's gradient (the self-collision forces act along the contact direction, eq.
     8) along the move, by the trapezoid rule."""
     change = new.energy - old.energy
-    work = [t.work_forces for it in (old, new) for t in it.terms if t.work_forces is not None]
+    work = old.work_forces + new.work_forces
     if not work:
         return change
     return change - 0.5 * float(np.einsum("vk,vk->", sum(work), new.q - old.q))

@@ -126,7 +126,7 @@ class SelfCollision:
         q = np.asarray(q, dtype=float)
         if q.shape != (4 * self.n_modules, 3):
             raise ValueError(f"q must have shape ({4 * self.n_modules}, 3), got {q.shape}")
-        if not np.isfinite(q).all():
+        if not compiled.all_finite(q):
             raise ValueError("q contains non-finite values")
         return q.reshape(self.n_modules, 4, 3)
 
