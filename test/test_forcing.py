@@ -77,3 +77,20 @@ def test_the_built_in_forces_are_listed_in_summation_order() -> None:
     assert names[:3] == ["Loads", "JointSprings", "Tendons"]
     assert {"Ground", "SelfContact", "Drag", "ModeDrag"} <= set(names)
     assert names.index("GroundFriction") == len(names) - 1  # friction lags the normal force: last
+
+
+def test_a_term_is_a_frozen_dataclass_with_its_defaults() -> None:
+    """Term's own __init__ (slots) keeps the dataclass's behaviour: defaults, keywords,
+    equality, replace, frozen fields; the shared empty term is one of them."""
+    from dataclasses import FrozenInstanceError
+
+    from trussbot_core.forcing import NO_TERM
+
+    work = np.ones((4, 3))
+    term = Term(1.5, data="d", work_forces=work)
+    assert (term.energy, term.data, term.work_forces) == (1.5, "d", work)
+    assert Term(2.0) == Term(2.0, None, None) and Term(2.0).data is None and Term(2.0).work_forces is None
+    assert replace(term, energy=3.0) == Term(3.0, "d", work)
+    assert Term(0.0) == NO_TERM
+    with pytest.raises(FrozenInstanceError):
+        term.energy = 0.0  # type: ignore[misc]

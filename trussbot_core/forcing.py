@@ -42,15 +42,28 @@ from .springs import SpringModel
 STICK_STIFFNESS = 1e4
 
 
-@dataclass(frozen=True)
+_SET = object.__setattr__
+
+
+@dataclass(frozen=True, init=False, slots=True)
 class Term:
     """One force's contribution at an iterate: ``energy`` J; ``work_forces`` (V, 3) N for a
     force that is not the gradient of its energy (it enters the line search as the work it
-    does, see ``integrator``), else None; ``data``: what its stiffness and diagnostics need."""
+    does, see ``integrator``), else None; ``data``: what its stiffness and diagnostics need.
+    Frozen, with slots and its own ``__init__`` (every force makes one per evaluation)."""
 
     energy: float
     data: Any = None
     work_forces: np.ndarray | None = None
+
+    def __init__(self, energy: float, data: Any = None, work_forces: np.ndarray | None = None) -> None:
+        _SET(self, "energy", energy)
+        _SET(self, "data", data)
+        _SET(self, "work_forces", work_forces)
+
+
+#: The term of a force that contributes nothing at an iterate (shared: a Term is frozen).
+NO_TERM = Term(0.0)
 
 
 @dataclass
@@ -317,7 +330,7 @@ class ModeDrag(Force):
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
         if self.mode is None:
-            return Term(0.0)
+            return NO_TERM
         assert self.q0 is not None, "begin_step first"
         pattern, coefficient = self.mode
         along = float(np.einsum("vk,vk->", pattern, q - self.q0))
@@ -370,7 +383,7 @@ class GroundFriction(Force):
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
         s = self.start
         if not len(s.at):
-            return Term(0.0)
+            return NO_TERM
         forces, hessian, energy, slipping = compiled.anchored_friction(q, s.at, s.anchors, s.caps, STICK_STIFFNESS, total)
         return Term(energy, AnchoredFriction(forces, hessian, energy, slipping))
 
