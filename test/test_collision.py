@@ -692,3 +692,16 @@ def test_contact_gradients_compiled_path_is_the_general_path(maker: Maker) -> No
         assert sc.result is not None
         if gap > 0:
             np.testing.assert_allclose(sc.result.distances[0] - d0, grads[0] @ np.concatenate([xi[:6], xi[6:12]]), rtol=1e-3, atol=1e-12)
+
+
+def test_no_candidate_pair_gives_the_shared_empty_distances() -> None:
+    """Modules too far apart for any candidate: the result's arrays are the shared read-only
+    empties, equal in shape and dtype to what the general path makes."""
+    from trussbot_core.rigid import regular_template
+
+    t = regular_template(0.0575)
+    q = np.concatenate([t, t + np.array([1.0, 0.0, 0.0])])
+    res = SelfCollision(2, np.zeros((0, 2), np.int64), backend="numpy", exact_within=2e-3, regular_side=0.0575).detect(q)
+    assert len(res.pairs) == 0 and res.min_distance == np.inf
+    for got, dtype in ((res.distances, float), (res.exact, bool)):
+        assert got.shape == (0,) and got.dtype == dtype and not got.flags.writeable

@@ -181,7 +181,7 @@ class SelfCollision:
         d < d_max and their closest points (2A, 3), m: p_i of each, then p_j."""
         k = len(pairs)
         if k == 0:
-            return np.zeros(0), np.ones(0, dtype=bool), np.zeros(0, np.int64), np.zeros((0, 3))
+            return _NO_DISTANCES
         if not math.isfinite(self.exact_within):
             d, act, points = near_points(self._narrow, mods, pairs, self.d_max)
             return d, np.ones(k, dtype=bool), act, points
@@ -191,7 +191,7 @@ class SelfCollision:
         exact = d < self.exact_within
         idx = exact.nonzero()[0]
         if not len(idx):
-            return d, exact, idx, np.zeros((0, 3))
+            return d, exact, idx, _NO_POINTS
         d[idx], near, points = near_points(self._narrow, mods, pairs.take(idx, axis=0), self.d_max)
         return d, exact, idx.take(near), points
 
@@ -345,12 +345,13 @@ class SelfCollision:
         if not len(act):  # no pair within d_max (a step's most common state): no force at all
             self.result = CollisionResult(pairs, d, exact, self.d_max, self.beta_max, NO_CONTACTS)
             return self._no_forces, _NO_GRADIENTS
-        if self.regular_side is None or self.direction != "contact" or not d.take(act).min() > self.d_min:
+        d_act = d.take(act)
+        if self.regular_side is None or self.direction != "contact" or not d_act.min() > self.d_min:
             forces = self._forces(self._store(mods, rel, centroids, pairs, offsets, d, exact, act, points).contacts)
             return forces, gap_gradients(forces, rel)
         pairs_act = pairs.take(act, axis=0)
         sides = np.ascontiguousarray(pairs_act.T).ravel()
-        d_act, offsets_act = d.take(act), offsets.take(act, axis=0)
+        offsets_act = offsets.take(act, axis=0)
         beta, slope, masks, vertex_forces, u, shares, grads = compiled.open_barrier_contacts(
             np.ascontiguousarray(rel), np.ascontiguousarray(centroids), sides, np.ascontiguousarray(points), d_act, offsets_act,
             self.d_min, self.d_max, self.beta_max, self.regular_side, self.gamma_beta, self.n_modules,
@@ -368,6 +369,12 @@ class SelfCollision:
 
 _NO_GRADIENTS = np.zeros((0, 12))
 _NO_GRADIENTS.flags.writeable = False
+_NO_POINTS = np.zeros((0, 3))
+_NO_POINTS.flags.writeable = False
+#: ``SelfCollision._distances`` of no candidate pair (read-only, shared: no caller writes into them)
+_NO_DISTANCES = (np.zeros(0), np.ones(0, dtype=bool), np.zeros(0, np.int64), _NO_POINTS)
+for _empty in _NO_DISTANCES:
+    _empty.flags.writeable = False
 
 
 def _read_only_forces(forces: CollisionForces) -> CollisionForces:
