@@ -99,6 +99,13 @@ def numpy_pair_rows(frame: RigidFrame, pairs: np.ndarray, taken: np.ndarray, dir
     return frame.direction_rows(b, u) - frame.direction_rows(a, u)
 
 
+def ground_then_add(q: np.ndarray, params: Any, total: np.ndarray) -> float:
+    """The ground's kernel and its normals added by numpy (what ``compiled.ground_barrier_into`` replaced)."""
+    normal, _, energy = compiled.ground_barrier(q, 0.0, params.gamma_n, params.ground_d_min, params.ground_d_max, DEFAULT_BETA_MAX)
+    total[:, 2] += normal
+    return float(energy)
+
+
 def numpy_rank_one(mat: np.ndarray, dofs: np.ndarray, g: np.ndarray, k: np.ndarray) -> None:
     """The rank-one terms scattered by ``np.add.at`` (what ``compiled.add_rank_one`` replaced)."""
     np.add.at(mat.reshape(-1), (dofs[:, :, None] * mat.shape[0] + dofs[:, None, :]).ravel(), (k[:, None, None] * g[:, :, None] * g[:, None, :]).ravel())
@@ -181,6 +188,16 @@ def main() -> None:
             "reduced rows of 4 tendons a move stretches",
             partial(compiled.pair_direction_rows, it.frame.jac, tendons.pairs, taut_four, pull.directions, sim.truss.n_modules),
             partial(numpy_pair_rows, it.frame, tendons.pairs, taut_four, pull.directions),
+        ),
+        (
+            "ground barrier into the total",
+            partial(compiled.ground_barrier_into, q, 0.0, p.gamma_n, p.ground_d_min, p.ground_d_max, DEFAULT_BETA_MAX, sink),
+            partial(ground_then_add, q, p, sink),
+        ),
+        (
+            "gravity + external loads summed in the loop",
+            partial(compiled.summed_constant_loads, sim._loads.gravity, sim._loads.external, q, sink),
+            lambda: compiled.constant_loads(sim._loads.gravity + sim._loads.external, q, sink),
         ),
         ("all finite", partial(compiled.all_finite, q), lambda: bool(np.isfinite(q).all())),
         (

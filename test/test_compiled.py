@@ -49,6 +49,24 @@ def test_ground_barrier_is_ground_contact_and_its_potential() -> None:
     assert energy == pytest.approx(gamma_n * float(barrier_potential(ref.heights, D_MIN, D_MAX).sum()), rel=1e-13)
 
 
+def test_ground_barrier_into_and_summed_loads_are_their_two_step_forms() -> None:
+    """The ground's normals added into the total inside the kernel, and the loads summed in the
+    loop, to the bit against ``total[:, 2] += normal`` after ``ground_barrier`` and
+    ``constant_loads(gravity + external, ...)``."""
+    rng = np.random.default_rng(24)
+    q = _heights(rng)
+    start = rng.normal(size=q.shape)
+    want, got = start.copy(), start.copy()
+    normal, stiffness, energy = compiled.ground_barrier(q, 1e-4, 0.7, D_MIN, D_MAX, DEFAULT_BETA_MAX)
+    want[:, 2] += normal
+    got_stiffness, got_energy = compiled.ground_barrier_into(q, 1e-4, 0.7, D_MIN, D_MAX, DEFAULT_BETA_MAX, got)
+    assert got.tobytes() == want.tobytes() and got_stiffness.tobytes() == stiffness.tobytes() and got_energy == energy
+    gravity, external = rng.normal(size=q.shape), rng.normal(size=q.shape)
+    want, got = start.copy(), start.copy()
+    energy = compiled.constant_loads(gravity + external, q, want)
+    assert compiled.summed_constant_loads(gravity, external, q, got) == energy and got.tobytes() == want.tobytes()
+
+
 @pytest.mark.parametrize("n_tendons", [0, 1, 10])
 def test_tendon_pull_is_tendon_forces(n_tendons: int) -> None:
     rng = np.random.default_rng(n_tendons)

@@ -38,6 +38,7 @@ __all__ = [
     "constant_loads",
     "geometric_stiffness",
     "ground_barrier",
+    "ground_barrier_into",
     "joint_springs",
     "largest_row_norm",
     "open_barrier_contacts",
@@ -50,6 +51,7 @@ __all__ = [
     "split_far_pairs",
     "state_extent",
     "stretched_slack",
+    "summed_constant_loads",
     "taut_tendon_blocks",
     "tendon_pull",
     "viscous_drag",
@@ -99,6 +101,16 @@ def ground_barrier(q: np.ndarray, height: float, gamma_n: float, d_min: float, d
         phi = span * span / g - 2.0 * span * math.log(span / g) - g
         energy += phi + beta_max * max(g_cap - open_gap, 0.0)
     return normal, stiffness, gamma_n * energy
+
+
+@_compiled
+def ground_barrier_into(q: np.ndarray, height: float, gamma_n: float, d_min: float, d_max: float, beta_max: float, total: np.ndarray) -> tuple[np.ndarray, float]:
+    """:func:`ground_barrier` with its normal forces added into ``total`` (V, 3) N along z
+    (``total[:, 2] += normal``, vertex by vertex); returns the stiffness (V,) N/m and energy J."""
+    normal, stiffness, energy = ground_barrier(q, height, gamma_n, d_min, d_max, beta_max)
+    for v in range(q.shape[0]):
+        total[v, 2] += normal[v]
+    return stiffness, energy
 
 
 @_compiled
@@ -789,6 +801,20 @@ def constant_loads(loads: np.ndarray, q: np.ndarray, total: np.ndarray) -> float
         for c in range(3):
             total[v, c] += loads[v, c]
             energy -= loads[v, c] * q[v, c]
+    return energy
+
+
+@_compiled
+def summed_constant_loads(gravity: np.ndarray, external: np.ndarray, q: np.ndarray, total: np.ndarray) -> float:
+    """:func:`constant_loads` of the loads ``gravity`` + ``external`` (V, 3) N, each summed in
+    the loop (what ``constant_loads(gravity + external, q, total)`` computes, without the sum's
+    array)."""
+    energy = 0.0
+    for v in range(q.shape[0]):
+        for c in range(3):
+            load = gravity[v, c] + external[v, c]
+            total[v, c] += load
+            energy -= load * q[v, c]
     return energy
 
 

@@ -177,7 +177,7 @@ class Loads(Force):
         self.external = np.zeros_like(gravity)
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
-        return Term(float(compiled.constant_loads(self.gravity + self.external, q, total)))
+        return Term(float(compiled.summed_constant_loads(self.gravity, self.external, q, total)))
 
 
 class JointSprings(Force):
@@ -245,8 +245,7 @@ class Ground(Force):
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
         p = self.params
-        normal, stiffness, energy = compiled.ground_barrier(q, p.ground_height, p.gamma_n, p.ground_d_min, p.ground_d_max, DEFAULT_BETA_MAX)
-        total[:, 2] += normal
+        stiffness, energy = compiled.ground_barrier_into(q, p.ground_height, p.gamma_n, p.ground_d_min, p.ground_d_max, DEFAULT_BETA_MAX, total)
         return Term(energy, stiffness)
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
