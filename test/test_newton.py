@@ -170,7 +170,6 @@ def test_an_iterates_reduced_force_and_a_moves_expansion_are_the_ones_recomputed
     it = sim._evaluate(sim.q)
     assert np.array_equal(it.reduced_force, it.frame.reduce_forces(it.force))
     assert it.reduced_force is it.reduced_force and not it.reduced_force.flags.writeable
-    assert it.work_forces == tuple(t.work_forces for t in it.terms if t.work_forces is not None)
     direction = sim._newton_direction(it)
     if direction.moves is not None:
         assert np.array_equal(direction.moves, it.frame.expand(direction.xi))

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
@@ -54,19 +53,16 @@ class Iterate:
     force: np.ndarray
     terms: tuple[Term, ...]
 
-    @cached_property
+    @property
     def reduced_force(self) -> np.ndarray:
         """Jᵀ ``force`` (6N,), read-only: computed at its first use and kept, since the rest
-        check, the Newton move and each line search along it take the same one."""
-        reduced = self.frame.reduce_forces(self.force)
-        reduced.flags.writeable = False
+        check, the Newton move and each line search along it take the same one (kept in the
+        instance's dict by hand: functools.cached_property takes a lock at every first use)."""
+        reduced: np.ndarray | None = self.__dict__.get("_reduced_force")
+        if reduced is None:
+            reduced = self.__dict__["_reduced_force"] = self.frame.reduce_forces(self.force)
+            reduced.flags.writeable = False
         return reduced
-
-    @cached_property
-    def work_forces(self) -> tuple[np.ndarray, ...]:
-        """The ``work_forces`` of the terms that have them, in force order (kept: the line
-        search compares every trial with the same iterate)."""
-        return tuple(t.work_forces for t in self.terms if t.work_forces is not None)
 
 
 @dataclass(frozen=True)
@@ -92,7 +88,7 @@ def energy_change(old: Iterate, new: Iterate) -> float:
     not a potential's gradient (the self-collision forces act along the contact direction, eq.
     8) along the move, by the trapezoid rule."""
     change = new.energy - old.energy
-    work = old.work_forces + new.work_forces
+    work = [t.work_forces for it in (old, new) for t in it.terms if t.work_forces is not None]
     if not work:
         return change
     return change - 0.5 * float(np.einsum("vk,vk->", sum(work), new.q - old.q))
