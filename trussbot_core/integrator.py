@@ -134,10 +134,6 @@ class StepInfo:
     converged: bool = True
 
 
-_ONES3 = np.ones(3)
-_ONES3.flags.writeable = False
-
-
 class Simulator:
     """Quasi-static tendon-driven truss simulation of one ``Scenario`` (see module docstring).
 
@@ -440,29 +436,22 @@ class Simulator:
         """Largest fraction (≤ 1) of ``dq`` (V, 3) from ``q`` that closes no candidate pair's gap
         by more than half (conservative advancement: a pair cannot jump through the barrier
         range in one move); ``res`` the detection at ``q``. Pairs the detector only bounded
-        (proven beyond d_max, no force) are resolved exactly here if their bound would limit
-        the move, so the limit is the one the exact distances of all candidates give."""
+        (proven beyond d_max, no force) are resolved exactly here if a bound would limit the
+        move, so the limit is the one the exact distances of all candidates give (an exact
+        distance is at least its bound: a pair its bound did not limit stays unlimiting).
+        One compiled loop (``compiled.collision_step_fraction``)."""
         detector = self._collision
         if detector is None or res is None or len(res.pairs) == 0:
             return 1.0
         d_min = self.params.collision_d_min
-        fraction, bounded = compiled.collision_step_fraction(np.ascontiguousarray(dq, dtype=float), res.pairs, res.distances, res.exact, d_min)
-        if not bounded:  # every limiting pair's distance is exact: the numpy form below, in one compiled loop
-            return float(fraction)
-        # (N,) largest corner travel; the row sums by a product with ones (in order: np.linalg.norm's bits)
-        motion = np.sqrt(((dq * dq) @ _ONES3).reshape(-1, 4).max(axis=1))
-        ends = motion.take(res.pairs)  # (K, 2)
-        closing = ends[:, 0] + ends[:, 1]
-        allowed = 0.5 * np.maximum(res.distances - d_min, 0.0)
-        limited = (closing > allowed).nonzero()[0]
-        bounded = limited[~res.exact.take(limited)]
-        if len(bounded):
-            exact = detector.narrow_phase(q, res.pairs.take(bounded, axis=0))[0]
-            allowed[bounded] = 0.5 * np.maximum(exact - d_min, 0.0)
-            limited = limited[closing.take(limited) > allowed.take(limited)]
-        if not len(limited):
-            return 1.0
-        return float(min(1.0, (allowed[limited] / closing[limited]).min()))
+        moves = np.ascontiguousarray(dq, dtype=float)
+        fraction, bounded = compiled.collision_step_fraction(moves, res.pairs, res.distances, res.exact, d_min)
+        if bounded:
+            loose = (~res.exact).nonzero()[0]
+            distances = res.distances.copy()
+            distances[loose] = detector.narrow_phase(q, res.pairs.take(loose, axis=0))[0]
+            fraction = compiled.collision_step_fraction(moves, res.pairs, distances, np.ones_like(res.exact), d_min)[0]
+        return float(fraction)
 
     def step(self) -> StepInfo:
         """Advance one time step ``params.dt``; returns diagnostics. Raises SimulationDiverged.
