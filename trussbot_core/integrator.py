@@ -399,10 +399,18 @@ class Simulator:
             x = x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
         elif len(stiffness) > 1:
             x = low_rank_solve(factorization, rhs, rows, stiffness)
-        moves = it.frame.expand(x)
-        direction = Direction(x, factorization, rhs, rows, stiffness, exact, moves, largest_norm(moves))
+        direction = self._direction(it, x, factorization, rhs, rows, stiffness, exact)
         switched = self._switched(it, direction, retry=False)
-        return direction if switched is None else Direction(switched, factorization, rhs, rows, stiffness, exact)
+        return direction if switched is None else self._direction(it, switched, factorization, rhs, rows, stiffness, exact)
+
+    @staticmethod
+    def _direction(
+        it: Iterate, xi: np.ndarray, factorization: Factorization, rhs: np.ndarray, rows: np.ndarray, stiffness: np.ndarray, exact: bool
+    ) -> Direction:
+        """The :class:`Direction` of the move ``xi`` at ``it``, with its vertex moves J ξ and
+        their largest norm made once for every check of the move."""
+        moves = it.frame.expand(xi)
+        return Direction(xi, factorization, rhs, rows, stiffness, exact, moves, largest_norm(moves))
 
     def _retry_direction(self, it: Iterate, plain: Direction) -> np.ndarray | None:
         """The move solved with the one-sided terms of the forces that ask for it only after a
@@ -412,11 +420,7 @@ class Simulator:
     def _switched(self, it: Iterate, plain: Direction, retry: bool) -> np.ndarray | None:
         """ξ with the terms the plain move (capped at ``max_step``) would switch on, of the
         forces whose ``activate_on_retry`` is ``retry`` (:func:`~trussbot_core.newton.switched_move`)."""
-        if plain.moves is None:
-            dq = it.frame.expand(plain.xi)
-            update = largest_norm(dq)
-        else:
-            dq, update = plain.moves, plain.largest
+        dq, update = plain.moves, plain.largest
         if update > self.params.max_step:
             dq = dq * (self.params.max_step / update)  # a new array: ``plain.moves`` is kept as it is
         return switched_move(plain, joined_activations(self.forces, it, dq, retry))

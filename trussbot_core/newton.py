@@ -78,9 +78,9 @@ class Direction:
     stiffness: np.ndarray
     #: the factorization is of the exact Hessian (no shift, G not projected)
     exact: bool
-    #: J ``xi`` (V, 3) m and its largest row norm, if already made (the move's check reuses them)
-    moves: np.ndarray | None = None
-    largest: float = float("nan")
+    #: J ``xi`` (V, 3) m and its largest row norm (the move's checks take them)
+    moves: np.ndarray
+    largest: float
 
 
 def energy_change(old: Iterate, new: Iterate) -> float:
