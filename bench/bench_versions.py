@@ -10,7 +10,9 @@ time, each on a core of its own, both see the same machine. Each revision is exp
 with ``--worker``, the version's own ``trussbot_core`` and ``bench/bench_sim.py`` first on its
 path, BLAS single-threaded) steps the paper's run (``bench_sim.RUN_CONFIGS``) through its
 schedule once untimed (numba compiles, or loads from its cache, each kernel at its first call),
-then a new simulator the same way, timed. Before the rounds, one worker per version fills its
+then a new simulator the same way, timed. A revision from before the Newton step (such as
+``62191e2^``, the single linear step the ring-eversion issue's speed targets were set against)
+runs its own configs of the runs' names, one linear solve a step. Before the rounds, one worker per version fills its
 kernel cache; each round starts both versions' workers together and swaps their cores.
 
 Prints per run and round the two wall times, new / old, both versions' Newton iterations and
@@ -32,12 +34,15 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from types import ModuleType
 
 # Nothing of trussbot_core is imported here: a worker must import the version it times, not this one.
 REPO = Path(__file__).resolve().parent.parent
 RUNS = ("gripper", "ring")
-#: What a worker takes from a version's bench/bench_sim.py.
-WORKER_NEEDS = ("RUN_CONFIGS", "PAPER_SECONDS", "ITERATIONS", "run_gait", "run_gripper")
+#: What a worker takes from a version's bench/bench_sim.py. Versions from before the Newton step
+#: (before 62191e2, the single linear step the ring-eversion issue timed) have no
+#: ``RUN_CONFIGS`` (each run is the config of its name) and no ``ITERATIONS`` (one solve a step).
+WORKER_NEEDS = ("PAPER_SECONDS", "run_gait", "run_gripper")
 #: Environment of every worker: one BLAS thread, as the benchmarks run.
 SINGLE_THREADED = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
@@ -131,6 +136,20 @@ def both(workers: tuple[subprocess.Popen[str], subprocess.Popen[str]], what: str
                 w.wait()
 
 
+def run_config(bench_sim: ModuleType, run: str) -> str:
+    """The config a version's ``bench_sim`` runs ``run`` with: its ``RUN_CONFIGS`` entry, or
+    the run's own name in versions from before the Newton step, which had none."""
+    configs: dict[str, str] = getattr(bench_sim, "RUN_CONFIGS", {})
+    return configs.get(run, run)
+
+
+def iterations_taken(bench_sim: ModuleType, steps: int) -> int:
+    """Newton iterations of a version's last run (its ``ITERATIONS``), or ``steps`` for a
+    version from before the Newton step: one linear solve a step."""
+    counts: list[int] | None = getattr(bench_sim, "ITERATIONS", None)
+    return steps if counts is None else int(sum(counts))
+
+
 def worker(run: str, tree: Path, steps: int | None, cpu: int | None, warm_only: bool) -> None:
     """Time ``run`` with the ``trussbot_core`` and ``bench_sim`` of ``tree``; print a Timing as JSON."""
     if cpu is not None:
@@ -147,7 +166,7 @@ def worker(run: str, tree: Path, steps: int | None, cpu: int | None, warm_only: 
     missing = [name for name in WORKER_NEEDS if not hasattr(bench_sim, name)]
     if missing:
         raise RuntimeError(f"its bench/bench_sim.py has no {', '.join(missing)}: the revision is older than this comparison can time")
-    scenario = load_scenario(bench_sim.RUN_CONFIGS[run])
+    scenario = load_scenario(run_config(bench_sim, run))
     runner = bench_sim.run_gait if run == "ring" else bench_sim.run_gripper
     count = steps if steps is not None else bench_sim.PAPER_SECONDS[run][0]
     runner(Simulator(scenario), count)  # untimed: numba compiles or loads each kernel at its first call
@@ -158,7 +177,7 @@ def worker(run: str, tree: Path, steps: int | None, cpu: int | None, warm_only: 
     runner(sim, count)
     wall = time.perf_counter() - start
     state = hashlib.sha256(sim.q.astype("<f8").tobytes()).hexdigest()
-    print(json.dumps(asdict(Timing(wall, int(sum(bench_sim.ITERATIONS)), state))))
+    print(json.dumps(asdict(Timing(wall, iterations_taken(bench_sim, count), state))))
 
 
 def compare(old: Path, new: Path, runs: list[str], rounds: int, steps: int | None, json_path: Path | None) -> list[Round]:

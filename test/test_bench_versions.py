@@ -97,4 +97,16 @@ def test_a_version_too_old_to_time_is_named(tmp_path: Path) -> None:
     (tmp_path / "bench" / "bench_sim.py").write_text("PAPER_SECONDS = {}\n\ndef run_gait(sim, steps):\n    pass\n", encoding="utf-8")
     with pytest.raises(RuntimeError, match="the old warm-up worker failed") as failure:
         bv.finish(bv.start_worker(tmp_path, "gripper", 2, None, warm_only=True), "old warm-up")
-    assert "has no RUN_CONFIGS, ITERATIONS, run_gripper: the revision is older" in str(failure.value)
+    assert "has no run_gripper: the revision is older" in str(failure.value)
+
+
+def test_a_version_from_before_the_newton_step_runs_its_own_configs_one_solve_a_step() -> None:
+    from types import SimpleNamespace
+
+    newton = SimpleNamespace(RUN_CONFIGS={"ring": "ring-mm-gravity"}, ITERATIONS=[3, 7, 2])
+    linear = SimpleNamespace()  # 62191e2^: neither name
+    assert bv.run_config(newton, "ring") == "ring-mm-gravity"
+    assert bv.run_config(newton, "gripper") == "gripper"
+    assert bv.run_config(linear, "ring") == "ring"
+    assert bv.iterations_taken(newton, 3) == 12
+    assert bv.iterations_taken(linear, 1200) == 1200
