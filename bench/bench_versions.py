@@ -39,6 +39,9 @@ from types import ModuleType
 # Nothing of trussbot_core is imported here: a worker must import the version it times, not this one.
 REPO = Path(__file__).resolve().parent.parent
 RUNS = ("gripper", "ring")
+#: Runs timed on request only (``--runs``), each a paper run's schedule with a config of its own:
+#: "ring-1g" is the ring gait on the default ``ring`` (the paper's gravity, preloaded band joints).
+EXTRA_RUNS = {"ring-1g": ("ring", "ring")}
 #: What a worker takes from a version's bench/bench_sim.py. Versions from before the Newton step
 #: (before 62191e2, the single linear step the ring-eversion issue timed) have no
 #: ``RUN_CONFIGS`` (each run is the config of its name) and no ``ITERATIONS`` (one solve a step).
@@ -166,9 +169,10 @@ def worker(run: str, tree: Path, steps: int | None, cpu: int | None, warm_only: 
     missing = [name for name in WORKER_NEEDS if not hasattr(bench_sim, name)]
     if missing:
         raise RuntimeError(f"its bench/bench_sim.py has no {', '.join(missing)}: the revision is older than this comparison can time")
-    scenario = load_scenario(run_config(bench_sim, run))
-    runner = bench_sim.run_gait if run == "ring" else bench_sim.run_gripper
-    count = steps if steps is not None else bench_sim.PAPER_SECONDS[run][0]
+    paper_run, config = EXTRA_RUNS.get(run, (run, run_config(bench_sim, run)))
+    runner = bench_sim.run_gait if paper_run == "ring" else bench_sim.run_gripper
+    count = steps if steps is not None else bench_sim.PAPER_SECONDS[paper_run][0]
+    scenario = load_scenario(config)
     runner(Simulator(scenario), count)  # untimed: numba compiles or loads each kernel at its first call
     if warm_only:
         return
@@ -243,10 +247,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("old", nargs="?", help="the baseline revision (a commit, tag or branch)")
     ap.add_argument("new", nargs="?", help="the revision to compare (default: the working tree)")
     ap.add_argument("--rounds", type=positive_rounds, default=3)
-    ap.add_argument("--runs", nargs="+", choices=RUNS, default=list(RUNS))
+    ap.add_argument("--runs", nargs="+", choices=[*RUNS, *EXTRA_RUNS], default=list(RUNS), help="default: gripper ring; ring-1g: the default 1 g ring")
     ap.add_argument("--steps", type=positive_steps, help="steps per run (default: the paper's, 2311 and 1200)")
     ap.add_argument("--json", type=Path, help="also write the rounds to this file (rewritten after each)")
-    ap.add_argument("--worker", choices=RUNS, help=argparse.SUPPRESS)
+    ap.add_argument("--worker", choices=[*RUNS, *EXTRA_RUNS], help=argparse.SUPPRESS)
     ap.add_argument("--tree", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--cpu", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--warm-only", action="store_true", help=argparse.SUPPRESS)
