@@ -478,6 +478,32 @@ def _add_coupling(jac: np.ndarray, a: int, x: np.ndarray, which: int, b: int, sc
 
 
 @_compiled
+def _scatter_coupling(
+    out: np.ndarray, slots: np.ndarray, unused_slot: int, jac: np.ndarray, a: int, x: np.ndarray, xs: np.ndarray, scale: float, row: int, col: int
+) -> None:
+    """out[slots[k]] += entry k of the (row, col) 6 × 6 block scale·J_aᵀ X J_b of a pair's
+    (12, 12) block (k = 12·i + j), for X = ``x`` (3, 3) and ``xs`` = X S_b (3, 3) given: each
+    entry the sum :func:`_add_coupling` makes, written straight to its slot; entries bound for
+    ``unused_slot`` skipped."""
+    for r in range(3):
+        top = (row + r) * 12 + col
+        bottom = (row + 3 + r) * 12 + col
+        for c in range(3):
+            slot = slots[top + c]
+            if slot != unused_slot:
+                out[slot] += scale * x[r, c]
+            slot = slots[top + 3 + c]
+            if slot != unused_slot:
+                out[slot] += scale * xs[r, c]
+            slot = slots[bottom + c]
+            if slot != unused_slot:
+                out[slot] += scale * (jac[a, 0, 3 + r] * x[0, c] + jac[a, 1, 3 + r] * x[1, c] + jac[a, 2, 3 + r] * x[2, c])
+            slot = slots[bottom + 3 + c]
+            if slot != unused_slot:
+                out[slot] += scale * (jac[a, 0, 3 + r] * xs[0, c] + jac[a, 1, 3 + r] * xs[1, c] + jac[a, 2, 3 + r] * xs[2, c])
+
+
+@_compiled
 def scatter_reduced_blocks(
     out: np.ndarray,
     jac: np.ndarray,
@@ -493,6 +519,7 @@ def scatter_reduced_blocks(
     pair_blocks: np.ndarray,
     fixed_slots: np.ndarray,
     pair_slots: np.ndarray,
+    unused_slot: int,
 ) -> None:
     """Add the reduced matrix JᵀHJ's blocks into ``out`` (a dense matrix, band or sparse data,
     flat) at their slots, in ``reduced.ReducedAssembler``'s order: each module's diagonal block
@@ -502,7 +529,9 @@ def scatter_reduced_blocks(
     then, with ``both_triangles``, each of those transposed; then each vertex pair's
     (12, 12) block gᵀBg, g = [J_a, −J_b], for ``pair_ends`` (K, 2) and ``pair_blocks`` B
     (K, 3, 3). ``fixed_slots`` are the slots of the module and joint blocks, ``pair_slots``
-    (K, 144) those of the pairs (a slot repeated sums, as ``np.bincount`` would)."""
+    (K, 144) those of the pairs (a slot repeated sums, as ``np.bincount`` would). A pair's
+    entries bound for ``unused_slot`` (the band's spare slot that collects the upper triangle;
+    −1: none) are neither computed nor written."""
     n_modules = jac.shape[0] // 4
     block = np.empty((6, 6))
     stiffness = np.empty((1, 3, 3))
@@ -541,20 +570,14 @@ def scatter_reduced_blocks(
                 for b in range(6):
                     out[fixed_slots[at]] += offs[m, b, a]
                     at += 1
-    pair = np.empty((12, 12))
     for p in range(pair_ends.shape[0]):
-        for a in range(12):
-            for b in range(12):
-                pair[a, b] = 0.0
-        for side_a in range(2):  # [[J_aᵀBJ_a, −J_aᵀBJ_b], [−J_bᵀBJ_a, J_bᵀBJ_b]]
-            for side_b in range(2):
-                scale = 1.0 if side_a == side_b else -1.0
-                _add_coupling(jac, pair_ends[p, side_a], pair_blocks, p, pair_ends[p, side_b], scale, pair, 6 * side_a, 6 * side_b, xs)
-        slot = 0
-        for a in range(12):
-            for b in range(12):
-                out[pair_slots[p, slot]] += pair[a, b]
-                slot += 1
+        for side_b in range(2):  # [[J_aᵀBJ_a, −J_aᵀBJ_b], [−J_bᵀBJ_a, J_bᵀBJ_b]], a column of blocks at a time
+            b = pair_ends[p, side_b]
+            for r in range(3):
+                for c in range(3):  # B S_b, shared by the column's two blocks
+                    xs[r, c] = pair_blocks[p, r, 0] * jac[b, 0, 3 + c] + pair_blocks[p, r, 1] * jac[b, 1, 3 + c] + pair_blocks[p, r, 2] * jac[b, 2, 3 + c]
+            for side_a in range(2):
+                _scatter_coupling(out, pair_slots[p], unused_slot, jac, pair_ends[p, side_a], pair_blocks[p], xs, 1.0 if side_a == side_b else -1.0, 6 * side_a, 6 * side_b)
 
 
 @_compiled

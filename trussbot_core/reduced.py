@@ -494,6 +494,7 @@ class ReducedAssembler:
             np.ascontiguousarray(pair_blocks, dtype=float).reshape(-1, 3, 3),
             slots.fixed,
             slots.pairs.take(which, axis=0),
+            (self.kd + 1) * self.n if slots is self._band else -1,  # the band's spare slot: nothing reads it
         )
         return out
 
