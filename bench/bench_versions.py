@@ -146,6 +146,12 @@ def run_config(bench_sim: ModuleType, run: str) -> str:
     return configs.get(run, run)
 
 
+def run_plan(bench_sim: ModuleType, run: str) -> tuple[str, str]:
+    """(the paper run whose schedule and step count ``run`` takes, its config) in a version's
+    ``bench_sim``: an :data:`EXTRA_RUNS` entry as it is, else the run with :func:`run_config`."""
+    return EXTRA_RUNS.get(run, (run, run_config(bench_sim, run)))
+
+
 def iterations_taken(bench_sim: ModuleType, steps: int) -> int:
     """Newton iterations of a version's last run (its ``ITERATIONS``), or ``steps`` for a
     version from before the Newton step: one linear solve a step."""
@@ -169,7 +175,7 @@ def worker(run: str, tree: Path, steps: int | None, cpu: int | None, warm_only: 
     missing = [name for name in WORKER_NEEDS if not hasattr(bench_sim, name)]
     if missing:
         raise RuntimeError(f"its bench/bench_sim.py has no {', '.join(missing)}: the revision is older than this comparison can time")
-    paper_run, config = EXTRA_RUNS.get(run, (run, run_config(bench_sim, run)))
+    paper_run, config = run_plan(bench_sim, run)
     runner = bench_sim.run_gait if paper_run == "ring" else bench_sim.run_gripper
     count = steps if steps is not None else bench_sim.PAPER_SECONDS[paper_run][0]
     scenario = load_scenario(config)

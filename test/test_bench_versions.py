@@ -110,3 +110,13 @@ def test_a_version_from_before_the_newton_step_runs_its_own_configs_one_solve_a_
     assert bv.run_config(linear, "ring") == "ring"
     assert bv.iterations_taken(newton, 3) == 12
     assert bv.iterations_taken(linear, 1200) == 1200
+
+
+def test_the_1g_ring_runs_the_ring_schedule_on_the_default_ring_in_any_version() -> None:
+    from types import SimpleNamespace
+
+    newton = SimpleNamespace(RUN_CONFIGS={"gripper": "gripper", "ring": "ring-mm-gravity"})
+    assert bv.run_plan(newton, "ring-1g") == ("ring", "ring")
+    assert bv.run_plan(SimpleNamespace(), "ring-1g") == ("ring", "ring")
+    assert bv.run_plan(newton, "ring") == ("ring", "ring-mm-gravity")
+    assert bv.run_plan(SimpleNamespace(), "gripper") == ("gripper", "gripper")
