@@ -129,10 +129,14 @@ def test_main_job_nodes_bind_only_loopback_and_serve_every_topic(
     try:
         _spin_until(executor, lambda: all(got.values()), 90.0,
                     f"every topic (missing: {[t for t, n in got.items() if not n]})", procs, tmp_path)
-        # the recorder has found its topics and written to the bag by now (sim at 2x real time)
-        executor_end = time.monotonic() + 1.0
-        while time.monotonic() < executor_end:
-            executor.spin_once(timeout_sec=0.05)
+        # the recorder subscribes once it sees each topic's publisher (every 0.2 s): wait until the
+        # graph shows its three subscriptions, then for 40 more vertex states (1 s of the sim at
+        # 2x real time) so that the sim's writer has matched its reader and it has recorded some
+        recorded = ("/truss/vertices", "/tendon_state", "/tendon_cmd")
+        _spin_until(executor, lambda: all(any(i.node_name == "bag_recorder" for i in probe.get_subscriptions_info_by_topic(t))
+                                          for t in recorded), 60.0, "bag_recorder to subscribe", procs, tmp_path)
+        seen = got["/truss/vertices"]
+        _spin_until(executor, lambda: got["/truss/vertices"] >= seen + 40, 60.0, "40 more vertex states", procs, tmp_path)
         sockets = {name: process_tree_sockets(proc.pid) for name, proc in procs.items()}
         sockets["test process (probe)"] = bound_sockets(os.getpid())
     finally:
