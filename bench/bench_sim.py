@@ -4,7 +4,8 @@
 
 Prints four tables:
 1. the paper's runs — gripper 2311 steps, ring 1200 steps (gait on; the everting
-   ``ring-mm-gravity`` and the default ``ring`` at the paper's gravity) — wall time and steps/s,
+   ``ring-mm-gravity`` and the default ``ring`` at the paper's gravity, that one also with
+   ``friction_stick: every_move``) — wall time and steps/s,
    against the paper's MATLAB timings (25 s, 196.7 s on an i7-6700) and against a
    straightforward dense reference step of the same model run in this process (vertex-space
    12N system with the edge springs, dense numpy solve, then projection); each run once with
@@ -45,10 +46,16 @@ from trussbot_core.springs import spring_energy, spring_hessian
 PAPER_SECONDS = {"gripper": (2311, 25.0), "ring": (1200, 196.7)}
 #: The configuration each paper run uses: the ring whose gait everts (docs/ring-weight.md).
 RUN_CONFIGS = {"gripper": "gripper", "ring": "ring-mm-gravity"}
-#: Every timed paper run: (row label, paper run, config). The ring also at the paper's gravity,
-#: the default ``ring`` that ``trussbot simulate ring`` runs (preloaded band joints, torque
-#: limit, a cap of 60 iterations: docs/ring-weight.md), over the same 1200 gait steps.
-TIMED_RUNS = (("gripper", "gripper", RUN_CONFIGS["gripper"]), ("ring", "ring", RUN_CONFIGS["ring"]), ("ring at 1 g (`ring`)", "ring", "ring"))
+#: Every timed paper run: (row label, paper run, config, parameter overrides). The ring also at
+#: the paper's gravity, the default ``ring`` that ``trussbot simulate ring`` runs (preloaded band
+#: joints, torque limit, a cap of 60 iterations: docs/ring-weight.md), over the same 1200 gait
+#: steps, and with the opt-in ``friction_stick: every_move``.
+TIMED_RUNS: tuple[tuple[str, str, str, dict[str, str]], ...] = (
+    ("gripper", "gripper", RUN_CONFIGS["gripper"], {}),
+    ("ring", "ring", RUN_CONFIGS["ring"], {}),
+    ("ring at 1 g (`ring`)", "ring", "ring", {}),
+    ("ring at 1 g, `friction_stick: every_move`", "ring", "ring", {"friction_stick": "every_move"}),
+)
 
 
 class DenseReference:
@@ -150,10 +157,11 @@ def paper_runs(quick: bool) -> list[dict[str, float | str]]:
     """Each paper run with the default (linear) predictor, against MATLAB and the dense
     reference, and again with ``predictor: quadratic`` (same process, same dense reference)."""
     rows: list[dict[str, float | str]] = []
-    for name, run, config in TIMED_RUNS:
+    for name, run, config, overrides in TIMED_RUNS:
         steps, matlab = PAPER_SECONDS[run]
         runner = run_gait if run == "ring" else run_gripper
         scenario = load_scenario(config)
+        scenario = dataclasses.replace(scenario, params=scenario.params.with_overrides(**overrides))
         ref = DenseReference(scenario)
         ref_steps = 20 if quick else 60
         ref_wall = timed(partial(repeat_step, ref.step, ref_steps), repeats=1) / ref_steps * steps

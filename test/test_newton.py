@@ -110,6 +110,31 @@ def test_the_quadratic_predictor_reaches_the_same_states_in_fewer_iterations() -
     assert iterations["quadratic"] < 0.95 * iterations["linear"], iterations
 
 
+def test_friction_stick_in_every_move_reaches_the_same_states_in_fewer_iterations_on_the_1g_ring() -> None:
+    """``friction_stick: every_move`` (opt-in): the 1 g ring's sliding contacts get their stick
+    branch in every Newton move, not only on a retry. Over its first 120 gait steps every step
+    converges to the state the default's run reaches (to the tolerance's scale, 1e-7 m), in
+    fewer iterations; by default the contacts are on the retry, as before."""
+    from trussbot_core.scenarios import ring_schedule
+
+    sc = load_scenario("ring")
+    assert sc.params.friction_stick == "retry"
+    runs = {name: Simulator(replace(sc, params=sc.params.with_overrides(friction_stick=name))) for name in ("retry", "every_move")}
+    friction = {name: next(f for f in sim.forces if isinstance(f, GroundFriction)) for name, sim in runs.items()}
+    assert friction["retry"].activate_on_retry and not friction["every_move"].activate_on_retry
+    schedule = ring_schedule(sc, {})
+    iterations = {name: 0 for name in runs}
+    for k in range(120):
+        for name, sim in runs.items():
+            sim.set_tendon_lengths(schedule(k)[0])
+            info = sim.step()
+            assert info.converged, (name, k)
+            iterations[name] += info.iterations
+        assert np.abs(runs["retry"].q - runs["every_move"].q).max() < 2e-6, k
+    print(f"\nring (1 g) gait steps 1-120: {iterations} Newton iterations")
+    assert iterations["every_move"] < 0.95 * iterations["retry"], iterations
+
+
 def test_semi_smooth_tendons_reach_the_same_equilibria_in_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:
     """The ring's contracted tendons sit taut by ~0.1 µm at equilibrium: without the tendons'
     kink in the model the loop cycles across it. From the same states, the step with it ends

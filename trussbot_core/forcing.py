@@ -355,15 +355,18 @@ class GroundFriction(Force):
     """Coulomb friction (eq. 15, corrected) as an elastic-plastic spring from each ground
     contact to its anchor, the normal force lagged from the step's start
     (``forces.anchored_friction``); after the step sliding contacts drag their anchors along
-    (``forces.slid_anchors``), so a held truss does not creep. Its stick branch enters a Newton
-    move only on a retry: added to every move, contacts held at the edge of their stick range
-    toggled between stick and slip from one iteration to the next and the step stopped
-    converging (the 2-DoF truss; docs/simulator.md, step 4)."""
+    (``forces.slid_anchors``), so a held truss does not creep. By default (``friction_stick``
+    "retry") its stick branch enters a Newton move only on a retry: added to every move,
+    contacts held at the edge of their stick range toggled between stick and slip from one
+    iteration to the next and the 2-DoF truss stopped converging (docs/simulator.md, step 4).
+    "every_move" adds it to every move, which the rings converge on in fewer iterations."""
 
+    #: the default ("retry"); each instance follows its params' ``friction_stick``
     activate_on_retry = True
 
     def __init__(self, params: ModelParams, n_vertices: int) -> None:
         self.params = params
+        self.activate_on_retry = params.friction_stick == "retry"
         self.anchors = np.full((n_vertices, 2), np.nan)
         self.start = FrictionStart(np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
 

@@ -42,6 +42,8 @@ class ModelParams:
     newton_max_iter (iterations per step at most); predictor (the Newton loop's first iterate:
     "linear", every module moved on by the last step's rigid motion, or "quadratic", by the
     last two steps' motions extrapolated to second order, else the linear one; see
+    integrator); friction_stick (when a sliding ground contact's stick branch enters the Newton
+    move: "retry", only after the plain move failed its line search, or "every_move"; see
     integrator); tendon_speed (m/s, the fastest a servo winds or pays out a tendon: commanded
     lengths ramp at this speed);
     collision_d_min/d_max and ground_d_min/d_max (m, barrier ranges); ground_height (m);
@@ -72,6 +74,7 @@ class ModelParams:
     newton_tol: float = 1e-7
     newton_max_iter: int = 30
     predictor: str = "linear"
+    friction_stick: str = "retry"
     tendon_speed: float = TGY_1370A_TENDON_SPEED
     collision_d_min: float = 0.0
     collision_d_max: float = 2e-3
@@ -149,6 +152,7 @@ CHOICE_PARAMS: dict[str, tuple[str, ...]] = {
     "collision_direction": ("contact", "centroid", "witness"),
     "collision_shape": ("solid", "frame"),
     "predictor": ("linear", "quadratic"),
+    "friction_stick": ("retry", "every_move"),
 }
 
 
