@@ -89,24 +89,33 @@ def test_the_predictor_repeats_the_last_rigid_motion() -> None:
     np.testing.assert_allclose(extrapolate_motion(q0, q1, templates), move_modules(q1, xi), atol=1e-14)
 
 
+def _gait_side_by_side(config: str, param: str, values: tuple[str, str], steps: int) -> dict[str, int]:
+    """Newton iterations of ``config``'s first ``steps`` gait steps, run once with each of the
+    two ``values`` of the parameter ``param``, side by side; asserts that every step of both
+    converges and that the two runs stay at the same states (to the tolerance's scale, 1e-7 m:
+    within 2e-6 m) after each."""
+    from trussbot_core.scenarios import ring_schedule
+
+    sc = load_scenario(config)
+    runs = {value: Simulator(replace(sc, params=sc.params.with_overrides(**{param: value}))) for value in values}
+    schedule = ring_schedule(sc, {})
+    iterations = {value: 0 for value in values}
+    for k in range(steps):
+        for value, sim in runs.items():
+            sim.set_tendon_lengths(schedule(k)[0])
+            info = sim.step()
+            assert info.converged, (value, k)
+            iterations[value] += info.iterations
+        assert np.abs(runs[values[0]].q - runs[values[1]].q).max() < 2e-6, k
+    print(f"\n{config} gait steps 1-{steps}, {param}: {iterations} Newton iterations")
+    return iterations
+
+
 def test_the_quadratic_predictor_reaches_the_same_states_in_fewer_iterations() -> None:
     """The ring's gait is a smooth path: begun from the last two steps' motions extrapolated to
     second order, every one of its first 60 steps converges to the state the linear predictor's
     run reaches (to the tolerance's scale, 1e-7 m) in fewer Newton iterations."""
-    from trussbot_core.scenarios import ring_schedule
-
-    sc = load_scenario("ring-mm-gravity")
-    runs = {name: Simulator(replace(sc, params=sc.params.with_overrides(predictor=name))) for name in ("linear", "quadratic")}
-    schedule = ring_schedule(sc, {})
-    iterations = {name: 0 for name in runs}
-    for k in range(60):
-        for name, sim in runs.items():
-            sim.set_tendon_lengths(schedule(k)[0])
-            info = sim.step()
-            assert info.converged, (name, k)
-            iterations[name] += info.iterations
-        assert np.abs(runs["linear"].q - runs["quadratic"].q).max() < 2e-6, k
-    print(f"\nring-mm-gravity gait steps 1-60: {iterations} Newton iterations")
+    iterations = _gait_side_by_side("ring-mm-gravity", "predictor", ("linear", "quadratic"), 60)
     assert iterations["quadratic"] < 0.95 * iterations["linear"], iterations
 
 
@@ -115,23 +124,11 @@ def test_friction_stick_in_every_move_reaches_the_same_states_in_fewer_iteration
     branch in every Newton move, not only on a retry. Over its first 120 gait steps every step
     converges to the state the default's run reaches (to the tolerance's scale, 1e-7 m), in
     fewer iterations; by default the contacts are on the retry, as before."""
-    from trussbot_core.scenarios import ring_schedule
-
-    sc = load_scenario("ring")
-    assert sc.params.friction_stick == "retry"
-    runs = {name: Simulator(replace(sc, params=sc.params.with_overrides(friction_stick=name))) for name in ("retry", "every_move")}
-    friction = {name: next(f for f in sim.forces if isinstance(f, GroundFriction)) for name, sim in runs.items()}
-    assert friction["retry"].activate_on_retry and not friction["every_move"].activate_on_retry
-    schedule = ring_schedule(sc, {})
-    iterations = {name: 0 for name in runs}
-    for k in range(120):
-        for name, sim in runs.items():
-            sim.set_tendon_lengths(schedule(k)[0])
-            info = sim.step()
-            assert info.converged, (name, k)
-            iterations[name] += info.iterations
-        assert np.abs(runs["retry"].q - runs["every_move"].q).max() < 2e-6, k
-    print(f"\nring (1 g) gait steps 1-120: {iterations} Newton iterations")
+    params = load_scenario("ring").params
+    assert params.friction_stick == "retry"
+    assert GroundFriction(params, 4).activate_on_retry
+    assert not GroundFriction(params.with_overrides(friction_stick="every_move"), 4).activate_on_retry
+    iterations = _gait_side_by_side("ring", "friction_stick", ("retry", "every_move"), 120)
     assert iterations["every_move"] < 0.95 * iterations["retry"], iterations
 
 
