@@ -66,6 +66,12 @@ def _compiled(function: _F) -> _F:
     return cast(_F, numba.njit(cache=True, nogil=True)(function))
 
 
+def _inlined(function: _F) -> _F:
+    """:func:`_compiled`, and inlined into its compiled callers (numba's ``inline="always"``):
+    a few multiply-adds the assembly's innermost loops call."""
+    return cast(_F, numba.njit(cache=True, nogil=True, inline="always")(function))
+
+
 @_compiled
 def _open_barrier(d: float, d_min: float, d_max: float, beta_max: float) -> tuple[float, float]:
     """β and dβ/dd (1/m) of one distance ``d`` in (d_min, d_max], m: ``barrier.barrier_open``'s
@@ -461,20 +467,34 @@ def geometric_stiffness(force: np.ndarray, arms: np.ndarray) -> np.ndarray:
     return blocks
 
 
+@_inlined
+def _right_arm(x: np.ndarray, jac: np.ndarray, b: int, xs: np.ndarray) -> None:
+    """``xs`` (3, 3) = X S_b for X = ``x`` (3, 3) and vertex b's S = −[r]× (``jac``'s columns 3–5)."""
+    for r in range(3):
+        for c in range(3):
+            xs[r, c] = x[r, 0] * jac[b, 0, 3 + c] + x[r, 1] * jac[b, 1, 3 + c] + x[r, 2] * jac[b, 2, 3 + c]
+
+
+@_inlined
+def _left_arm(jac: np.ndarray, a: int, m: np.ndarray, r: int, c: int) -> float:
+    """(S_aᵀ M)[r, c] for vertex a's S = −[r]× (``jac``'s columns 3–5) and M = ``m`` (3, 3)."""
+    value: float = jac[a, 0, 3 + r] * m[0, c] + jac[a, 1, 3 + r] * m[1, c] + jac[a, 2, 3 + r] * m[2, c]
+    return value
+
+
 @_compiled
 def _add_coupling(jac: np.ndarray, a: int, x: np.ndarray, which: int, b: int, scale: float, block: np.ndarray, row: int, col: int, xs: np.ndarray) -> None:
     """block[row : row + 6, col : col + 6] += scale·J_aᵀ X J_b for vertex Jacobians J = [I, S]
     (S = −[r]×, ``jac``'s columns 3–5) and X = ``x[which]`` (3, 3): [[X, X S_b], [S_aᵀX,
     S_aᵀX S_b]]; ``xs`` (3, 3) scratch."""
+    xw = x[which]
+    _right_arm(xw, jac, b, xs)
     for r in range(3):
         for c in range(3):
-            xs[r, c] = x[which, r, 0] * jac[b, 0, 3 + c] + x[which, r, 1] * jac[b, 1, 3 + c] + x[which, r, 2] * jac[b, 2, 3 + c]
-    for r in range(3):
-        for c in range(3):
-            block[row + r, col + c] += scale * x[which, r, c]
+            block[row + r, col + c] += scale * xw[r, c]
             block[row + r, col + 3 + c] += scale * xs[r, c]
-            block[row + 3 + r, col + c] += scale * (jac[a, 0, 3 + r] * x[which, 0, c] + jac[a, 1, 3 + r] * x[which, 1, c] + jac[a, 2, 3 + r] * x[which, 2, c])
-            block[row + 3 + r, col + 3 + c] += scale * (jac[a, 0, 3 + r] * xs[0, c] + jac[a, 1, 3 + r] * xs[1, c] + jac[a, 2, 3 + r] * xs[2, c])
+            block[row + 3 + r, col + c] += scale * _left_arm(jac, a, xw, r, c)
+            block[row + 3 + r, col + 3 + c] += scale * _left_arm(jac, a, xs, r, c)
 
 
 @_compiled
@@ -482,8 +502,8 @@ def _scatter_coupling(
     out: np.ndarray, slots: np.ndarray, unused_slot: int, jac: np.ndarray, a: int, x: np.ndarray, xs: np.ndarray, scale: float, row: int, col: int
 ) -> None:
     """out[slots[k]] += entry k of the (row, col) 6 × 6 block scale·J_aᵀ X J_b of a pair's
-    (12, 12) block (k = 12·i + j), for X = ``x`` (3, 3) and ``xs`` = X S_b (3, 3) given: each
-    entry the sum :func:`_add_coupling` makes, written straight to its slot; entries bound for
+    (12, 12) block (k = 12·i + j), for X = ``x`` (3, 3) and ``xs`` = X S_b (3, 3) given: the
+    entries :func:`_add_coupling` makes, written straight to their slots; entries bound for
     ``unused_slot`` skipped."""
     for r in range(3):
         top = (row + r) * 12 + col
@@ -497,10 +517,10 @@ def _scatter_coupling(
                 out[slot] += scale * xs[r, c]
             slot = slots[bottom + c]
             if slot != unused_slot:
-                out[slot] += scale * (jac[a, 0, 3 + r] * x[0, c] + jac[a, 1, 3 + r] * x[1, c] + jac[a, 2, 3 + r] * x[2, c])
+                out[slot] += scale * _left_arm(jac, a, x, r, c)
             slot = slots[bottom + 3 + c]
             if slot != unused_slot:
-                out[slot] += scale * (jac[a, 0, 3 + r] * xs[0, c] + jac[a, 1, 3 + r] * xs[1, c] + jac[a, 2, 3 + r] * xs[2, c])
+                out[slot] += scale * _left_arm(jac, a, xs, r, c)
 
 
 @_compiled
@@ -572,10 +592,7 @@ def scatter_reduced_blocks(
                     at += 1
     for p in range(pair_ends.shape[0]):
         for side_b in range(2):  # [[J_aᵀBJ_a, −J_aᵀBJ_b], [−J_bᵀBJ_a, J_bᵀBJ_b]], a column of blocks at a time
-            b = pair_ends[p, side_b]
-            for r in range(3):
-                for c in range(3):  # B S_b, shared by the column's two blocks
-                    xs[r, c] = pair_blocks[p, r, 0] * jac[b, 0, 3 + c] + pair_blocks[p, r, 1] * jac[b, 1, 3 + c] + pair_blocks[p, r, 2] * jac[b, 2, 3 + c]
+            _right_arm(pair_blocks[p], jac, pair_ends[p, side_b], xs)  # B S_b, shared by the column's two blocks
             for side_a in range(2):
                 _scatter_coupling(out, pair_slots[p], unused_slot, jac, pair_ends[p, side_a], pair_blocks[p], xs, 1.0 if side_a == side_b else -1.0, 6 * side_a, 6 * side_b)
 
