@@ -35,7 +35,8 @@ params:
   joint_preload: 2.0       # N: the band's tension with the joint closed (estimate)
   joint_closure: 1.0e-4    # m
   tendon_max_tension: 24.9 # N: TGY-1370A stall torque / spool radius
-  newton_max_iter: 60      # the 1 g gait: 47 of 240 steps still end at this cap
+  newton_max_iter: 60      # the 1 g gait's slowest steps take up to 40 iterations
+  friction_stick: every_move  # stick branch in every Newton move: 18 % fewer iterations here (docs/simulator.md, step 4)
 tendons:
   - {name: pair1_a, a: [8, 3], b: [19, 3], min_length: 0.005, max_length: 0.3}
   - {name: pair1_b, a: [19, 3], b: [30, 3], min_length: 0.005, max_length: 0.3}

@@ -25,6 +25,7 @@ params:
   joint_closure: 1.0e-4    # m
   tendon_max_tension: 24.9 # N: TGY-1370A stall torque / spool radius
   collision_shape: frame
+  friction_stick: every_move  # as ring31.yaml: fewer iterations on the rings (docs/simulator.md, step 4)
 tendons:
   - {name: pair1_a, a: [8, 3], b: [19, 3], min_length: 0.005, max_length: 0.3}
   - {name: pair1_b, a: [19, 3], b: [30, 3], min_length: 0.005, max_length: 0.3}

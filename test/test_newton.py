@@ -120,14 +120,15 @@ def test_the_quadratic_predictor_reaches_the_same_states_in_fewer_iterations() -
 
 
 def test_friction_stick_in_every_move_reaches_the_same_states_in_fewer_iterations_on_the_1g_ring() -> None:
-    """``friction_stick: every_move`` (opt-in): the 1 g ring's sliding contacts get their stick
-    branch in every Newton move, not only on a retry. Over its first 120 gait steps every step
-    converges to the state the default's run reaches (to the tolerance's scale, 1e-7 m), in
-    fewer iterations; by default the contacts are on the retry, as before."""
+    """``friction_stick: every_move`` (the rings' configs; the default is ``retry``): the 1 g
+    ring's sliding contacts get their stick branch in every Newton move, not only on a retry.
+    Over its first 120 gait steps every step converges to the state the retry's run reaches (to
+    the tolerance's scale, 1e-7 m), in fewer iterations."""
+    assert ModelParams().friction_stick == "retry"
     params = load_scenario("ring").params
-    assert params.friction_stick == "retry"
-    assert GroundFriction(params, 4).activate_on_retry
-    assert not GroundFriction(params.with_overrides(friction_stick="every_move"), 4).activate_on_retry
+    assert params.friction_stick == "every_move"
+    assert not GroundFriction(params, 4).activate_on_retry
+    assert GroundFriction(params.with_overrides(friction_stick="retry"), 4).activate_on_retry
     iterations = _gait_side_by_side("ring", "friction_stick", ("retry", "every_move"), 120)
     assert iterations["every_move"] < 0.95 * iterations["retry"], iterations
 
