@@ -5,7 +5,8 @@
 Prints four tables:
 1. the paper's runs — gripper 2311 steps, ring 1200 steps (gait on; the everting
    ``ring-mm-gravity`` and the default ``ring`` at the paper's gravity, that one also with
-   ``friction_stick: retry`` instead of the rings' ``every_move``) — wall time and steps/s,
+   ``chord_moves: 0`` or ``friction_stick: retry`` instead of the rings' settings) — wall time
+   and steps/s,
    against the paper's MATLAB timings (25 s, 196.7 s on an i7-6700) and against a
    straightforward dense reference step of the same model run in this process (vertex-space
    12N system with the edge springs, dense numpy solve, then projection); each run once with
@@ -49,12 +50,13 @@ RUN_CONFIGS = {"gripper": "gripper", "ring": "ring-mm-gravity"}
 #: Every timed paper run: (row label, paper run, config, parameter overrides). The ring also at
 #: the paper's gravity, the default ``ring`` that ``trussbot simulate ring`` runs (preloaded band
 #: joints, torque limit, a cap of 60 iterations: docs/ring-weight.md), over the same 1200 gait
-#: steps, and with ``friction_stick: retry`` (the default elsewhere) instead of the rings'
-#: ``every_move``, for the iterations that choice saves.
-TIMED_RUNS: tuple[tuple[str, str, str, dict[str, str]], ...] = (
+#: steps, and with ``chord_moves: 0`` or ``friction_stick: retry`` (the defaults elsewhere)
+#: instead of the rings' 3 and ``every_move``, for the iterations each choice saves.
+TIMED_RUNS: tuple[tuple[str, str, str, dict[str, str | int]], ...] = (
     ("gripper", "gripper", RUN_CONFIGS["gripper"], {}),
     ("ring", "ring", RUN_CONFIGS["ring"], {}),
     ("ring at 1 g (`ring`)", "ring", "ring", {}),
+    ("ring at 1 g, `chord_moves: 0`", "ring", "ring", {"chord_moves": 0}),
     ("ring at 1 g, `friction_stick: retry`", "ring", "ring", {"friction_stick": "retry"}),
 )
 

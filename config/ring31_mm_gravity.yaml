@@ -29,6 +29,7 @@ params:
   gravity: 0.00981         # m/s^2 = 9.81 mm/s^2
   tendon_speed: 0.1       # m/s: see the header
   friction_stick: every_move  # as ring31.yaml: fewer iterations on the rings (docs/simulator.md, step 4)
+  chord_moves: 3           # moves with the last step's factorization first (docs/simulator.md, step 0)
 tendons:
   - {name: pair1_a, a: [8, 3], b: [19, 3], min_length: 0.005, max_length: 0.3}
   - {name: pair1_b, a: [19, 3], b: [30, 3], min_length: 0.005, max_length: 0.3}

@@ -12,7 +12,7 @@ from trussbot_core import forcing
 from trussbot_core.config import load_scenario
 from trussbot_core.forcing import STICK_STIFFNESS, FrictionStart, GroundFriction, Tendons
 from trussbot_core.integrator import Simulator
-from trussbot_core.params import ModelParams
+from trussbot_core.params import ModelParams, ParamError
 from trussbot_core.reduced import RigidFrame
 from trussbot_core.rigid import extrapolate_motion, move_modules, project_modules, regular_template
 
@@ -89,7 +89,7 @@ def test_the_predictor_repeats_the_last_rigid_motion() -> None:
     np.testing.assert_allclose(extrapolate_motion(q0, q1, templates), move_modules(q1, xi), atol=1e-14)
 
 
-def _gait_side_by_side(config: str, param: str, values: tuple[str, str], steps: int) -> dict[str, int]:
+def _gait_side_by_side(config: str, param: str, values: tuple[str | int, str | int], steps: int) -> dict[str | int, int]:
     """Newton iterations of ``config``'s first ``steps`` gait steps, run once with each of the
     two ``values`` of the parameter ``param``, side by side; asserts that every step of both
     converges and that the two runs stay at the same states (to the tolerance's scale, 1e-7 m:
@@ -131,6 +131,47 @@ def test_friction_stick_in_every_move_reaches_the_same_states_in_fewer_iteration
     assert GroundFriction(params.with_overrides(friction_stick="retry"), 4).activate_on_retry
     iterations = _gait_side_by_side("ring", "friction_stick", ("retry", "every_move"), 120)
     assert iterations["every_move"] < 0.95 * iterations["retry"], iterations
+
+
+def test_chord_moves_reach_the_same_states_in_fewer_newton_iterations_on_the_1g_ring() -> None:
+    """``chord_moves: 3`` (the rings' configs; default 0): up to three moves with the last
+    step's factorization before the Newton loop. Over the 1 g ring's first 120 gait steps every
+    step still converges (the loop's own test) to the state the run without them reaches, in
+    fewer Newton iterations; no step keeps more than three, and every kept one lowered E."""
+    assert ModelParams().chord_moves == 0
+    assert load_scenario("ring").params.chord_moves == 3
+    for bad in (-1, 1.5, 101):
+        with pytest.raises(ParamError, match="chord_moves"):
+            ModelParams().with_overrides(chord_moves=bad)
+    iterations = _gait_side_by_side("ring", "chord_moves", (0, 3), 120)
+    assert iterations[3] < 0.9 * iterations[0], iterations
+
+
+def test_chord_moves_are_bounded_and_each_lowers_the_energy() -> None:
+    """The chord moves of a step lowered E (each kept one met Armijo's condition, the collision
+    forces entering as their work), at most ``chord_moves`` are kept in a step, and the first
+    step (no factorization kept yet) takes none."""
+    from trussbot_core.newton import Iterate, energy_change
+    from trussbot_core.scenarios import ring_schedule
+
+    sc = load_scenario("ring")
+    sim = Simulator(sc)
+    schedule = ring_schedule(sc, {})
+    changes: list[float] = []
+    original = sim._chord_moves
+
+    def recorded(it: Iterate) -> tuple[Iterate, int]:
+        out, kept = original(it)
+        changes.append(energy_change(it, out))
+        return out, kept
+
+    sim._chord_moves = recorded  # type: ignore[method-assign]
+    kept = []
+    for k in range(60):
+        sim.set_tendon_lengths(schedule(k)[0])
+        kept.append(sim.step().chord_moves)
+    assert kept[0] == 0 and max(kept) <= 3 and sum(kept) > 0, kept
+    assert max(changes) <= 0.0, max(changes)
 
 
 def test_semi_smooth_tendons_reach_the_same_equilibria_in_fewer_iterations(monkeypatch: pytest.MonkeyPatch) -> None:

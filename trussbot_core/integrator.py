@@ -11,7 +11,9 @@ module, δp = δt + δθ × (p − c) to first order, p = c + δt + exp(δθ)(p 
 0. A start at rest (its update under the last step's factorization below a tenth of
    ``newton_tol``: ``_update_at_rest``) ends the step at once. Otherwise the first iterate
    extrapolates the last step's rigid motion when that lowers E (``_predicted_start``), else
-   it is q₀.
+   it is q₀. With ``chord_moves`` > 0, up to that many moves from there are solved with the
+   last step's factorization (one solve and one evaluation each, no assembly), each kept only
+   if it meets Armijo's condition at its full capped length (``_chord_moves``).
 1. At the iterate q: the total force F = −∇E (V, 3) and the residual r = JᵀF (6N,).
 2. Hessian H = Jᵀ(K_joint + H_t + H_n + S_f + (b/dt)·I)J + H_c + G: joint springs (exact),
    taut tendons with their tension's geometric term (exact), the ground barrier, the friction
@@ -117,8 +119,9 @@ class StepInfo:
     """Diagnostics of one step. Lengths m, forces N, energy J. ``collision_pairs``: module pairs
     within the barrier range d_max; ``min_collision_distance``: the smallest distance over the
     broad-phase candidates (exact below d_max; beyond it possibly a separating-axis lower bound;
-    inf without candidates). ``iterations``: Newton iterations taken; ``residual``: the largest
-    vertex move of the last Newton update, m (≤ ``newton_tol`` when ``converged``)."""
+    inf without candidates). ``iterations``: Newton iterations taken; ``chord_moves``: moves
+    taken before them with the last step's factorization; ``residual``: the largest vertex move
+    of the last Newton update, m (≤ ``newton_tol`` when ``converged``)."""
 
     step: int
     time: float
@@ -132,6 +135,7 @@ class StepInfo:
     iterations: int = 0
     residual: float = 0.0
     converged: bool = True
+    chord_moves: int = 0
 
 
 class Simulator:
@@ -506,8 +510,11 @@ class Simulator:
         it = self._evaluate(q0)
         update = self._update_at_rest(it)
         converged = update <= REST_FRACTION * p.newton_tol
+        chords = 0
         if not converged:
             it = self._predicted_start(it)
+            if p.chord_moves:
+                it, chords = self._chord_moves(it)
         iterations = 0
         while not converged and iterations < p.newton_max_iter:
             iterations += 1
@@ -528,7 +535,7 @@ class Simulator:
         self._older_q, self._previous_q, self._q = self._previous_q, q0, q_new
         self.steps += 1
         self.time = self.steps * p.dt
-        self.last_info = self._step_info(it, q0, max_gap, iterations, update, converged)
+        self.last_info = self._step_info(it, q0, max_gap, iterations, update, converged, chords)
         return self.last_info
 
     def _update_at_rest(self, start: Iterate) -> float:
@@ -563,6 +570,25 @@ class Simulator:
         taken = self._lower_start(start, guess)
         return start if taken is None else taken
 
+    def _chord_moves(self, it: Iterate) -> tuple[Iterate, int]:
+        """The iterate after at most ``chord_moves`` moves from ``it`` solved with the last
+        step's factorization, and how many were kept (a chord method: the matrix of the nearby
+        state the last step converged to, no assembly, no factorization). Each move is capped
+        as a Newton move (:meth:`_move_length`) and kept only if it meets Armijo's condition at
+        that length; the first that does not hands over to the Newton loop. None are tried
+        without a kept factorization or with global low-rank terms (as :meth:`_update_at_rest`)."""
+        factorization = self._last_factorization
+        if factorization is None or self._mode.mode is not None:
+            return it, 0
+        kept = 0
+        while kept < self.params.chord_moves:
+            xi = np.asarray(factorization.solve(it.reduced_force))
+            trial, accepted = self._line_search(it, xi, self._move_length(it, xi)[1], halvings=0)
+            if not accepted:
+                break
+            it, kept = trial, kept + 1
+        return it, kept
+
     def _lower_start(self, start: Iterate, guess: np.ndarray) -> Iterate | None:
         """The iterate at ``guess`` (4N, 3) if the move there from ``start`` closes no collision
         gap by more than half and lowers the energy, else None."""
@@ -572,7 +598,7 @@ class Simulator:
         trial = self._evaluate(guess)
         return trial if energy_change(start, trial) < 0.0 else None
 
-    def _step_info(self, it: Iterate, q0: np.ndarray, max_gap: float, iterations: int, update: float, converged: bool) -> StepInfo:
+    def _step_info(self, it: Iterate, q0: np.ndarray, max_gap: float, iterations: int, update: float, converged: bool, chords: int = 0) -> StepInfo:
         """The diagnostics of a step from ``q0`` that ended at the iterate ``it``."""
         contact = self._contact_state(it)
         friction = None if self._friction is None else it.terms[self.forces.index(self._friction)].data
@@ -589,6 +615,7 @@ class Simulator:
             iterations=iterations,
             residual=update,
             converged=converged,
+            chord_moves=chords,
         )
 
     def _spring_energy(self, it: Iterate) -> float:
@@ -615,14 +642,14 @@ class Simulator:
         scale *= self._collision_step_limit(it.q, dq if scale == 1.0 else scale * dq, None if contact is None else contact.result)
         return update, scale
 
-    def _line_search(self, it: Iterate, xi: np.ndarray, scale: float) -> tuple[Iterate, bool]:
-        """:func:`~trussbot_core.newton.line_search` along ``xi`` from ``it``, each trial the
-        exact rigid motion projected onto the templates."""
+    def _line_search(self, it: Iterate, xi: np.ndarray, scale: float, halvings: int = LINE_SEARCH_HALVINGS) -> tuple[Iterate, bool]:
+        """:func:`~trussbot_core.newton.line_search` along ``xi`` from ``it`` (at most
+        ``halvings`` halvings), each trial the exact rigid motion projected onto the templates."""
 
         def trial(step: np.ndarray) -> Iterate:
             return self._evaluate(move_and_project(it.frame, step, self._templates, self._template_scales))
 
-        return line_search(it, xi, scale, LINE_SEARCH_HALVINGS, trial)
+        return line_search(it, xi, scale, halvings, trial)
 
     def _check(self, q: np.ndarray) -> float:
         """Raise SimulationDiverged on a meaningless state; return the largest joint gap (m)."""

@@ -44,7 +44,9 @@ class ModelParams:
     last two steps' motions extrapolated to second order, else the linear one; see
     integrator); friction_stick (when a sliding ground contact's stick branch enters the Newton
     move: "retry", only after the plain move failed its line search, or "every_move"; see
-    integrator); tendon_speed (m/s, the fastest a servo winds or pays out a tendon: commanded
+    integrator); chord_moves (at most this many moves at a step's start solved with the last
+    step's factorization, each kept only if it meets Armijo's condition at its full length,
+    before the Newton loop; 0 = none; see integrator); tendon_speed (m/s, the fastest a servo winds or pays out a tendon: commanded
     lengths ramp at this speed);
     collision_d_min/d_max and ground_d_min/d_max (m, barrier ranges); ground_height (m);
     collision_direction ("contact": the contact normal at the closest points, the gradient of
@@ -75,6 +77,7 @@ class ModelParams:
     newton_max_iter: int = 30
     predictor: str = "linear"
     friction_stick: str = "retry"
+    chord_moves: int = 0
     tendon_speed: float = TGY_1370A_TENDON_SPEED
     collision_d_min: float = 0.0
     collision_d_max: float = 2e-3
@@ -129,6 +132,7 @@ PARAM_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "max_step": (0.0, 1.0, False),
     "newton_tol": (0.0, 1.0, False),
     "newton_max_iter": (1, 10000, True),
+    "chord_moves": (0, 100, True),
     "tendon_speed": (0.0, 1e3, False),
     "collision_d_min": (0.0, 1.0, True),
     "collision_d_max": (0.0, 1.0, False),

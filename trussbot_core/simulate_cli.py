@@ -146,15 +146,16 @@ class RunRecord:
         self.completed = False
         self.reason = "running"
         self.last_checkpoint = time.perf_counter()
-        #: per step: Newton iterations, final update (m), converged
-        self.newton: list[tuple[int, float, bool]] = []
+        #: per step: Newton iterations, final update (m), converged, chord moves
+        self.newton: list[tuple[int, float, bool, int]] = []
 
     def add_step(self, info: Any) -> None:
         """Record one step's Newton statistics (a ``StepInfo``)."""
-        self.newton.append((info.iterations, info.residual, info.converged))
+        self.newton.append((info.iterations, info.residual, info.converged, info.chord_moves))
 
     def newton_summary(self) -> dict[str, Any]:
-        """Iterations per step (mean, max), the largest final update (m) and the unconverged steps."""
+        """Iterations per step (mean, max), chord moves per step (mean), the largest final update
+        (m) and the unconverged steps."""
         if not self.newton:
             return {"steps": 0}
         its = np.array([n[0] for n in self.newton])
@@ -162,6 +163,7 @@ class RunRecord:
         return {
             "iterations_mean": float(its.mean()),
             "iterations_max": int(its.max()),
+            "chord_moves_mean": float(np.mean([n[3] for n in self.newton])),
             "final_update_max_m": float(res.max()),
             "final_update_median_m": float(np.median(res)),
             "unconverged_steps": int(sum(not n[2] for n in self.newton)),
@@ -353,7 +355,8 @@ def _print_summary(s: dict[str, Any], out: Path, figures: list[str], bag: Path |
     print(f"{s['experiment']}: {s['steps']} steps in {s['wall_time_s']:.2f} s ({status})")
     newton = s.get("newton", {})
     if newton.get("iterations_mean") is not None:
-        print(f"  Newton: {newton['iterations_mean']:.1f} iterations per step (max {newton['iterations_max']}), {newton['unconverged_steps']} steps at the cap of {newton['max_iterations']}")
+        chords = f" after {newton['chord_moves_mean']:.1f} chord moves" if newton.get("chord_moves_mean") else ""
+        print(f"  Newton: {newton['iterations_mean']:.1f} iterations per step{chords} (max {newton['iterations_max']}), {newton['unconverged_steps']} steps at the cap of {newton['max_iterations']}")
     for line in experiments.get(s["experiment"]).summary_lines(s):
         print(line)
     print(f"  wrote {out / 'summary.json'}, {out / 'trajectory.npz'}" + "".join(f", {f}" for f in figures) + (f"; bag {bag}" if bag else ""))
