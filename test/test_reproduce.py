@@ -137,3 +137,19 @@ def test_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:
     assert "no-such-claim" in capsys.readouterr().err
     assert main(["simulate", "gripper", "--out", "/tmp/x-never-sim", "--animate", "x.avi"]) == 2
     assert "--animate" in capsys.readouterr().err
+
+
+def test_run_time_claims_count_the_chord_moves_where_a_run_takes_them() -> None:
+    """A timed run's text gives its Newton iterations per step, and the chord moves before them
+    where its configuration takes any (the rings'), so the iteration count is not read alone;
+    the paper's budget decides the verdict on the run's own wall time."""
+    from trussbot_core.reproduce.claims import _run_time
+
+    ring = {"wall_time_s": 2.0, "steps": 1200, "newton": {"iterations_mean": 5.02, "chord_moves_mean": 2.12, "at_cap": 0}}
+    gripper = {"wall_time_s": 0.8, "steps": 2311, "newton": {"iterations_mean": 2.03, "chord_moves_mean": 0.0, "at_cap": 7}}
+    slow = {**ring, "wall_time_s": 300.0}
+    ring_outcome = _run_time(ring, 1200, 196.7, "")
+    assert ring_outcome.ours == "2.0 s for 1200 steps; Newton 5.0 iterations/step after 2.1 chord moves"
+    assert ring_outcome.verdict == "reproduced"
+    assert _run_time(gripper, 2311, 25.0, "").ours == "0.8 s for 2311 steps; Newton 2.0 iterations/step"
+    assert _run_time(slow, 1200, 196.7, "").verdict == "differs"

@@ -92,6 +92,7 @@ def run(config: str, cycles: int, max_iter: int, settings: dict[str, Any] | None
         "largest_tension_N": round(max(tensions), 2) if tensions else None,
         "steps_at_iteration_cap": sum(i.iterations >= max_iter and not i.converged for i in infos),
         "iterations_mean": round(float(np.mean([i.iterations for i in infos])), 1) if infos else None,
+        "chord_moves_mean": round(float(np.mean([i.chord_moves for i in infos])), 1) if infos else None,
         **({"solid_min_distance_mm": round(1e3 * min(solid_gaps), 2), "steps_solids_overlap": sum(g < 0 for g in solid_gaps)} if solid_gaps else {}),
         "completed": result.completed,
         "wall_s": round(time.perf_counter() - started, 1),

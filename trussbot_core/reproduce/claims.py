@@ -199,6 +199,8 @@ def _run_time(run: dict[str, Any], paper_steps: int, paper_s: float, note: str) 
     total = per_step * paper_steps
     ours = f"{total:.1f} s for {paper_steps} steps" + ("" if run["steps"] == paper_steps else f" (from {run['steps']} steps: {1e3 * per_step:.1f} ms/step)")
     ours += f"; Newton {run['newton']['iterations_mean']:.1f} iterations/step"
+    if run["newton"].get("chord_moves_mean"):
+        ours += f" after {run['newton']['chord_moves_mean']:.1f} chord moves"
     return Outcome(REPRODUCED if total <= paper_s else DIFFERS, ours, {"seconds_for_paper_steps": total, "ms_per_step": 1e3 * per_step, "newton": run["newton"]}, note=note)
 
 

@@ -88,20 +88,26 @@ def _steps_flag(budget: Budget, steps: int, paper: int) -> str:
 
 
 class _Newton:
-    """on_step callback collecting Newton iterations per step."""
+    """on_step callback collecting Newton iterations and chord moves per step."""
 
     def __init__(self) -> None:
         self.iterations: list[int] = []
+        self.chord_moves: list[int] = []
         self.cap = 0  # the run's newton_max_iter, read from its simulator
 
     def __call__(self, sim: Any, k: int, total: int, phase: str) -> None:
         self.cap = int(sim.params.newton_max_iter)
         if sim.last_info is not None:
             self.iterations.append(int(sim.last_info.iterations))
+            self.chord_moves.append(int(sim.last_info.chord_moves))
 
     def summary(self) -> dict[str, Any]:
         its = np.asarray(self.iterations)
-        return {"iterations_mean": float(its.mean()) if its.size else None, "at_cap": int((its >= self.cap).sum()) if its.size else 0}
+        return {
+            "iterations_mean": float(its.mean()) if its.size else None,
+            "chord_moves_mean": float(np.mean(self.chord_moves)) if its.size else None,
+            "at_cap": int((its >= self.cap).sum()) if its.size else 0,
+        }
 
 
 def _strip(metrics: dict[str, Any]) -> dict[str, Any]:
