@@ -46,8 +46,8 @@ class ModelParams:
     move: "retry", only after the plain move failed its line search, or "every_move"; see
     integrator); chord_moves (at most this many moves at a step's start solved with the last
     step's factorization, each kept only if it meets Armijo's condition at its full length,
-    before the Newton loop; 0 = none; see integrator); tendon_speed (m/s, the fastest a servo winds or pays out a tendon: commanded
-    lengths ramp at this speed);
+    before the Newton loop; 0 = none; see integrator); tendon_speed (m/s, the fastest a servo
+    winds or pays out a tendon: commanded lengths ramp at this speed);
     collision_d_min/d_max and ground_d_min/d_max (m, barrier ranges); ground_height (m);
     collision_direction ("contact": the contact normal at the closest points, the gradient of
     the gap; "centroid": the paper's eq. 8 along the centroid axis; see collision);
