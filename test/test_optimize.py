@@ -71,6 +71,25 @@ def test_improves_a_poor_start(uninterrupted: Any) -> None:
     assert len((out / "history.csv").read_text().splitlines()) == 9
 
 
+def test_each_search_scatters_its_problem_under_a_key_of_its_own(client: Any, poor_space: ParameterSpace, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An interrupted search cancels its scattered problem as it ends; the search resumed on the
+    same client must not get that key back (by content hash it would, and a cancel still being
+    processed then lost its evaluations' input: CI saw generation 1 come back without scores)."""
+    keys: list[str] = []
+    scatter = client.scatter
+
+    def recording(*args: Any, **kwargs: Any) -> Any:
+        future = scatter(*args, **kwargs)
+        keys.append(future.key)
+        return future
+
+    monkeypatch.setattr(client, "scatter", recording)
+    run_search(SETTINGS, 8, tmp_path, client, space=poor_space, progress=False, stop_after_generations=1)
+    resumed = run_search(SETTINGS, 8, tmp_path, client, space=poor_space, progress=False, resume=True)
+    assert len(keys) == 2 and keys[0] != keys[1], keys
+    assert all(r.score is not None for r in resumed.state.records), [r.error for r in resumed.state.records]
+
+
 def test_resume_after_interrupt_is_identical(client: Any, poor_space: ParameterSpace, uninterrupted: Any, tmp_path: Path) -> None:
     part = run_search(SETTINGS, 8, tmp_path, client, space=poor_space, progress=False, stop_after_generations=1)
     assert len(part.state.records) == 4 and not part.completed

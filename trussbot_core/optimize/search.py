@@ -224,7 +224,10 @@ def run_search(
     else:
         state = new_state(settings, problem.space, problem.data)
     meta = {"objective": settings.objective, "config": problem.source, "seed": settings.seed, "settings": settings.identity(), "parameters": [asdict(p) for p in problem.space.parameters]}
-    shared = client.scatter(problem, broadcast=True)
+    # a key of its own (hash=False): with the default content hash, a search resumed on the same
+    # client scatters the same key that the interrupted one's ``client.cancel`` is still
+    # releasing, and its evaluations then fail on lost data
+    shared = client.scatter(problem, broadcast=True, hash=False)
     bar = None
     if progress:
         import sys
