@@ -196,6 +196,40 @@ def test_anchored_friction_is_the_numpy_form() -> None:
     assert energy == pytest.approx(ref.energy, rel=1e-14)
 
 
+def _sliding_back_numpy(at: np.ndarray, slipping: np.ndarray, centre: np.ndarray, r: np.ndarray, anchors: np.ndarray, caps: np.ndarray, dq: np.ndarray, k_f: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The numpy form of ``compiled.sliding_back`` (GroundFriction.activations before it was compiled)."""
+    sliding = slipping.nonzero()[0]
+    vertices = at.take(sliding)
+    slip = (centre.take(vertices // 4, axis=0) + r.take(vertices, axis=0))[:, :2] - anchors.take(sliding, axis=0)
+    size = np.sqrt(np.einsum("ck,ck->c", slip, slip))
+    hat = slip / size[:, None]
+    reach = caps.take(sliding) / k_f
+    back = size + np.einsum("ck,ck->c", hat, dq.take(vertices, axis=0)[:, :2]) < reach
+    return vertices[back], hat[back], size[back] - reach[back]
+
+
+def test_sliding_back_is_the_numpy_form() -> None:
+    """The sliding contacts a move takes back to (or through) their stick range: the same
+    contacts, directions and offsets to the bit, on moves that take some back and leave others."""
+    rng = np.random.default_rng(5)
+    q = rng.normal(scale=1e-2, size=(40, 3))
+    frame = RigidFrame(q)
+    at = np.sort(rng.choice(40, size=16, replace=False)).astype(np.int64)
+    caps = rng.uniform(0.1, 1.0, size=16)
+    k_f = 1e4
+    planar = (frame.centre[at // 4] + frame.r[at])[:, :2]
+    direction = rng.normal(size=(16, 2))
+    direction /= np.linalg.norm(direction, axis=1)[:, None]
+    anchors = planar - direction * (caps / k_f * rng.uniform(0.5, 3.0, size=16))[:, None]  # some within the range, most beyond
+    slipping = np.linalg.norm(planar - anchors, axis=1) > caps / k_f
+    dq = rng.normal(scale=2e-4, size=(40, 3))
+    got = compiled.sliding_back(at, slipping, frame.centre, frame.r, anchors, caps, dq, k_f)
+    want = _sliding_back_numpy(at, slipping, frame.centre, frame.r, anchors, caps, dq, k_f)
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert 0 < len(got[0]) < slipping.sum() < 16  # some taken back, some not; some sticking
+
+
 @pytest.mark.parametrize("scale", [0.0, 1e-9, 1e-4, 9e-4, 2e-3, 0.3, 3.0])
 def test_rotation_is_scipys_rotvec(scale: float) -> None:
     """Both branches of the quaternion's scale (the series below 1e-3 rad)."""

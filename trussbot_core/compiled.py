@@ -48,6 +48,7 @@ __all__ = [
     "quadratic_extrapolation",
     "rigid_frame",
     "scatter_reduced_blocks",
+    "sliding_back",
     "split_far_pairs",
     "state_extent",
     "stretched_slack",
@@ -236,6 +237,39 @@ def anchored_friction(
         total[v, 0] += forces[k, 0]
         total[v, 1] += forces[k, 1]
     return forces, hessian, energy, slipping
+
+
+@_compiled
+def sliding_back(
+    at: np.ndarray, slipping: np.ndarray, centre: np.ndarray, r: np.ndarray, anchors: np.ndarray, caps: np.ndarray, dq: np.ndarray, k_f: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sliding contacts (those of ``at`` (C,) with ``slipping`` (C,) bool) that the move
+    ``dq`` (V, 3) m would take back along their slip û to within the stick range caps / k_f of
+    their ``anchors`` (C, 2) m, or through it, each at its point c + r of the rigid frame
+    (``centre`` (N, 3), ``r`` (V, 3) m): their vertices (K,), û (K, 2) and the offsets s − u₀
+    (K,) m (``forcing.GroundFriction.activations``; its numpy form, to the bit, in
+    test/test_compiled.py)."""
+    n_c = at.shape[0]
+    vertices = np.empty(n_c, np.int64)
+    hats = np.empty((n_c, 2))
+    offsets = np.empty(n_c)
+    n = 0
+    for k in range(n_c):
+        if not slipping[k]:
+            continue
+        v = at[k]
+        m = v // 4
+        s0 = (centre[m, 0] + r[v, 0]) - anchors[k, 0]
+        s1 = (centre[m, 1] + r[v, 1]) - anchors[k, 1]
+        size = math.sqrt(s0 * s0 + s1 * s1)
+        h0, h1 = s0 / size, s1 / size
+        reach = caps[k] / k_f
+        if size + (h0 * dq[v, 0] + h1 * dq[v, 1]) < reach:
+            vertices[n] = v
+            hats[n, 0], hats[n, 1] = h0, h1
+            offsets[n] = size - reach
+            n += 1
+    return vertices[:n], hats[:n], offsets[:n]
 
 
 @_compiled

@@ -404,19 +404,12 @@ class GroundFriction(Force):
         if friction is None or not friction.slipping.any():
             return None
         s = self.start
-        sliding = friction.slipping.nonzero()[0]
-        at = s.at.take(sliding)
-        planar = (frame.centre.take(at // 4, axis=0) + frame.r.take(at, axis=0))[:, :2]
-        slip = planar - s.anchors.take(sliding, axis=0)
-        size = np.sqrt(np.einsum("ck,ck->c", slip, slip))
-        hat = slip / size[:, None]
-        reach = s.caps.take(sliding) / STICK_STIFFNESS
-        back = size + np.einsum("ck,ck->c", hat, dq.take(at, axis=0)[:, :2]) < reach
-        if not back.any():
+        vertices, hats, offsets = compiled.sliding_back(s.at, friction.slipping, frame.centre, frame.r, s.anchors, s.caps, np.ascontiguousarray(dq, dtype=float), STICK_STIFFNESS)
+        if not len(vertices):
             return None
-        directions = np.zeros((int(back.sum()), 3))
-        directions[:, :2] = hat[back]
-        return Activation(frame.direction_rows(at[back], directions), np.full(len(directions), STICK_STIFFNESS), size[back] - reach[back])
+        directions = np.zeros((len(vertices), 3))
+        directions[:, :2] = hats
+        return Activation(frame.direction_rows(vertices, directions), np.full(len(vertices), STICK_STIFFNESS), offsets)
 
     def end_step(self, q: np.ndarray) -> None:
         """Contacts that slid drag their anchors along (to the stick range), vertices off the
