@@ -137,7 +137,7 @@ def test_chord_moves_reach_the_same_states_in_fewer_newton_iterations_on_the_1g_
     """``chord_moves: 3`` (the rings' configs; default 0): up to three moves with the last
     step's factorization before the Newton loop. Over the 1 g ring's first 120 gait steps every
     step still converges (the loop's own test) to the state the run without them reaches, in
-    fewer Newton iterations; no step keeps more than three, and every kept one lowered E."""
+    fewer Newton iterations; the parameter refuses what is not a count in its range."""
     assert ModelParams().chord_moves == 0
     assert load_scenario("ring").params.chord_moves == 3
     for bad in (-1, 1.5, 101):
