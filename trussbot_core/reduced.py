@@ -326,6 +326,9 @@ class ReducedAssembler:
         self._band: _Slots | None = None
         order, width = band_order(np.column_stack([ji, jj]), n_modules)
         self.kd = 6 * width + 5
+        #: the band's spare slot, after its (kd + 1)·n values: the upper-triangle entries the
+        #: assembly writes go there, and nothing reads it
+        self._spare_slot = (self.kd + 1) * n
         self.banded = (self.kd + 1) * BANDED_RATIO <= n
         if self.banded:
             position = np.empty(n_modules, np.int64)
@@ -400,7 +403,7 @@ class ReducedAssembler:
         upper-triangle entries go to the spare slot (kd + 1)·n."""
         n = self.n
         i, j = self._dof_position[keys // n], self._dof_position[keys % n]
-        return np.where(i >= j, (i - j) * n + j, (self.kd + 1) * n)
+        return np.where(i >= j, (i - j) * n + j, self._spare_slot)
 
     def _assemble_banded(
         self,
@@ -439,7 +442,7 @@ class ReducedAssembler:
             own = np.zeros((self.n // 6, 6, 6)) if module_blocks is None else np.array(module_blocks, dtype=float, order="C")
             compiled.add_split_rank_one(own, np.ascontiguousarray(pairs, dtype=np.int64), np.ascontiguousarray(grads, dtype=float), np.ascontiguousarray(k, dtype=float))
             module_blocks = own
-        band = self._scatter(frame, pair_blocks, which, diag_blocks, self._band, (self.kd + 1) * self.n + 1, module_blocks, joint_blocks)
+        band = self._scatter(frame, pair_blocks, which, diag_blocks, self._band, self._spare_slot + 1, module_blocks, joint_blocks)
         if rank_one is not None:
             pairs, grads, k = rank_one
             single = 3 * len(far_at) + np.arange(len(k))
@@ -494,7 +497,7 @@ class ReducedAssembler:
             np.ascontiguousarray(pair_blocks, dtype=float).reshape(-1, 3, 3),
             slots.fixed,
             slots.pairs.take(which, axis=0),
-            (self.kd + 1) * self.n if slots is self._band else -1,  # the band's spare slot: nothing reads it
+            self._spare_slot if slots is self._band else -1,
         )
         return out
 
