@@ -169,6 +169,34 @@ def test_a_shift_series_is_the_first_definite_of_jt_h_j_plus_sigma_jt_j(banded: 
         assembler.assemble(frame, blocks, diag, module_blocks=modules, shifts=(0.0, 1e-3))
 
 
+@pytest.mark.parametrize("path", ["banded", "dense", "sparse"])
+def test_joint_gap_blocks_join_each_joints_spring(path: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``joint_gap_blocks`` G_m (the bands' preload): a stiffness on each joint's gap p_a − p_b,
+    so H gains [[G, −G], [−G, G]] on the joint's two vertices: the factorization solves that
+    JᵀHJ on the band (either end of a joint first in the band order), the dense and the sparse
+    paths alike."""
+    if path != "banded":
+        monkeypatch.setattr(reduced, "BANDED_RATIO", 10**6)
+        monkeypatch.setattr(reduced, "DENSE_MAX", 10**6 if path == "dense" else 0)
+    rng = np.random.default_rng(5)
+    frame, pairs, joints, blocks, diag, h = _ring_like_system(rng)
+    assembler = ReducedAssembler(pairs, 31, joints=joints, k_joint=140.0)
+    assert assembler.banded is (path == "banded")
+    if path == "banded":
+        assert assembler._joint_swapped.any() and not assembler._joint_swapped.all()
+    else:
+        assert assembler.dense is (path == "dense")
+    gaps = rng.normal(size=(joints, 3, 3))
+    gaps = 30.0 * gaps @ gaps.transpose(0, 2, 1)  # symmetric, N/m
+    for (a, b), blk in zip(pairs[:joints], gaps, strict=True):
+        for (u, v), sgn in (((a, a), 1), ((b, b), 1), ((a, b), -1), ((b, a), -1)):
+            h[3 * u : 3 * u + 3, 3 * v : 3 * v + 3] += sgn * blk
+    jac = explicit_jacobian(frame)
+    fac = assembler.assemble(frame, blocks, diag, joint_gap_blocks=gaps)
+    rhs = rng.normal(size=186)
+    np.testing.assert_allclose(fac.solve(rhs), np.linalg.solve(jac.T @ h @ jac, rhs), rtol=1e-9, atol=1e-12)
+
+
 def test_banded_factorization_refuses_a_low_rank_part_that_makes_it_indefinite() -> None:
     """A = B + UCUᵀ with B definite (the band) but C negative enough is indefinite: the
     factorization says so (it used to factorize B and hand ascent directions to the line search)."""

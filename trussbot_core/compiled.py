@@ -568,6 +568,7 @@ def scatter_reduced_blocks(
     k_joint: float,
     joint_blocks: np.ndarray,
     joint_transposed: np.ndarray,
+    gap_blocks: np.ndarray,
     both_triangles: bool,
     pair_ends: np.ndarray,
     pair_blocks: np.ndarray,
@@ -580,7 +581,9 @@ def scatter_reduced_blocks(
     Σ_v J_vᵀ(D_v + k_v I)J_v + ``module_blocks`` (N, 6, 6) (``vertex_blocks`` D (V, 3, 3) N/m,
     ``joint_diag`` k (V,) N/m, ``jac`` (V, 3, 6)); each joint's block −k_joint J_aᵀJ_b plus its
     ``joint_blocks`` (M, 6, 6) (transposed where ``joint_transposed``) for ``joint_ends`` (2, M),
-    then, with ``both_triangles``, each of those transposed; then each vertex pair's
+    then, with ``both_triangles``, each of those transposed; ``gap_blocks`` (M, 3, 3) N/m, if
+    given (else (0, 3, 3)), a symmetric stiffness G on each joint's gap p_a − p_b: G joins
+    both ends' D and the joint's block becomes −J_aᵀ(k_joint·I + G)J_b; then each vertex pair's
     (12, 12) block gᵀBg, g = [J_a, −J_b], for ``pair_ends`` (K, 2) and ``pair_blocks`` B
     (K, 3, 3). ``fixed_slots`` are the slots of the module and joint blocks, ``pair_slots``
     (K, 144) those of the pairs (a slot repeated sums, as ``np.bincount`` would). A pair's
@@ -591,6 +594,16 @@ def scatter_reduced_blocks(
     stiffness = np.empty((1, 3, 3))
     xs = np.empty((3, 3))
     at = 0
+    n_joints = joint_ends.shape[1]
+    with_gaps = gap_blocks.shape[0] > 0
+    gap_sums = np.zeros((jac.shape[0] if with_gaps else 0, 3, 3))  # Σ G over each vertex's joints
+    if with_gaps:
+        for m in range(n_joints):
+            for end in range(2):
+                v = joint_ends[end, m]
+                for r in range(3):
+                    for c in range(3):
+                        gap_sums[v, r, c] += gap_blocks[m, r, c]
     for i in range(n_modules):
         for a in range(6):
             for b in range(6):
@@ -600,19 +613,26 @@ def scatter_reduced_blocks(
             for r in range(3):
                 for c in range(3):
                     stiffness[0, r, c] = vertex_blocks[v, r, c] + (joint_diag[v] if r == c else 0.0)
+                    if with_gaps:
+                        stiffness[0, r, c] += gap_sums[v, r, c]
             _add_coupling(jac, v, stiffness, 0, v, 1.0, block, 0, 0, xs)
         for a in range(6):
             for b in range(6):
                 out[fixed_slots[at]] += block[a, b]
                 at += 1
-    n_joints = joint_ends.shape[1]
     offs = np.empty((n_joints, 6, 6))
     identity = np.eye(3).reshape(1, 3, 3)
     for m in range(n_joints):
         for a in range(6):
             for b in range(6):
                 block[a, b] = joint_blocks[m, b, a] if joint_transposed[m] else joint_blocks[m, a, b]
-        _add_coupling(jac, joint_ends[0, m], identity, 0, joint_ends[1, m], -k_joint, block, 0, 0, xs)
+        if with_gaps:  # G symmetric: the same block whichever end is first
+            for r in range(3):
+                for c in range(3):
+                    stiffness[0, r, c] = (k_joint if r == c else 0.0) + gap_blocks[m, r, c]
+            _add_coupling(jac, joint_ends[0, m], stiffness, 0, joint_ends[1, m], -1.0, block, 0, 0, xs)
+        else:
+            _add_coupling(jac, joint_ends[0, m], identity, 0, joint_ends[1, m], -k_joint, block, 0, 0, xs)
         for a in range(6):
             for b in range(6):
                 offs[m, a, b] = block[a, b]

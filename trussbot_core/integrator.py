@@ -157,9 +157,7 @@ class Simulator:
         self._conn_first = np.ascontiguousarray(self._conns[:, 0], dtype=np.int64)  # the state check's joint ends
         self._conn_second = np.ascontiguousarray(self._conns[:, 1], dtype=np.int64)
         self._tendons = self.truss.tendon_pairs()
-        # joints with a preload get a pair block of their own after the tendons' (joints.band_preload)
-        banded_joints = self._conns if self.params.joint_preload > 0.0 else np.zeros((0, 2), np.int64)
-        pairs = np.concatenate([self._conns, self._tendons, banded_joints]).astype(np.int64)
+        pairs = np.concatenate([self._conns, self._tendons]).astype(np.int64)
         self._assembler = ReducedAssembler(pairs, self.truss.n_modules, joints=len(self._conns), k_joint=self.params.k_joint)
         self._limits = np.array([[t.min_length, t.max_length] for t in self.truss.tendons]).reshape(-1, 2)
         self._limit_pairs = [(float(lo), float(hi)) for lo, hi in self._limits]
@@ -196,7 +194,7 @@ class Simulator:
         self._friction = GroundFriction(p, self.truss.n_vertices) if (p.ground and p.friction and p.mu > 0) else None
         #: The step's forces in the order their forces are summed (:mod:`trussbot_core.forcing`).
         self.forces: list[Force] = [self._loads, self._joint_springs, self._tendon_force]
-        self._preload = JointPreload(self._conns, p.joint_preload, p.joint_closure, len(self._tendons)) if p.joint_preload > 0.0 and len(self._conns) else None
+        self._preload = JointPreload(self._conns, p.joint_preload, p.joint_closure) if p.joint_preload > 0.0 and len(self._conns) else None
         self.forces += [self._preload] if self._preload is not None else []
         self.forces += [GroundBarrier(p)] if p.ground else []
         # the joints' torsion springs (torsion.py); none at k_torsion = 0 (the paper's model)
@@ -373,9 +371,18 @@ class Simulator:
         for extra in matrix.module_blocks:
             blocks = blocks + extra
         joint_blocks = sum(matrix.joint_blocks[1:], matrix.joint_blocks[0]) if matrix.joint_blocks else None
+        gap_blocks = sum(matrix.joint_gap_blocks[1:], matrix.joint_gap_blocks[0]) if matrix.joint_gap_blocks else None
         which, pair_blocks = matrix.joined_pair_blocks()
         factorization = self._assembler.assemble(
-            it.frame, pair_blocks, diag, matrix.joined_rank_one(), which=which, module_blocks=blocks, joint_blocks=joint_blocks, shifts=shifts
+            it.frame,
+            pair_blocks,
+            diag,
+            matrix.joined_rank_one(),
+            which=which,
+            module_blocks=blocks,
+            joint_blocks=joint_blocks,
+            shifts=shifts,
+            joint_gap_blocks=gap_blocks,
         )
         return factorization, matrix
 

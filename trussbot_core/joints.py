@@ -57,19 +57,18 @@ def band_preload(gaps: np.ndarray, preload: float, closure: float) -> BandPreloa
 
 
 class JointPreload(Force):
-    """The bands' preload at the joints (vertex ``pairs`` (M, 2)) as a force of the step: its
-    Hessian goes into the pair blocks ``pair_offset`` + k of the assembler (the simulator lists
-    the joints again after the tendons when a preload is set)."""
+    """The bands' preload at the joints (vertex ``pairs`` (M, 2), the simulator's joints in
+    their order) as a force of the step: its Hessian on each joint's gap joins that joint's
+    spring in the assembly (``StepMatrix.joint_gap_blocks``)."""
 
-    def __init__(self, pairs: np.ndarray, preload: float, closure: float, pair_offset: int) -> None:
+    def __init__(self, pairs: np.ndarray, preload: float, closure: float) -> None:
         self.pairs = np.ascontiguousarray(pairs, dtype=np.int64)
         self.preload = preload
         self.closure = closure
-        self.pair_offset = pair_offset
 
     def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> Term:
         energy, forces, blocks = compiled.band_preload(q, self.pairs, self.preload, self.closure, total)
         return Term(energy, BandPreload(energy, forces, blocks))
 
     def add_stiffness(self, term: Term, matrix: StepMatrix) -> None:
-        matrix.pair_blocks.append((self.pair_offset + np.arange(len(self.pairs)), term.data.blocks))
+        matrix.joint_gap_blocks.append(term.data.blocks)

@@ -367,6 +367,7 @@ class ReducedAssembler:
         module_blocks: np.ndarray | None = None,
         joint_blocks: np.ndarray | None = None,
         shifts: Sequence[float] = (0.0,),
+        joint_gap_blocks: np.ndarray | None = None,
     ) -> Factorization:
         """Factorization of JᵀHJ (``reuse``: may be a stale LU + CG, see ``StaleFactorization``;
         pass False for one-off matrices so they do not displace the step's cached LU).
@@ -378,21 +379,23 @@ class ReducedAssembler:
         ``module_blocks`` (N, 6, 6), if given, is added to each module's diagonal block as it is
         (terms that live in rigid-motion coordinates, e.g. the rotational geometric stiffness);
         ``joint_blocks`` (M, 6, 6), if given, to each joint's off-diagonal block (rows the module of
-        its first vertex, columns that of its second; e.g. the joints' torsion springs).
+        its first vertex, columns that of its second; e.g. the joints' torsion springs);
+        ``joint_gap_blocks`` (M, 3, 3), if given, a symmetric stiffness on each joint's gap
+        p_a − p_b, added to the joint's own k_joint·I (e.g. the bands' preload).
         ``shifts`` (N/m): Levenberg–Marquardt shifts σ tried in turn, JᵀHJ + σJᵀJ (σ on every
         vertex coordinate), until one is positive definite (np.linalg.LinAlgError if none):
         the matrix is assembled once and only its module diagonal blocks change per shift."""
         which = np.arange(len(self.pairs) - self.joints) if which is None else which
         if self.banded:
-            banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which, module_blocks, joint_blocks, shifts)
+            banded = self._assemble_banded(frame, pair_blocks, diag_blocks, rank_one, which, module_blocks, joint_blocks, shifts, joint_gap_blocks)
             if banded is not None:
                 return banded
         if self.dense:
-            mat = self._scatter(frame, pair_blocks, which, diag_blocks, self._slots, self.n * self.n, module_blocks, joint_blocks).reshape(self.n, self.n)
+            mat = self._scatter(frame, pair_blocks, which, diag_blocks, self._slots, self.n * self.n, module_blocks, joint_blocks, joint_gap_blocks).reshape(self.n, self.n)
             if rank_one is not None:
                 _add_rank_one(mat, *rank_one)
             return _first_definite(shifts, lambda shift: DenseCholesky(self._shifted(mat.ravel(), frame, shift, self._dense_slots).reshape(mat.shape), shift))
-        data = self._shifted(self._scatter(frame, pair_blocks, which, diag_blocks, self._slots, self._size, module_blocks, joint_blocks), frame, shifts[0], self._slots)
+        data = self._shifted(self._scatter(frame, pair_blocks, which, diag_blocks, self._slots, self._size, module_blocks, joint_blocks, joint_gap_blocks), frame, shifts[0], self._slots)
         sparse = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
         if rank_one is not None:
             sparse = (sparse + _rank_one_sparse(self.n, *rank_one)).tocsc()
@@ -415,6 +418,7 @@ class ReducedAssembler:
         module_blocks: np.ndarray | None = None,
         joint_blocks: np.ndarray | None = None,
         shifts: Sequence[float] = (0.0,),
+        joint_gap_blocks: np.ndarray | None = None,
     ) -> BandedCholesky | None:
         """Banded part + low-rank far terms; None if there are too many of those to pay off."""
         is_far = self._far.take(which)
@@ -442,7 +446,7 @@ class ReducedAssembler:
             own = np.zeros((self.n // 6, 6, 6)) if module_blocks is None else np.array(module_blocks, dtype=float, order="C")
             compiled.add_split_rank_one(own, np.ascontiguousarray(pairs, dtype=np.int64), np.ascontiguousarray(grads, dtype=float), np.ascontiguousarray(k, dtype=float))
             module_blocks = own
-        band = self._scatter(frame, pair_blocks, which, diag_blocks, self._band, self._spare_slot + 1, module_blocks, joint_blocks)
+        band = self._scatter(frame, pair_blocks, which, diag_blocks, self._band, self._spare_slot + 1, module_blocks, joint_blocks, joint_gap_blocks)
         if rank_one is not None:
             pairs, grads, k = rank_one
             single = 3 * len(far_at) + np.arange(len(k))
@@ -475,10 +479,12 @@ class ReducedAssembler:
         size: int,
         module_blocks: np.ndarray | None = None,
         joint_blocks: np.ndarray | None = None,
+        joint_gap_blocks: np.ndarray | None = None,
     ) -> np.ndarray:
         """The matrix's values (flat, ``size``: a dense matrix, band or sparse data in ``slots``'
-        layout) of the module diagonals, the joints and the block pairs ``which`` with
-        ``pair_blocks``, in one compiled pass (``compiled.scatter_reduced_blocks``)."""
+        layout) of the module diagonals, the joints (with their gap blocks, if any) and the
+        block pairs ``which`` with ``pair_blocks``, in one compiled pass
+        (``compiled.scatter_reduced_blocks``)."""
         out = np.zeros(size)
         vertex = diagonal_blocks(diag_blocks) if diag_blocks.ndim == 2 else np.ascontiguousarray(diag_blocks)
         lower = slots.lower_joints
@@ -492,6 +498,7 @@ class ReducedAssembler:
             self.k_joint,
             self._no_joint_blocks if joint_blocks is None else np.ascontiguousarray(joint_blocks),
             self._joint_swapped if lower else self._unswapped,
+            _NO_GAP_BLOCKS if joint_gap_blocks is None else np.ascontiguousarray(joint_gap_blocks, dtype=float),
             not lower,
             self._block_pairs.take(which, axis=0),
             np.ascontiguousarray(pair_blocks, dtype=float).reshape(-1, 3, 3),
@@ -509,6 +516,10 @@ class ReducedAssembler:
             self._stale = StaleFactorization(mat, self._stale.lu, self._stale.age + 1)
         return self._stale
 
+
+#: The joints' gap blocks of an assembly without any (``compiled.scatter_reduced_blocks``;
+#: writeable: a read-only array would be a second type for the kernel to compile).
+_NO_GAP_BLOCKS = np.zeros((0, 3, 3))
 
 #: A reused factorization is renewed after this many steps even if it still converges.
 REFACTOR_EVERY = 10
