@@ -35,7 +35,7 @@ from trussbot_core.config import load_scenario
 from trussbot_core.forces import anchored_friction, ground_contact, tendon_forces
 from trussbot_core.forcing import STICK_STIFFNESS
 from trussbot_core.integrator import Simulator
-from trussbot_core.reduced import RigidFrame
+from trussbot_core.reduced import BandedCholesky, RigidFrame
 from trussbot_core.rigid import kabsch_extrapolation, kabsch_quadratic_extrapolation, move_modules, project_modules
 
 
@@ -122,6 +122,26 @@ def numpy_split_rank_one(blocks: np.ndarray, pairs: np.ndarray, g: np.ndarray, k
         np.add.at(blocks, side, 2.0 * k[:, None, None] * part[:, :, None] * part[:, None, :])
 
 
+def lapack_band_solve(factor: np.ndarray, dofs: np.ndarray, vt: np.ndarray, k: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """The banded solve as two LAPACK dtbtrs around the Woodbury term, permuted by numpy."""
+    import scipy.linalg as sla
+
+    y = sla.lapack.dtbtrs(factor, rhs.take(dofs, axis=0), uplo="L", trans="N")[0]
+    if vt.shape[0]:
+        y = y - vt.T @ (k @ (vt @ y))
+    x = sla.lapack.dtbtrs(factor, y, uplo="L", trans="T")[0]
+    out = np.empty_like(x)
+    out[dofs] = x
+    return out
+
+
+def lapack_forward(factor: np.ndarray, ut: np.ndarray) -> np.ndarray:
+    """(L⁻¹U)ᵀ by LAPACK's dtbtrs on U's columns."""
+    import scipy.linalg as sla
+
+    return np.asarray(sla.lapack.dtbtrs(factor, ut.T, uplo="L", trans="N")[0]).T
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -151,6 +171,10 @@ def main() -> None:
     taut_four = np.arange(4, dtype=np.int64)  # the rows of the first four tendons
     near_pairs = np.array([[0, 5], [2, 3], [4, 9]], np.int64)  # three candidate pairs that limit the move
     near_d, near_exact = np.array([1e-3, 5e-3, 2e-4]), np.ones(3, bool)
+    band = sim._definite_factorization(it)[0]
+    assert isinstance(band, BandedCholesky)
+    band_rhs = np.ascontiguousarray(it.reduced_force.reshape(-1, 1))
+    low_rank = rng.normal(size=(6, len(band.dofs)))  # Uᵀ
     cases: list[tuple[str, Callable[[], Any], Callable[[], Any]]] = [
         ("ground barrier", partial(compiled.ground_barrier, q, 0.0, p.gamma_n, p.ground_d_min, p.ground_d_max, DEFAULT_BETA_MAX), partial(numpy_ground, q, p.gamma_n, p.ground_d_min, p.ground_d_max)),
         ("tendons", partial(compiled.tendon_pull, q, tendons.pairs, tendons.max_lengths, p.gamma_t, 0.0, sink), partial(tendon_forces, q, tendons.pairs, tendons.max_lengths, p.gamma_t)),
@@ -210,6 +234,12 @@ def main() -> None:
             partial(compiled.collision_step_fraction, dq, near_pairs, near_d, near_exact, p.collision_d_min),
             partial(numpy_step_fraction, dq, near_pairs, near_d, p.collision_d_min),
         ),
+        (
+            f"banded solve of the reduced matrix ({len(band.dofs)} unknowns, kd {band.kd}, {band.u.shape[1]} low-rank columns)",
+            partial(compiled.banded_solve, band._factor, band.dofs, band._vt, band._k, band_rhs),
+            partial(lapack_band_solve, band._factor, band.dofs, band._vt, band._k, band_rhs),
+        ),
+        ("L⁻¹U of 6 low-rank columns on that band", partial(compiled.banded_forward, band._factor, low_rank.copy()), partial(lapack_forward, band._factor, low_rank)),
     ]
     checks = {
         "ground barrier": lambda got, want: np.testing.assert_allclose(got[0], want[0], rtol=0.0, atol=0.0),
@@ -224,6 +254,7 @@ def main() -> None:
         "all finite": lambda got, want: np.testing.assert_equal(got, want),
         "state check: drift and widest joint gap": lambda got, want: np.testing.assert_array_equal(got, want),
         "collision-safe step fraction, 3 candidate pairs": lambda got, want: np.testing.assert_array_equal(got[0], want),
+        cases[-2][0]: lambda got, want: np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-14),
     }
     print(f"ring-mm-gravity after {args.steps} gait steps; µs a call, best of {args.repeat} × {args.number}")
     print("| kernel | compiled µs | numpy µs | numpy / compiled |")

@@ -578,3 +578,36 @@ def test_a_simulated_step_matches_the_numpy_forces() -> None:
     assert contact is not None
     reference += sim._contact.detector.contact_forces(q, it.frame.centre, it.frame.r).forces
     np.testing.assert_allclose(it.force, reference, rtol=0.0, atol=1e-15 * np.abs(reference).max())
+
+
+def test_banded_solves_are_lapacks_triangular_solves_and_woodbury() -> None:
+    """``banded_forward`` is L⁻¹U (dtbtrs "N") and ``banded_solve`` the permuted
+    L⁻ᵀ(y − V K Vᵀy), y = L⁻¹b, both against dense triangular solves of the same factor, for a
+    band with a zero entry in the right-hand side (the skipped branch) and with r = 0."""
+    import scipy.linalg as sla
+
+    rng = np.random.default_rng(7)
+    n, kd, r = 30, 5, 3
+    dense = np.zeros((n, n))
+    for d in range(kd + 1):
+        dense += np.diag(rng.uniform(-1.0, 1.0, n - d), -d)
+    a = dense @ dense.T + 2.0 * np.eye(n)  # SPD with half-bandwidth 2·kd: take its band
+    a = np.where(np.abs(np.subtract.outer(np.arange(n), np.arange(n))) <= kd, a, 0.0) + 10.0 * np.eye(n)
+    band = np.array([np.concatenate([np.diag(a, -d), np.zeros(d)]) for d in range(kd + 1)])
+    factor, info = sla.lapack.dpbtrf(band, lower=1)
+    assert info == 0
+    lower = sum(np.diag(factor[d, : n - d], -d) for d in range(kd + 1))
+    u = rng.normal(size=(n, r))
+    u[:4] = 0.0  # leading zeros: the forward pass skips them
+    vt = np.array(u.T)
+    compiled.banded_forward(factor, vt)
+    np.testing.assert_allclose(vt.T, sla.solve_triangular(lower, u, lower=True), rtol=1e-12, atol=1e-14)
+    dofs = rng.permutation(n)
+    k = rng.normal(size=(r, r))
+    rhs = rng.normal(size=(n, 2))
+    for vvt, kk in ((vt, k), (np.zeros((0, n)), np.zeros((0, 0)))):
+        y = sla.solve_triangular(lower, rhs[dofs], lower=True)
+        x = sla.solve_triangular(lower.T, y - vvt.T @ (kk @ (vvt @ y)), lower=False)
+        expected = np.empty_like(x)
+        expected[dofs] = x
+        np.testing.assert_allclose(compiled.banded_solve(factor, dofs, vvt, np.ascontiguousarray(kk), rhs), expected, rtol=1e-11, atol=1e-13)

@@ -31,6 +31,8 @@ __all__ = [
     "all_finite",
     "anchored_friction",
     "band_preload",
+    "banded_forward",
+    "banded_solve",
     "barrier_pushes",
     "centroid_axis_gaps",
     "close_pairs",
@@ -1097,3 +1099,63 @@ def open_barrier_contacts(
         grads[k, col + 4] = sign * (r2 * u0 - r0 * u2)
         grads[k, col + 5] = sign * (r0 * u1 - r1 * u0)
     return beta, slope, masks, forces, u, shares, grads
+
+
+@_inlined
+def _band_forward(factor: np.ndarray, y: np.ndarray) -> None:
+    """``y`` (n,) ← L⁻¹``y`` for L in LAPACK's lower band layout ``factor`` (kd + 1, n): column
+    by column, a zero entry skipped (dtbsv's order)."""
+    kd, n = factor.shape[0] - 1, factor.shape[1]
+    for j in range(n):
+        value = y[j] / factor[0, j]
+        y[j] = value
+        if value != 0.0:
+            for d in range(1, min(kd, n - 1 - j) + 1):
+                y[j + d] -= factor[d, j] * value
+
+
+@_compiled
+def banded_forward(factor: np.ndarray, ut: np.ndarray) -> None:
+    """Each row of ``ut`` (r, n) ← L⁻¹ that row, in place, L the banded Cholesky factor
+    ``factor`` (kd + 1, n) (LAPACK pbtrf's lower band layout): ``reduced.BandedCholesky``'s
+    Vᵀ = (L⁻¹U)ᵀ (dtbtrs "N" on U's columns)."""
+    for row in range(ut.shape[0]):
+        _band_forward(factor, ut[row])
+
+
+@_compiled
+def banded_solve(factor: np.ndarray, dofs: np.ndarray, vt: np.ndarray, k: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """A⁻¹``rhs`` (n, m) in the natural order for A = L(I + V C Vᵀ)Lᵀ: ``factor`` (kd + 1, n)
+    L in LAPACK's lower band layout, ``dofs`` (n,) the natural index of each permuted unknown,
+    ``vt`` (r, n) = (L⁻¹U)ᵀ and ``k`` (r, r) = (I + C VᵀV)⁻¹C (r = 0: the band alone). Per
+    column x = L⁻ᵀ(y − V K Vᵀy), y = L⁻¹b (``reduced.BandedCholesky.solve``: its two dtbtrs,
+    the Woodbury term and both permutations in one pass)."""
+    kd, n = factor.shape[0] - 1, factor.shape[1]
+    r = vt.shape[0]
+    y = np.empty(n)
+    t = np.empty(r)
+    out = np.empty(rhs.shape)
+    for col in range(rhs.shape[1]):
+        for p in range(n):
+            y[p] = rhs[dofs[p], col]
+        _band_forward(factor, y)
+        if r:
+            for a in range(r):
+                acc = 0.0
+                for p in range(n):
+                    acc += vt[a, p] * y[p]
+                t[a] = acc
+            for a in range(r):
+                acc = 0.0
+                for b in range(r):
+                    acc += k[a, b] * t[b]
+                for p in range(n):
+                    y[p] -= vt[a, p] * acc
+        for j in range(n - 1, -1, -1):  # Lᵀx = y (dtbtrs "T": a dot product per row)
+            acc = y[j]
+            for d in range(1, min(kd, n - 1 - j) + 1):
+                acc -= factor[d, j] * y[j + d]
+            y[j] = acc / factor[0, j]
+        for p in range(n):
+            out[dofs[p], col] = y[p]
+    return out

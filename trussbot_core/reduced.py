@@ -125,7 +125,7 @@ class DenseCholesky:
         return np.asarray(x)
 
 
-_potrf, _potrs, _pbtrf, _tbtrs, _gesv = sla.get_lapack_funcs(("potrf", "potrs", "pbtrf", "tbtrs", "gesv"), (np.zeros(1),))
+_potrf, _potrs, _pbtrf, _gesv = sla.get_lapack_funcs(("potrf", "potrs", "pbtrf", "gesv"), (np.zeros(1),))
 
 
 class BandedCholesky:
@@ -138,53 +138,50 @@ class BandedCholesky:
     between distant modules, collision pairs) that do not fit in the band, applied by the
     Woodbury identity (B + UCUᵀ)⁻¹ = B⁻¹ − B⁻¹U (I + C UᵀB⁻¹U)⁻¹ C UᵀB⁻¹ (no C⁻¹: C may be
     singular). With B = LLᵀ (LAPACK pbtrf) and V = L⁻¹U, a solve is
-    x = L⁻ᵀ(y − V K Vᵀy), y = L⁻¹b, K = (I + C VᵀV)⁻¹ C: two banded triangular solves, as for B alone.
-    ``positions`` (n,): the inverse permutation of ``dofs`` (computed if not given).
+    x = L⁻ᵀ(y − V K Vᵀy), y = L⁻¹b, K = (I + C VᵀV)⁻¹ C: two banded triangular solves, as for B
+    alone (compiled: ``compiled.banded_forward`` makes V, ``compiled.banded_solve`` a solve).
     """
 
-    def __init__(
-        self, band: np.ndarray, kd: int, dofs: np.ndarray, u: np.ndarray, c: np.ndarray, positions: np.ndarray | None = None, shift: float = 0.0
-    ) -> None:
+    def __init__(self, band: np.ndarray, kd: int, dofs: np.ndarray, u: np.ndarray, c: np.ndarray, shift: float = 0.0) -> None:
         self.band, self.kd, self.dofs, self.u, self.c = band, kd, dofs, u, c
         #: the Levenberg–Marquardt shift (N/m) the band holds (``ReducedAssembler.assemble``)
         self.shift = shift
         n = len(dofs)
-        if positions is None:
-            positions = np.empty_like(dofs)
-            positions[dofs] = np.arange(n)
-        self.positions = positions
         factor, info = _pbtrf(band[: (kd + 1) * n].reshape(kd + 1, n), lower=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"reduced matrix not positive definite (pbtrf info {info})")
-        self._factor = factor
-        self._v: np.ndarray | None = None  # (n, r) L⁻¹U
-        self._k: np.ndarray | None = None  # (r, r) (I + C VᵀV)⁻¹ C
+        self._factor = factor  # (kd + 1, n), Fortran order
+        self._vt = _NO_LOW_RANK[n]  # (r, n) (L⁻¹U)ᵀ
+        self._k = _NO_CAPACITANCE  # (r, r) (I + C VᵀV)⁻¹ C
         if u.shape[1]:
-            self._v = self._triangular(u, "N")
-            gram = self._v.T @ self._v
+            self._vt = np.array(u.T, dtype=float, order="C")
+            compiled.banded_forward(factor, self._vt)
+            gram = self._vt @ self._vt.T
             capacitance = _identity(u.shape[1]) + c @ gram
             if not _capacitance_definite(capacitance, gram, c):
                 raise np.linalg.LinAlgError("reduced matrix not positive definite (its low-rank part makes it indefinite)")
-            _, _, self._k, info = _gesv(capacitance, c)
+            _, _, k, info = _gesv(capacitance, c)
             if info != 0:
                 raise np.linalg.LinAlgError(f"singular Woodbury capacitance (gesv info {info})")
-
-    def _triangular(self, rhs: np.ndarray, trans: str) -> np.ndarray:
-        """L⁻¹ rhs (``trans`` "N") or L⁻ᵀ rhs ("T") for rhs (n, k)."""
-        x, info = _tbtrs(self._factor, rhs, uplo="L", trans=trans)
-        if info != 0:
-            raise ValueError(f"tbtrs failed (info {info})")
-        return np.asarray(x)
+            self._k = np.ascontiguousarray(k)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """A⁻¹ rhs for rhs (n,) or (n, k), in the natural order."""
-        y = self._triangular(rhs.take(self.dofs, axis=0).reshape(len(self.dofs), -1), "N")
-        if self._v is not None and self._k is not None:
-            y = y - self._v @ (self._k @ (self._v.T @ y))
-        x = self._triangular(y, "T")
-        return np.asarray(x.take(self.positions, axis=0).reshape(rhs.shape))
+        """A⁻¹ rhs for rhs (n,) or (n, k), in the natural order (one compiled pass:
+        ``compiled.banded_solve``)."""
+        columns = np.ascontiguousarray(rhs, dtype=float).reshape(len(self.dofs), -1)
+        return compiled.banded_solve(self._factor, self.dofs, self._vt, self._k, columns).reshape(rhs.shape)
 
 
+class _EmptyLowRank(dict[int, np.ndarray]):
+    """The (0, n) Vᵀ of a band without a low-rank part, made once per size."""
+
+    def __missing__(self, n: int) -> np.ndarray:
+        self[n] = np.zeros((0, n))
+        return self[n]
+
+
+_NO_LOW_RANK = _EmptyLowRank()
+_NO_CAPACITANCE = np.zeros((0, 0))
 _IDENTITIES: dict[int, np.ndarray] = {}
 
 
@@ -453,7 +450,7 @@ class ReducedAssembler:
             ut[single[:, None], self._pair_dofs(pairs)] = np.concatenate([grads[:, :6], -grads[:, 6:]], axis=1)
             c[single, single] = -k
         band_slots = self._band
-        return _first_definite(shifts, lambda shift: BandedCholesky(self._shifted(band, frame, shift, band_slots), self.kd, self._dofs, ut.T, c, self._dof_position, shift))
+        return _first_definite(shifts, lambda shift: BandedCholesky(self._shifted(band, frame, shift, band_slots), self.kd, self._dofs, ut.T, c, shift))
 
     def _shifted(self, values: np.ndarray, frame: RigidFrame, shift: float, slots: _Slots) -> np.ndarray:
         """``values`` (a matrix, band or sparse data in ``slots``' layout) plus σJᵀJ: σ =
