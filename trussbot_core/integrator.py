@@ -400,7 +400,7 @@ class Simulator:
         factorization, matrix = self._definite_factorization(it)
         shift = factorization.shift if isinstance(factorization, DenseCholesky | BandedCholesky) else 0.0
         exact = shift == 0.0 and not matrix.project
-        x = np.asarray(factorization.solve(rhs))
+        x = solved = np.asarray(factorization.solve(rhs))
         reduced = [it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one]
         rows = np.stack(reduced, axis=1) if reduced else np.zeros((len(rhs), 0))  # (6N, m)
         stiffness = np.array([c for _, c in matrix.global_rank_one])
@@ -410,18 +410,25 @@ class Simulator:
             x = x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
         elif len(stiffness) > 1:
             x = low_rank_solve(factorization, rhs, rows, stiffness)
-        direction = self._direction(it, x, factorization, rhs, rows, stiffness, exact)
+        direction = self._direction(it, x, factorization, rhs, rows, stiffness, exact, solved)
         switched = self._switched(it, direction, retry=False)
-        return direction if switched is None else self._direction(it, switched, factorization, rhs, rows, stiffness, exact)
+        return direction if switched is None else self._direction(it, switched, factorization, rhs, rows, stiffness, exact, solved)
 
     @staticmethod
     def _direction(
-        it: Iterate, xi: np.ndarray, factorization: Factorization, rhs: np.ndarray, rows: np.ndarray, stiffness: np.ndarray, exact: bool
+        it: Iterate,
+        xi: np.ndarray,
+        factorization: Factorization,
+        rhs: np.ndarray,
+        rows: np.ndarray,
+        stiffness: np.ndarray,
+        exact: bool,
+        solved: np.ndarray,
     ) -> Direction:
-        """The :class:`Direction` of the move ``xi`` at ``it``, with its vertex moves J ξ and
-        their largest norm made once for every check of the move."""
+        """The :class:`Direction` of the move ``xi`` at ``it`` (``solved``: the factors' A⁻¹rhs),
+        with its vertex moves J ξ and their largest norm made once for every check of the move."""
         moves = it.frame.expand(xi)
-        return Direction(xi, factorization, rhs, rows, stiffness, exact, moves, largest_norm(moves))
+        return Direction(xi, factorization, rhs, rows, stiffness, exact, moves, largest_norm(moves), solved)
 
     def _retry_direction(self, it: Iterate, plain: Direction) -> np.ndarray | None:
         """The move solved with the one-sided terms of the forces that ask for it only after a

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import compiled
 from .forcing import Activation, Force, Term
-from .reduced import Factorization, RigidFrame, low_rank_solve
+from .reduced import Factorization, RigidFrame, low_rank_solve, woodbury
 
 __all__ = [
     "ARMIJO",
@@ -81,6 +81,9 @@ class Direction:
     #: J ``xi`` (V, 3) m and its largest row norm (the move's checks take them)
     moves: np.ndarray
     largest: float
+    #: A⁻¹``rhs`` (6N,) by ``factorization`` alone: ``xi`` itself without global low-rank terms
+    #: or switched ones (a re-solve with more low-rank terms starts from it)
+    solved: np.ndarray
 
 
 def energy_change(old: Iterate, new: Iterate) -> float:
@@ -106,9 +109,14 @@ def switched_move(plain: Direction, activations: Activation | None) -> np.ndarra
     the iterate (across a kink it need not; the line search needs a descent direction)."""
     if activations is None:
         return None
-    rows = np.hstack([plain.rows, activations.rows])
-    stiffness = np.concatenate([plain.stiffness, activations.stiffness])
-    switched = low_rank_solve(plain.factorization, plain.rhs - activations.rows @ (activations.stiffness * activations.offset), rows, stiffness)
+    pull = activations.stiffness * activations.offset
+    if plain.rows.shape[1]:
+        rows = np.hstack([plain.rows, activations.rows])
+        stiffness = np.concatenate([plain.stiffness, activations.stiffness])
+        switched = low_rank_solve(plain.factorization, plain.rhs - activations.rows @ pull, rows, stiffness)
+    else:  # A⁻¹(rhs − R·pull) = A⁻¹rhs − (A⁻¹R)·pull, A⁻¹rhs already solved: one solve fewer
+        a_inv_rows = np.asarray(plain.factorization.solve(activations.rows)).reshape(activations.rows.shape)
+        switched = woodbury(plain.solved - a_inv_rows @ pull, a_inv_rows, activations.rows, activations.stiffness)
     return switched if float(plain.rhs @ switched) > 0.0 else None
 
 
