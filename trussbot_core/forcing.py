@@ -29,10 +29,8 @@ from .collision import CollisionResult, SelfCollision
 from .forces import (
     AnchoredFriction,
     TendonForces,
-    ground_contact,
     slid_anchors,
     stalled_lengths,
-    tendon_forces,
 )
 from .params import ModelParams
 from .reduced import RigidFrame, diagonal_blocks
@@ -227,8 +225,8 @@ class Tendons(Force):
         return Activation(rows, np.full(len(taken), self.gamma_t), stretch)
 
     def end_step(self, q: np.ndarray) -> None:
-        if self.max_tension > 0.0:
-            lengths = tendon_forces(q, self.pairs, self.max_lengths, self.gamma_t, self.max_tension).lengths
+        if self.max_tension > 0.0:  # tendon_forces' lengths, to the bit
+            lengths = compiled.tendon_pull(q, self.pairs, self.max_lengths, self.gamma_t, self.max_tension, np.zeros(q.shape))[2]
             self.max_lengths = stalled_lengths(lengths, self.max_lengths, self.gamma_t, self.max_tension)
 
 
@@ -375,9 +373,15 @@ class GroundFriction(Force):
     def reset(self, q: np.ndarray) -> None:
         self.anchors = np.full((len(q), 2), np.nan)
 
+    def _normal(self, q: np.ndarray) -> np.ndarray:
+        """The ground's normal force N (V,) N at ``q`` (V, 3) m: ``forces.ground_contact``'s, to
+        the bit (``compiled.ground_barrier``)."""
+        p = self.params
+        return compiled.ground_barrier(np.ascontiguousarray(q, dtype=float), p.ground_height, p.gamma_n, p.ground_d_min, p.ground_d_max, DEFAULT_BETA_MAX)[0]
+
     def begin_step(self, q0: np.ndarray) -> None:
         p = self.params
-        normal = ground_contact(q0, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height).normal
+        normal = self._normal(q0)
         at = (normal > 0.0).nonzero()[0]
         held = self.anchors.take(at, axis=0)
         fresh = np.isnan(held[:, 0])
@@ -416,10 +420,10 @@ class GroundFriction(Force):
     def end_step(self, q: np.ndarray) -> None:
         """Contacts that slid drag their anchors along (to the stick range), vertices off the
         ground lose theirs, vertices that touched down get theirs at the next step's start."""
-        p, s = self.params, self.start
+        s = self.start
         anchors = np.full_like(self.anchors, np.nan)
         if len(s.at):
             anchors[s.at] = slid_anchors(q.take(s.at, axis=0)[:, :2], s.anchors, s.caps, STICK_STIFFNESS)
-            off = ground_contact(q, p.gamma_n, p.ground_d_min, p.ground_d_max, p.ground_height).normal <= 0.0
+            off = self._normal(q) <= 0.0
             anchors[off] = np.nan
         self.anchors = anchors
