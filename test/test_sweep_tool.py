@@ -1,5 +1,7 @@
-"""tools/ring_gravity_sweep.py's ``--set NAME=VALUE``: typed as the parameter is and checked as a
-configuration's ``params:`` entry, with an argparse error naming it otherwise."""
+"""The tools' model parameters on the command line (tools/ring_gravity_sweep.py ``--set``,
+tools/ring_layout_search.py ``--param``, both ``params.setting_argument``): NAME=VALUE typed as
+the parameter is and checked as a configuration's ``params:`` entry, with an argparse error
+naming it otherwise."""
 
 from __future__ import annotations
 
@@ -11,12 +13,13 @@ from types import ModuleType
 
 import pytest
 
-TOOL = Path(__file__).resolve().parents[1] / "tools" / "ring_gravity_sweep.py"
+from trussbot_core.params import setting_argument
+
+TOOLS = Path(__file__).resolve().parents[1] / "tools"
 
 
-@pytest.fixture(scope="module")
-def sweep() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("ring_gravity_sweep", TOOL)
+def _tool(name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
@@ -28,8 +31,8 @@ def sweep() -> ModuleType:
     ("text", "expected"),
     [("chord_moves=3", ("chord_moves", 3)), ("gravity=0.981", ("gravity", 0.981)), ("friction=false", ("friction", False)), ("predictor=quadratic", ("predictor", "quadratic"))],
 )
-def test_a_setting_is_typed_as_its_parameter(sweep: ModuleType, text: str, expected: tuple[str, object]) -> None:
-    assert sweep.parse_setting(text) == expected
+def test_a_setting_is_typed_as_its_parameter(text: str, expected: tuple[str, object]) -> None:
+    assert setting_argument(text) == expected
 
 
 @pytest.mark.parametrize(
@@ -44,6 +47,17 @@ def test_a_setting_is_typed_as_its_parameter(sweep: ModuleType, text: str, expec
         ("gravity", "expected NAME=VALUE"),
     ],
 )
-def test_a_bad_setting_is_refused_naming_it(sweep: ModuleType, text: str, message: str) -> None:
+def test_a_bad_setting_is_refused_naming_it(text: str, message: str) -> None:
     with pytest.raises(argparse.ArgumentTypeError, match=message):
-        sweep.parse_setting(text)
+        setting_argument(text)
+
+
+@pytest.mark.parametrize(("tool", "option"), [("ring_gravity_sweep", "--set"), ("ring_layout_search", "--param")])
+def test_each_tool_refuses_a_bad_setting_before_it_runs(tool: str, option: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """A bad parameter on either tool's command line ends it with argparse's usage error (exit
+    2) naming the parameter and what is wrong, before any simulation."""
+    module = _tool(tool)
+    with pytest.raises(SystemExit) as ended:
+        module.main([option, "chord_moves=-1"])
+    assert ended.value.code == 2
+    assert "chord_moves: must be ≥ 0" in capsys.readouterr().err

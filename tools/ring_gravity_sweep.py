@@ -27,36 +27,12 @@ import numpy as np
 from trussbot_core.collision import SelfCollision
 from trussbot_core.config import Scenario, as_built_masses, load_scenario
 from trussbot_core.integrator import Simulator
-from trussbot_core.params import BOOL_PARAMS, CHOICE_PARAMS, INT_PARAMS, PARAM_NAMES, ParamError, check_param
+from trussbot_core.params import setting_argument
 from trussbot_core.scenarios import run_ring_gait
 
 G = 9.81
 #: The as-built placement of the battery and the controller (not in the paper).
 BATTERY_MODULE, CONTROLLER_MODULE = 24, 28
-
-
-def parse_setting(text: str) -> tuple[str, Any]:
-    """``NAME=VALUE`` → (name, value typed as the parameter is), checked as a configuration's
-    ``params:`` entry would be (argparse.ArgumentTypeError, naming the parameter, otherwise)."""
-    name, sep, value = text.partition("=")
-    if not sep or name not in PARAM_NAMES:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE with NAME one of the model parameters ({', '.join(PARAM_NAMES)})")
-    typed: Any
-    try:
-        if name in BOOL_PARAMS:
-            if value.lower() not in ("1", "true", "yes", "0", "false", "no"):
-                raise ValueError(f"must be true or false, got {value!r}")
-            typed = value.lower() in ("1", "true", "yes")
-        elif name in CHOICE_PARAMS:
-            typed = value
-        elif name in INT_PARAMS:
-            typed = int(value)
-        else:
-            typed = float(value)
-        check_param(name, typed)
-    except (ValueError, ParamError) as error:
-        raise argparse.ArgumentTypeError(f"{text!r}: {error}") from None
-    return name, typed
 
 
 def with_as_built_masses(scenario: Scenario) -> Scenario:
@@ -111,17 +87,17 @@ def run(config: str, cycles: int, max_iter: int, settings: dict[str, Any] | None
     }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", default="ring")
     ap.add_argument("--cycles", type=int, default=2)
     ap.add_argument("--max-iter", type=int, default=100)
     ap.add_argument("--scales", type=float, nargs="*", default=[0, 0.001, 0.01, 0.02, 0.05, 0.1, 1])
     ap.add_argument("--joint-factors", type=float, nargs="*", default=[1, 10, 100])
-    ap.add_argument("--set", action="append", default=[], type=parse_setting, metavar="NAME=VALUE", help="model parameter of every run")
+    ap.add_argument("--set", action="append", default=[], type=setting_argument, metavar="NAME=VALUE", help="model parameter of every run")
     ap.add_argument("--masses", choices=["config", "as-built"], default="config")
     ap.add_argument("--json", default=None, help="write the rows to this file")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     settings = dict(a.set)
     k_joint = load_scenario(a.config).params.k_joint
     rows = []

@@ -48,7 +48,7 @@ from trussbot_core import scenarios
 from trussbot_core.config import Scenario, load_scenario
 from trussbot_core.gait import GaitPattern
 from trussbot_core.integrator import SimulationDiverged, Simulator
-from trussbot_core.params import ModelParams
+from trussbot_core.params import ModelParams, setting_argument
 from trussbot_core.topology import Tendon
 
 Joint = tuple[tuple[int, int], tuple[int, int]]  # the two (module, corner) copies
@@ -430,7 +430,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--bare", action="store_true", help="search without gravity/ground/friction/collision (verification is always full)")
     p.add_argument("--cycles", type=int, default=5, help="verification cycles")
-    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="ModelParams override for search and verification (repeatable)")
+    p.add_argument("--param", action="append", default=[], type=setting_argument, metavar="NAME=VALUE", help="ModelParams override for search and verification (repeatable)")
     p.add_argument("--refine-seconds", type=float, default=0.0, help="time budget of stage 2 (hill-climbing on the steady-state twist), s")
     p.add_argument("--retarget", type=float, default=0.65, help="stage 3: contracted = this x phase-start distance in the last evaluated cycle")
     p.add_argument("--retarget-iters", type=int, default=8, help="stage 3 fixed-point iterations (0: skip)")
@@ -447,10 +447,7 @@ def main(argv: list[str] | None = None) -> int:
 
     base = load_scenario(args.config)
     if args.param:
-        import yaml
-
-        over = {k: yaml.safe_load(v) for k, v in (item.split("=", 1) for item in args.param)}
-        base = dataclasses.replace(base, params=base.params.with_overrides(**over))
+        base = dataclasses.replace(base, params=base.params.with_overrides(**dict(args.param)))
     t0 = time.time()
     if args.start:
         prev = load_scenario(args.start)

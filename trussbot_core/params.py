@@ -9,6 +9,7 @@ one-sided spring, i.e. the gain of the servo's length control), γ_β = 1 N, γ_
 
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import asdict, dataclass, fields, replace
 from numbers import Integral, Real
@@ -191,3 +192,33 @@ def check_param(name: str, value: Any) -> None:
         raise ParamError(name, f"must be {'≥' if lo_inclusive else '>'} {lo}, got {value!r}")
     if hi is not None and v > hi:
         raise ParamError(name, f"must be ≤ {hi}, got {value!r}")
+
+
+def parse_setting(text: str) -> tuple[str, Any]:
+    """``NAME=VALUE`` (a command line's model parameter) → (name, value typed as the parameter
+    is), checked as a configuration's ``params:`` entry would be: ``ParamError`` naming the
+    parameter, ``ValueError`` for text that is not NAME=VALUE of a parameter."""
+    name, sep, value = text.partition("=")
+    if not sep or name not in PARAM_NAMES:
+        raise ValueError(f"expected NAME=VALUE with NAME one of the model parameters ({', '.join(PARAM_NAMES)})")
+    typed: Any
+    if name in BOOL_PARAMS:
+        if value.lower() not in ("1", "true", "yes", "0", "false", "no"):
+            raise ParamError(name, f"must be true or false, got {value!r}")
+        typed = value.lower() in ("1", "true", "yes")
+    elif name in CHOICE_PARAMS:
+        typed = value
+    elif name in INT_PARAMS:
+        typed = int(value)
+    else:
+        typed = float(value)
+    check_param(name, typed)
+    return name, typed
+
+
+def setting_argument(text: str) -> tuple[str, Any]:
+    """:func:`parse_setting` as an argparse ``type``: bad text is an argparse error naming it."""
+    try:
+        return parse_setting(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"{text!r}: {error}") from None
