@@ -74,10 +74,11 @@ class StepMatrix:
     ``pair_blocks``: (indices (K,) among the assembler's non-joint vertex pairs, blocks
     (K, 3, 3) N/m), e.g. the taut tendons; ``rank_one``: (module pairs (K, 2), g (K, 12),
     k (K,)); ``module_blocks`` (N, 6, 6); ``joint_blocks`` (M, 6, 6): each joint's off-diagonal
-    block (rows the module of its first vertex); ``joint_gap_blocks`` (M, 3, 3) N/m: a symmetric
-    stiffness on each joint's gap p_a − p_b (e.g. the bands' preload); ``global_rank_one``: (pattern (V, 3), c N/m)
-    for a term c·(ŵ·δq)² over every vertex. ``project``: the step asks for PSD parts (the
-    exact matrix was indefinite), which a force with indefinite curvature should give."""
+    block (rows the module of its first vertex); ``joint_gap_blocks`` (M, 3, 3) N/m: a
+    symmetric stiffness on each joint's gap p_a − p_b (e.g. the bands' preload);
+    ``global_rank_one``: (pattern (V, 3), c N/m) for a term c·(ŵ·δq)² over every vertex.
+    ``project``: the step asks for PSD parts (the exact matrix was indefinite), which a force
+    with indefinite curvature should give."""
 
     axes: np.ndarray
     blocks: np.ndarray | None = None
