@@ -325,6 +325,24 @@ def test_largest_row_norm_is_numpys() -> None:
 
 
 @pytest.mark.parametrize("planar", [False, True])
+def test_vertex_direction_rows_are_direction_rows(planar: bool) -> None:
+    """J_vᵀd per vertex, to the bit, against ``RigidFrame.direction_rows`` (repeated vertices,
+    vertices of one module, none)."""
+    rng = np.random.default_rng(29)
+    q = rng.normal(scale=0.2, size=(40, 3))
+    frame = RigidFrame(q)
+    vertices = np.ascontiguousarray(np.concatenate([[3, 3, 0, 1], rng.integers(0, 40, size=12)]), dtype=np.int64)
+    directions = rng.normal(size=(len(vertices), 3))
+    if planar:
+        directions[:, 2] = 0.0  # friction's directions lie in the ground plane
+    directions /= np.linalg.norm(directions, axis=1)[:, None]
+    want = frame.direction_rows(vertices, directions)
+    got = compiled.vertex_direction_rows(frame.jac, vertices, directions, 10)
+    assert got.shape == want.shape and got.tobytes() == want.tobytes()
+    assert compiled.vertex_direction_rows(frame.jac, vertices[:0], directions[:0], 10).shape == (60, 0)
+
+
+@pytest.mark.parametrize("planar", [False, True])
 def test_pair_direction_rows_are_the_difference_of_direction_rows(planar: bool) -> None:
     """J_bᵀd − J_aᵀd per taken pair, to the bit (zeros' signs too), against the difference of
     two ``RigidFrame.direction_rows`` (pairs within one module and across modules)."""

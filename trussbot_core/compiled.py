@@ -57,6 +57,7 @@ __all__ = [
     "summed_constant_loads",
     "taut_tendon_blocks",
     "tendon_pull",
+    "vertex_direction_rows",
     "viscous_drag",
 ]
 
@@ -770,6 +771,22 @@ def pair_direction_rows(jac: np.ndarray, pairs: np.ndarray, taken: np.ndarray, d
         base = 6 * (a // 4)
         for j in range(6):
             out[base + j, k] = out[base + j, k] - (jac[a, 0, j] * d0 + jac[a, 1, j] * d1 + jac[a, 2, j] * d2)
+    return out
+
+
+@_compiled
+def vertex_direction_rows(jac: np.ndarray, vertices: np.ndarray, directions: np.ndarray, n_modules: int) -> np.ndarray:
+    """(6N, K): column k is J_vᵀd for the vertex v = ``vertices[k]`` and its unit
+    ``directions[k]`` (K, 3), with the vertex Jacobians ``jac`` (V, 3, 6):
+    ``RigidFrame.direction_rows`` (J_vᵀd summed over the three coordinates in order, as its
+    einsum)."""
+    out = np.zeros((6 * n_modules, vertices.shape[0]))
+    for k in range(vertices.shape[0]):
+        v = vertices[k]
+        d0, d1, d2 = directions[k, 0], directions[k, 1], directions[k, 2]
+        base = 6 * (v // 4)
+        for j in range(6):
+            out[base + j, k] = jac[v, 0, j] * d0 + jac[v, 1, j] * d1 + jac[v, 2, j] * d2
     return out
 
 

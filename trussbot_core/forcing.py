@@ -416,7 +416,8 @@ class GroundFriction(Force):
             return None
         directions = np.zeros((len(vertices), 3))
         directions[:, :2] = hats
-        return Activation(frame.direction_rows(vertices, directions), np.full(len(vertices), STICK_STIFFNESS), offsets)
+        rows = compiled.vertex_direction_rows(frame.jac, vertices, directions, frame.n_modules)  # frame.direction_rows, compiled
+        return Activation(rows, np.full(len(vertices), STICK_STIFFNESS), offsets)
 
     def end_step(self, q: np.ndarray) -> None:
         """Contacts that slid drag their anchors along (to the stick range), vertices off the
