@@ -171,6 +171,13 @@ def test_check_command_prints_reach(capsys: pytest.CaptureFixture[str], tmp_path
     assert "direction" in capsys.readouterr().err
 
 
+def _detached_after(messages: list[tuple], pin: int, pulse: int) -> bool:
+    """Whether the board recorded ``pin`` set to mode 0 (detached) after a write of ``pulse``."""
+    written = [k for k, m in enumerate(messages) if m[0] == "analog" and m[1] == pin and m[2] == pulse]
+    detached = [k for k, m in enumerate(messages) if m == ("set_pin_mode", pin, 0)]
+    return bool(written and detached and detached[-1] > written[-1])
+
+
 def test_jog_drives_one_servo_within_limits(tmp_path: Path) -> None:
     from firmata_emulator import FirmataEmulator
 
@@ -181,7 +188,9 @@ def test_jog_drives_one_servo_within_limits(tmp_path: Path) -> None:
         rc = jog(str(emu.link_path), 5, pulse_min_us=1100, pulse_max_us=1900,
                  lines=["+50", "-100", "1800", "5000", "oops", "d", "1600", "q"], out=out.append)
         assert rc == 0
-        assert emu.wait_for(lambda e: e.state.pin_modes.get(5) == 0)  # detached at the end
+        # detached at the end: after the last pulse ("d" detaches earlier too, so the pin's mode
+        # alone does not tell that the board has read everything)
+        assert emu.wait_for(lambda e: _detached_after(e.messages, 5, 1600))  # wait_for holds the lock
         _, messages, _, errors = emu.snapshot()
     writes = [m[2] for m in messages if m[0] == "analog"]
     assert writes == [1500, 1550, 1450, 1800, 1900, 1600]
