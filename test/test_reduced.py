@@ -232,13 +232,14 @@ def test_capacitance_check_is_the_eigenvalue_test(rank: int) -> None:
     assert decided == {True, False}
 
 
-def test_low_rank_solve_is_the_woodbury_identity() -> None:
+def test_woodbury_is_the_low_rank_solve() -> None:
     rng = np.random.default_rng(5)
     m = rng.normal(size=(20, 20))
     a = m @ m.T + 20.0 * np.eye(20)
     u, c, rhs = rng.normal(size=(20, 3)), np.array([0.5, 2.0, 7.0]), rng.normal(size=20)
     fac = reduced.DenseCholesky(a)
-    np.testing.assert_allclose(reduced.low_rank_solve(fac, rhs, u, c), np.linalg.solve(a + u @ np.diag(c) @ u.T, rhs), rtol=1e-10)
+    solved = reduced.woodbury(fac.solve(rhs), fac.solve(u), u, c)
+    np.testing.assert_allclose(solved, np.linalg.solve(a + u @ np.diag(c) @ u.T, rhs), rtol=1e-10)
 
 
 def test_rigid_frame_centres_arms_and_jacobian_blocks() -> None:

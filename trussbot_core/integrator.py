@@ -87,7 +87,7 @@ from .newton import (
     line_search,
     switched_move,
 )
-from .reduced import BandedCholesky, DenseCholesky, Factorization, ReducedAssembler, RigidFrame, low_rank_solve
+from .reduced import BandedCholesky, DenseCholesky, Factorization, ReducedAssembler, RigidFrame, woodbury
 from .rigid import (
     extrapolate_motion,
     extrapolate_motion_quadratic,
@@ -409,7 +409,7 @@ class Simulator:
             a_inv_g = np.asarray(factorization.solve(g))
             x = x - a_inv_g * (c * float(g @ x) / (1.0 + c * float(g @ a_inv_g)))
         elif len(stiffness) > 1:
-            x = low_rank_solve(factorization, rhs, rows, stiffness)
+            x = woodbury(solved, np.asarray(factorization.solve(rows)).reshape(rows.shape), rows, stiffness)
         direction = self._direction(it, x, factorization, rhs, rows, stiffness, exact, solved)
         switched = self._switched(it, direction, retry=False)
         return direction if switched is None else self._direction(it, switched, factorization, rhs, rows, stiffness, exact, solved)

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import compiled
 from .forcing import Activation, Force, Term
-from .reduced import Factorization, RigidFrame, low_rank_solve, woodbury
+from .reduced import Factorization, RigidFrame, woodbury
 
 __all__ = [
     "ARMIJO",
@@ -109,14 +109,12 @@ def switched_move(plain: Direction, activations: Activation | None) -> np.ndarra
     the iterate (across a kink it need not; the line search needs a descent direction)."""
     if activations is None:
         return None
+    rows = np.hstack([plain.rows, activations.rows])
+    stiffness = np.concatenate([plain.stiffness, activations.stiffness])
+    a_inv_rows = np.asarray(plain.factorization.solve(rows)).reshape(rows.shape)
+    # A⁻¹(rhs − R·pull) = A⁻¹rhs − (A⁻¹R)·pull: the plain move's A⁻¹rhs is not solved again
     pull = activations.stiffness * activations.offset
-    if plain.rows.shape[1]:
-        rows = np.hstack([plain.rows, activations.rows])
-        stiffness = np.concatenate([plain.stiffness, activations.stiffness])
-        switched = low_rank_solve(plain.factorization, plain.rhs - activations.rows @ pull, rows, stiffness)
-    else:  # A⁻¹(rhs − R·pull) = A⁻¹rhs − (A⁻¹R)·pull, A⁻¹rhs already solved: one solve fewer
-        a_inv_rows = np.asarray(plain.factorization.solve(activations.rows)).reshape(activations.rows.shape)
-        switched = woodbury(plain.solved - a_inv_rows @ pull, a_inv_rows, activations.rows, activations.stiffness)
+    switched = woodbury(plain.solved - a_inv_rows[:, plain.rows.shape[1] :] @ pull, a_inv_rows, rows, stiffness)
     return switched if float(plain.rhs @ switched) > 0.0 else None
 
 

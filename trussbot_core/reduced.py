@@ -611,15 +611,10 @@ def _rank_one_sparse(n: int, pairs: np.ndarray, g: np.ndarray, k: np.ndarray) ->
     return sp.csc_matrix((vals.ravel(), (rows, cols)), shape=(n, n))
 
 
-def low_rank_solve(factorization: Factorization, rhs: np.ndarray, u: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """(A + U diag(c) Uᵀ)⁻¹ rhs by the Woodbury identity on A's ``factorization``: ``rhs`` (n,),
-    ``u`` (n, m), ``c`` (m,) > 0 (:func:`woodbury` of A⁻¹rhs and A⁻¹U)."""
-    return woodbury(np.asarray(factorization.solve(rhs)), np.asarray(factorization.solve(u)).reshape(u.shape), u, c)
-
-
 def woodbury(a_inv_rhs: np.ndarray, a_inv_u: np.ndarray, u: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """(A + U diag(c) Uᵀ)⁻¹ rhs = x − A⁻¹U (C⁻¹ + UᵀA⁻¹U)⁻¹ Uᵀx from x = A⁻¹rhs ``a_inv_rhs``
-    (n,) and A⁻¹U ``a_inv_u`` (n, m): ``u`` (n, m), ``c`` (m,) > 0."""
+    """(A + U diag(c) Uᵀ)⁻¹ rhs = x − A⁻¹U (C⁻¹ + UᵀA⁻¹U)⁻¹ Uᵀx by the Woodbury identity, from
+    x = A⁻¹rhs ``a_inv_rhs`` (n,) and A⁻¹U ``a_inv_u`` (n, m) solved with A's factorization (the
+    caller has A⁻¹rhs already): ``u`` (n, m), ``c`` (m,) > 0."""
     _, _, small, info = _gesv(np.diag(1.0 / c) + u.T @ a_inv_u, u.T @ a_inv_rhs)
     if info != 0:
         raise np.linalg.LinAlgError(f"singular Woodbury capacitance (gesv info {info})")
