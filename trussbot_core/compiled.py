@@ -753,6 +753,14 @@ def largest_row_norm(v: np.ndarray) -> float:
     return math.sqrt(largest)
 
 
+@_inlined
+def _jacobian_dot(jac: np.ndarray, v: int, j: int, d0: float, d1: float, d2: float) -> float:
+    """(J_vᵀd)_j for vertex v's Jacobian ``jac[v]`` (3, 6) and d = (d0, d1, d2), summed over the
+    three coordinates in order."""
+    value: float = jac[v, 0, j] * d0 + jac[v, 1, j] * d1 + jac[v, 2, j] * d2
+    return value
+
+
 @_compiled
 def pair_direction_rows(jac: np.ndarray, pairs: np.ndarray, taken: np.ndarray, directions: np.ndarray, n_modules: int) -> np.ndarray:
     """(6N, K): column k is J_bᵀd − J_aᵀd for the pair (a, b) = ``pairs[taken[k]]`` and its unit
@@ -767,10 +775,10 @@ def pair_direction_rows(jac: np.ndarray, pairs: np.ndarray, taken: np.ndarray, d
         d0, d1, d2 = directions[t, 0], directions[t, 1], directions[t, 2]
         base = 6 * (b // 4)
         for j in range(6):
-            out[base + j, k] = jac[b, 0, j] * d0 + jac[b, 1, j] * d1 + jac[b, 2, j] * d2
+            out[base + j, k] = _jacobian_dot(jac, b, j, d0, d1, d2)
         base = 6 * (a // 4)
         for j in range(6):
-            out[base + j, k] = out[base + j, k] - (jac[a, 0, j] * d0 + jac[a, 1, j] * d1 + jac[a, 2, j] * d2)
+            out[base + j, k] = out[base + j, k] - _jacobian_dot(jac, a, j, d0, d1, d2)
     return out
 
 
@@ -786,7 +794,7 @@ def vertex_direction_rows(jac: np.ndarray, vertices: np.ndarray, directions: np.
         d0, d1, d2 = directions[k, 0], directions[k, 1], directions[k, 2]
         base = 6 * (v // 4)
         for j in range(6):
-            out[base + j, k] = jac[v, 0, j] * d0 + jac[v, 1, j] * d1 + jac[v, 2, j] * d2
+            out[base + j, k] = _jacobian_dot(jac, v, j, d0, d1, d2)
     return out
 
 
