@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from trussbot_core.experiments.ring import edge_angle_series, meridian_angle
 from trussbot_core.rigid import regular_template
 from trussbot_ros import main_job as mj
 
@@ -39,12 +40,12 @@ def ring_of_modules(theta: float, n: int = 6) -> np.ndarray:
     return np.concatenate([_module_at(5.0, 2 * math.pi * k / n, theta) for k in range(n)])
 
 
-def test_edge_ground_angle_reads_the_turn_about_the_tangent() -> None:
-    base = mj.edge_ground_angle(ring_of_modules(0.0), 0)
+def test_the_edge_angle_reads_the_turn_about_the_tangent() -> None:
+    base = meridian_angle(ring_of_modules(0.0), 0, (0, 1))
     assert base == pytest.approx(0.0, abs=1e-9)
     for theta in (0.3, 1.5, 2.9, -2.0):
         for m in range(6):
-            got = mj.edge_ground_angle(ring_of_modules(theta), m)
+            got = meridian_angle(ring_of_modules(theta), m, (0, 1))
             assert got == pytest.approx(theta, abs=1e-9)
 
 
@@ -52,7 +53,7 @@ def test_unwrapped_twist_over_cycles() -> None:
     thetas = np.linspace(0.0, -4 * math.pi, 201)                # two full turns backwards
     frames = np.stack([ring_of_modules(t) for t in thetas])
     times = np.linspace(0.0, 20.0, 201)
-    angles = mj.unwrapped_angles(frames, 2)
+    angles = edge_angle_series(frames, 2, (0, 1))
     np.testing.assert_allclose(angles, thetas, atol=1e-9)
     twist = np.degrees(mj.twist_per_cycle(times, angles, [0.0, 10.0, 20.0]))
     np.testing.assert_allclose(twist, [-360.0, -360.0], atol=1e-6)
@@ -156,13 +157,3 @@ def test_end_to_end_ring_gait_cycle(tmp_path: Path, ros_domain_id: int) -> None:
     (mcap_file,) = result.bag.glob("*.mcap")
     topics = {m.channel.topic for m in read_ros2_messages(str(mcap_file))}
     assert {"/robot1/truss/vertices", "/robot1/gait_status", "/robot1/tendon_setpoint"} <= topics
-
-
-def test_metric_agrees_with_the_core_ring_metric_if_present() -> None:
-    scenarios = pytest.importorskip("trussbot_core.scenarios")
-    if not hasattr(scenarios, "meridian_angle"):
-        pytest.skip("trussbot_core.scenarios.meridian_angle not there")
-    rng = np.random.default_rng(1)
-    q = ring_of_modules(0.7) + 0.01 * rng.standard_normal((24, 3))
-    for m in range(6):
-        assert mj.edge_ground_angle(q, m) == pytest.approx(scenarios.meridian_angle(q, m, (0, 1)), abs=1e-12)

@@ -10,7 +10,7 @@ rosbags; prints the twist per cycle and writes a plot.
 
 Twist: the angle of a tracked module edge to the ground plane, measured in the ring's local
 cross-section — the plane spanned by the vertical and the horizontal direction from the ring's
-centre to the module (:func:`edge_ground_angle`), unwrapped over time; its change over a gait
+centre to the module (``trussbot_core.experiments.ring.meridian_angle``), unwrapped over time; its change over a gait
 cycle is that cycle's twist (eversion turns it by a full turn per cycle in the ideal layout).
 
     bash scripts/run-main.sh [--cycles N] [--rate-factor R] [--out DIR] ...
@@ -36,6 +36,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from trussbot_core.experiments.ring import all_edge_angle_series, edge_angle_series
+
 from .dds_env import DdsConfigError, dds_environment
 from .dds_env import apply as dds_apply
 
@@ -54,24 +56,6 @@ TRACKED_EDGE = (0, 0, 1)  # module, corner a, corner b
 
 
 # =========================================================================== the metric
-def edge_ground_angle(q: np.ndarray, module: int, a: int = 0, b: int = 1) -> float:
-    """Angle (rad, in (-π, π]) of the edge corner a → corner b of ``module`` against the ground
-    plane, in the ring's local cross-section: atan2(e·z, e·r̂) with r̂ the horizontal unit
-    vector from the ring's centroid to the module's centroid and e the edge vector."""
-    q = np.asarray(q, dtype=float).reshape(-1, 3)
-    corners = q[4 * module:4 * module + 4]
-    radial = corners.mean(axis=0) - q.mean(axis=0)
-    radial[2] = 0.0
-    radial /= max(float(np.linalg.norm(radial)), 1e-15)
-    e = corners[b] - corners[a]
-    return math.atan2(float(e[2]), float(e @ radial))
-
-
-def unwrapped_angles(frames: np.ndarray, module: int, a: int = 0, b: int = 1) -> np.ndarray:
-    """(F,) unwrapped :func:`edge_ground_angle` (rad) of a module edge over (F, V, 3) frames."""
-    return np.unwrap(np.array([edge_ground_angle(q, module, a, b) for q in frames]))
-
-
 def twist_per_cycle(times: np.ndarray, angles: np.ndarray, boundaries: Sequence[float]) -> np.ndarray:
     """(C,) change of the unwrapped ``angles`` (rad) over each cycle [b_k, b_k+1] (rad),
     linearly interpolated at the ``boundaries`` (C + 1 times, s)."""
@@ -162,10 +146,9 @@ def analyse(run: RunData, cycles: int | None = None, edge: tuple[int, int, int] 
     if len(run.times) == 0 or len(bounds) < 2:
         return TwistResult(edge, bounds, [], [], [])
     module, a, b = edge
-    tracked = twist_per_cycle(run.times, unwrapped_angles(run.frames, module, a, b), bounds)
-    n_modules = run.frames.shape[1] // 4
-    all_modules = np.array([twist_per_cycle(run.times, unwrapped_angles(run.frames, m, a, b), bounds)
-                            for m in range(n_modules)])
+    tracked = twist_per_cycle(run.times, edge_angle_series(run.frames, module, (a, b)), bounds)
+    every = all_edge_angle_series(run.frames, (a, b))  # (S, N) each module's edge a-b
+    all_modules = np.array([twist_per_cycle(run.times, every[:, m], bounds) for m in range(every.shape[1])])
     centroid = run.frames.mean(axis=1)[:, :2]
     at = np.stack([np.interp(bounds, run.times, centroid[:, k]) for k in range(2)], axis=1)
     drift = np.linalg.norm(np.diff(at, axis=0), axis=1)
@@ -183,7 +166,7 @@ def plot(run: RunData, result: TwistResult, path: Path) -> Path:
     module, a, b = result.tracked_edge
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     if len(run.times):
-        ax1.plot(run.times, np.degrees(unwrapped_angles(run.frames, module, a, b)), lw=1.4,
+        ax1.plot(run.times, np.degrees(edge_angle_series(run.frames, module, (a, b))), lw=1.4,
                  label=f"module {module} edge v{a}-v{b}")
     for t in result.boundaries:
         ax1.axvline(t, color="0.6", ls="--", lw=0.8)
