@@ -10,8 +10,9 @@ rosbags; prints the twist per cycle and writes a plot.
 
 Twist: the angle of a tracked module edge to the ground plane, measured in the ring's local
 cross-section — the plane spanned by the vertical and the horizontal direction from the ring's
-centre to the module (``trussbot_core.experiments.ring.meridian_angle``), unwrapped over time; its change over a gait
-cycle is that cycle's twist (eversion turns it by a full turn per cycle in the ideal layout).
+centre to the module (``trussbot_core.experiments.ring.meridian_angle``, the core's own ring
+metric), unwrapped over time; its change over a gait cycle is that cycle's twist (eversion
+turns it by a full turn per cycle in the ideal layout).
 
     bash scripts/run-main.sh [--cycles N] [--rate-factor R] [--out DIR] ...
 """
