@@ -29,9 +29,10 @@
        and threadpoolctl have no rosdep keys: `pip install trimesh rosbags threadpoolctl`
        (they are declared in setup.py; scripts/setup.sh installs everything from PyPI). -->
   <exec_depend>coal</exec_depend>
-  <!-- numba (trussbot_core/compiled.py: the simulation step's compiled loops): Ubuntu 24.04
-       packages python3-numba, but no rosdep key for it was confirmed, so it is a pip
-       dependency here: `pip install numba` (declared in setup.py). -->
+  <!-- numba (trussbot_core/compiled.py: the simulation step's compiled loops) and its compiler
+       llvmlite (trussbot_core/lapack.py: scipy's LAPACK for those loops): Ubuntu 24.04 packages
+       python3-numba, but no rosdep key for it was confirmed, so they are pip dependencies
+       here: `pip install numba` brings both (declared in setup.py). -->
   <!-- viser (`trussbot view`, the browser 3D viewer; its web client ships in the wheel) is
        pip-only: `pip install viser` (declared in setup.py). -->
 

@@ -34,6 +34,8 @@ setup(
         "threadpoolctl>=3.1",
         # compiled.py: the step's per-vertex loops (0.59: the first with Python 3.12, Jazzy's)
         "numba>=0.59",
+        # lapack.py: scipy's LAPACK routines registered as symbols for the compiled kernels (numba's own compiler)
+        "llvmlite>=0.42",
         # trussbot view: 3D viewer in the browser; the web client ships inside the wheel
         "viser>=1.0,<2",
         # trussbot optimize: CMA-ES and the Dask cluster that runs its evaluations

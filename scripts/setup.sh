@@ -213,10 +213,10 @@ get_package_prefix("trussbot_ros"); get_package_prefix("trussbot_msgs")
   log "smoke check failed; redoing all steps"
   exec env TRUSSBOT_SETUP_FORCE=1 bash "${BASH_SOURCE[0]}"
 fi
-# ---- 7. the simulator's compiled kernels (trussbot_core/compiled.py), into numba's cache ---
+# ---- 7. the simulator's compiled kernels (trussbot_core/compiled.py, lapack.py), into numba's cache ---
 # Compiled on first use and cached on disk (trussbot_core/__pycache__): done here once, so that
 # the first node or test process loads them (~1 s) instead of compiling them (~10 s).
-kernels_key="$( { "$VPY" -c 'from importlib.metadata import version; print(version("numba"))'; sha256sum "$ROOT/trussbot_core/compiled.py"; } | hash_of)"
+kernels_key="$( { "$VPY" -c 'from importlib.metadata import version; print(version("numba"))'; sha256sum "$ROOT/trussbot_core/compiled.py" "$ROOT/trussbot_core/lapack.py"; } | hash_of)"
 if ! stamp_ok kernels "$kernels_key" || ! compgen -G "$ROOT/trussbot_core/__pycache__/compiled.*.nbi" >/dev/null; then
   log "compiling the simulation step's kernels (numba)"
   "$VPY" -c '
