@@ -22,6 +22,7 @@ from typing import Any, TypeVar, cast
 import numba
 import numpy as np
 
+from . import lapack
 from .forces import TENSION_KNEE
 
 __all__ = [
@@ -31,6 +32,7 @@ __all__ = [
     "all_finite",
     "anchored_friction",
     "band_preload",
+    "banded_cholesky",
     "banded_forward",
     "banded_solve",
     "barrier_pushes",
@@ -1184,3 +1186,64 @@ def banded_solve(factor: np.ndarray, dofs: np.ndarray, vt: np.ndarray, k: np.nda
         for p in range(n):
             out[dofs[p], col] = y[p]
     return out
+
+
+#: ``banded_cholesky``'s outcomes besides 0 (factorized)
+BAND_NOT_DEFINITE, LOW_RANK_NOT_DEFINITE, CAPACITANCE_SINGULAR, GRAM_SINGULAR = 1, 2, 3, 4
+
+
+@_compiled
+def _fortran_copy(matrix: np.ndarray) -> np.ndarray:
+    """A Fortran-ordered copy of ``matrix`` (r, m) (what scipy's LAPACK wrappers hand LAPACK)."""
+    out = np.empty((matrix.shape[1], matrix.shape[0])).T
+    out[:, :] = matrix
+    return out
+
+
+@_compiled
+def banded_cholesky(
+    band: np.ndarray, kd: int, ut: np.ndarray, c: np.ndarray, shift: float, diagonals: np.ndarray, gram: np.ndarray
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """``reduced.BandedCholesky``'s factorization of A = B + U C Uᵀ in one compiled call: B the
+    band ``band`` ((kd + 1)·n + 1 values, its layout) plus σ = ``shift`` times each module's
+    ``gram`` (N, 6, 6) Σ J_vᵀJ_v on its diagonal block (slots ``diagonals`` (36 N,); not read at
+    σ = 0), U = ``ut``ᵀ (``ut`` (r, n)), ``c`` (r, r). Returns the outcome (0, or why A is not
+    factorized: ``BAND_NOT_DEFINITE``, ``LOW_RANK_NOT_DEFINITE``, ``CAPACITANCE_SINGULAR``, or
+    ``GRAM_SINGULAR``: VᵀV is singular and the definiteness of the low-rank part needs the
+    eigenvalues, which the caller takes), L (kd + 1, n) Fortran order, Vᵀ = (L⁻¹U)ᵀ (r, n) and
+    K = (I + C VᵀV)⁻¹C (r, r): the same LAPACK routines on the same values as
+    ``reduced.BandedCholesky.__init__`` and ``ReducedAssembler._shifted``, to the bit."""
+    n = ut.shape[1]
+    r = ut.shape[0]
+    values = band
+    if shift != 0.0:
+        values = band.copy()
+        flat = gram.ravel()
+        for i in range(diagonals.shape[0]):
+            values[diagonals[i]] += shift * flat[i]
+    factor = _fortran_copy(values[: (kd + 1) * n].reshape(kd + 1, n))
+    vt = np.empty((r, n))
+    k = np.empty((r, r))
+    if lapack.pbtrf_lower(factor) != 0:
+        return BAND_NOT_DEFINITE, factor, vt, k
+    if r == 0:
+        return 0, factor, vt, k
+    vt[:, :] = ut
+    banded_forward(factor, vt)
+    vv = lapack.syrk_gram(vt)
+    capacitance = np.eye(r) + c @ vv
+    # definite iff I + R C Rᵀ is, R the upper Cholesky factor of VᵀV (``reduced._capacitance_definite``)
+    upper = _fortran_copy(vv)
+    if lapack.potrf(upper, True) != 0:
+        return GRAM_SINGULAR, factor, vt, k
+    for j in range(r):
+        for i in range(j + 1, r):
+            upper[i, j] = 0.0
+    symmetric = _fortran_copy(np.eye(r) + (upper @ c) @ upper.T)
+    if lapack.potrf(symmetric, False) != 0:
+        return LOW_RANK_NOT_DEFINITE, factor, vt, k
+    solution = _fortran_copy(c)
+    if lapack.gesv(_fortran_copy(capacitance), solution) != 0:
+        return CAPACITANCE_SINGULAR, factor, vt, k
+    k[:, :] = solution
+    return 0, factor, vt, k

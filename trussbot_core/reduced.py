@@ -165,6 +165,35 @@ class BandedCholesky:
                 raise np.linalg.LinAlgError(f"singular Woodbury capacitance (gesv info {info})")
             self._k = np.ascontiguousarray(k)
 
+    @classmethod
+    def factorized(
+        cls, band: np.ndarray, kd: int, dofs: np.ndarray, ut: np.ndarray, c: np.ndarray, shift: float, diagonals: np.ndarray, frame: RigidFrame
+    ) -> BandedCholesky:
+        """The factorization of the band ``band`` (the layout ``__init__`` takes) plus the shift
+        σ = ``shift`` on every vertex coordinate (σ Σ_v J_vᵀJ_v of ``frame`` at the module
+        diagonal slots ``diagonals`` (36 N,): ``ReducedAssembler._shifted``) and the low-rank part
+        ``ut``ᵀ C ``ut`` (``ut`` (r, n)), made in one compiled call (``compiled.banded_cholesky``:
+        the same LAPACK routines on the same values, so the same factors as ``__init__`` of the
+        shifted band); LinAlgError as ``__init__`` raises it."""
+        gram = frame.module_gram() if shift != 0.0 else _NO_GRAM
+        ut, c = np.ascontiguousarray(ut, dtype=float), np.ascontiguousarray(c, dtype=float)
+        outcome, factor, vt, k = compiled.banded_cholesky(band, kd, ut, c, shift, diagonals, gram)
+        if outcome == compiled.GRAM_SINGULAR:  # the low-rank part's definiteness needs eigenvalues: the numpy path decides
+            shifted = band if shift == 0.0 else band + np.bincount(diagonals, weights=(shift * gram).ravel(), minlength=len(band))
+            return cls(shifted, kd, dofs, ut.T, c, shift)
+        if outcome == compiled.BAND_NOT_DEFINITE:
+            raise np.linalg.LinAlgError("reduced matrix not positive definite (pbtrf)")
+        if outcome == compiled.LOW_RANK_NOT_DEFINITE:
+            raise np.linalg.LinAlgError("reduced matrix not positive definite (its low-rank part makes it indefinite)")
+        if outcome == compiled.CAPACITANCE_SINGULAR:
+            raise np.linalg.LinAlgError("singular Woodbury capacitance (gesv)")
+        made = cls.__new__(cls)
+        made.band, made.kd, made.dofs, made.u, made.c, made.shift = band, kd, dofs, ut.T, c, shift
+        made._factor = factor
+        made._vt = vt if len(vt) else _NO_LOW_RANK[len(dofs)]
+        made._k = k if len(vt) else _NO_CAPACITANCE
+        return made
+
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """A⁻¹ rhs for rhs (n,) or (n, k), in the natural order (one compiled pass:
         ``compiled.banded_solve``)."""
@@ -182,6 +211,7 @@ class _EmptyLowRank(dict[int, np.ndarray]):
 
 _NO_LOW_RANK = _EmptyLowRank()
 _NO_CAPACITANCE = np.zeros((0, 0))
+_NO_GRAM = np.zeros((0, 6, 6))  # what ``BandedCholesky.factorized`` passes where σ = 0 (not read)
 _IDENTITIES: dict[int, np.ndarray] = {}
 
 
@@ -343,6 +373,8 @@ class ReducedAssembler:
             lower_i, lower_j = self._lower_joint_ends // 4
             band_fixed = [self._band_slots(self._layout[0]), self._band_slots(_block_keys(lower_i, lower_j, n))]
             self._band = _Slots(np.concatenate([part.ravel() for part in band_fixed]), self._band_slots(self._layout[3]), lower_joints=True)
+            #: (36 N,) the band slots of the module diagonal blocks, where a shift goes
+            self._band_diagonals = np.ascontiguousarray(self._band.module_diagonals(n_modules).ravel(), dtype=np.int64)
             #: (T, 12) permuted unknowns of each non-joint pair's two modules
             self._pair_positions = self._pair_dofs(np.column_stack([bi, bj]))
         if not self.dense:
@@ -449,8 +481,8 @@ class ReducedAssembler:
             single = 3 * len(far_at) + np.arange(len(k))
             ut[single[:, None], self._pair_dofs(pairs)] = np.concatenate([grads[:, :6], -grads[:, 6:]], axis=1)
             c[single, single] = -k
-        band_slots = self._band
-        return _first_definite(shifts, lambda shift: BandedCholesky(self._shifted(band, frame, shift, band_slots), self.kd, self._dofs, ut.T, c, shift))
+        diagonals = self._band_diagonals
+        return _first_definite(shifts, lambda shift: BandedCholesky.factorized(band, self.kd, self._dofs, ut, c, shift, diagonals, frame))
 
     def _shifted(self, values: np.ndarray, frame: RigidFrame, shift: float, slots: _Slots) -> np.ndarray:
         """``values`` (a matrix, band or sparse data in ``slots``' layout) plus σJᵀJ: σ =
