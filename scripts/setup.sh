@@ -215,10 +215,13 @@ get_package_prefix("trussbot_ros"); get_package_prefix("trussbot_msgs")
 fi
 # ---- 7. the simulator's compiled kernels (trussbot_core/compiled.py, lapack.py), into numba's cache ---
 # Compiled on first use and cached on disk (trussbot_core/__pycache__): done here once, so that
-# the first node or test process loads them (~1 s) instead of compiling them (~10 s).
+# the first node or test process loads them (~1 s) instead of compiling them (~10 s). numba
+# checks a cached kernel against its own file only, and compiled.py's kernels build in
+# lapack.py's: when either file changes, both caches are dropped and made again.
 kernels_key="$( { "$VPY" -c 'from importlib.metadata import version; print(version("numba"))'; sha256sum "$ROOT/trussbot_core/compiled.py" "$ROOT/trussbot_core/lapack.py"; } | hash_of)"
 if ! stamp_ok kernels "$kernels_key" || ! compgen -G "$ROOT/trussbot_core/__pycache__/compiled.*.nbi" >/dev/null; then
   log "compiling the simulation step's kernels (numba)"
+  rm -f "$ROOT"/trussbot_core/__pycache__/compiled.*.nb[ic] "$ROOT"/trussbot_core/__pycache__/lapack.*.nb[ic]
   "$VPY" -c '
 from trussbot_core.config import load_scenario
 from trussbot_core.integrator import Simulator

@@ -6,7 +6,8 @@ process to the next), so each routine's address (``scipy.linalg.cython_lapack`` 
 ``cython_blas``) is registered with LLVM under a name of its own when this module is imported,
 and the kernels call it by that name (``numba.types.ExternalFunction``): cached machine code
 finds the routine again in every process. Fortran conventions: every argument by pointer,
-matrices column-major.
+matrices column-major. numba checks a cached kernel against its own source file only, so a
+change here also calls for compiled.py's cache to be made again (scripts/setup.sh drops both).
 """
 
 from __future__ import annotations
