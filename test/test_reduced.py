@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 import pytest
+from scipy.linalg import lapack as scipy_lapack
 
 from trussbot_core import compiled, reduced
 from trussbot_core.reduced import ReducedAssembler, RigidFrame
@@ -199,57 +198,71 @@ def test_joint_gap_blocks_join_each_joints_spring(path: str, monkeypatch: pytest
     np.testing.assert_allclose(fac.solve(rhs), np.linalg.solve(jac.T @ h @ jac, rhs), rtol=1e-9, atol=1e-12)
 
 
-def _same_factorization(made: reduced.BandedCholesky | Exception, reference: reduced.BandedCholesky | Exception) -> None:
-    """Both refused, or the same factors, low-rank rows and capacitance to the bit."""
-    if isinstance(reference, Exception) or isinstance(made, Exception):
-        assert isinstance(made, np.linalg.LinAlgError) and isinstance(reference, np.linalg.LinAlgError)
-        return
-    assert made.shift == reference.shift
-    for ours, theirs in ((made._factor, reference._factor), (made._vt, reference._vt), (made._k, reference._k)):
-        assert ours.shape == theirs.shape and np.array_equal(ours, theirs)
+def _scipy_factors(band: np.ndarray, kd: int, ut: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The factorization the band's compiled call replaces, in scipy and numpy (what
+    ``BandedCholesky`` computed before it): L by scipy's dpbtrf, V = L⁻¹U, VᵀV as numpy's product,
+    the low-rank part's definiteness (``reduced._capacitance_definite``) and K by scipy's dgesv;
+    None where any of them refuses."""
+    n, r = ut.shape[1], ut.shape[0]
+    factor, info = scipy_lapack.dpbtrf(band[: (kd + 1) * n].reshape(kd + 1, n), lower=1)
+    if info != 0:
+        return None
+    vt = np.array(ut, dtype=float, order="C")
+    if not r:
+        return factor, vt, np.zeros((0, 0))
+    compiled.banded_forward(factor, vt)
+    gram = vt @ vt.T
+    capacitance = np.eye(r) + c @ gram
+    if not reduced._capacitance_definite(capacitance, gram, c):
+        return None
+    _, _, k, info = scipy_lapack.dgesv(capacitance, c)
+    return (factor, vt, np.ascontiguousarray(k)) if info == 0 else None
 
 
-def _factorize_or_error(make: Callable[[], reduced.BandedCholesky]) -> reduced.BandedCholesky | Exception:
-    try:
-        return make()
-    except np.linalg.LinAlgError as error:
-        return error
-
-
-def test_the_compiled_factorization_is_the_numpy_one_to_the_bit(monkeypatch: pytest.MonkeyPatch) -> None:
-    """``BandedCholesky.factorized`` (one compiled call: LAPACK's own routines) gives the factors
-    of ``BandedCholesky`` on the shifted band to the bit, and refuses what it refuses: every
-    factorization of a shift series with far tendons and a negative module block (shifts that
-    fail and succeed), a low-rank part that makes the matrix indefinite, and one whose VᵀV is
-    singular (decided by the eigenvalues, as before)."""
+def test_the_compiled_factorization_is_scipys_to_the_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``BandedCholesky`` (one compiled call: scipy's own LAPACK routines, the shift added to the
+    module diagonals inside it) gives the factors scipy's wrappers give on the shifted band to
+    the bit, and refuses what they refuse: every factorization of a shift series with far
+    tendons and a negative module block (shifts that fail and succeed), fewer low-rank columns,
+    a low-rank part that makes the matrix indefinite, and one whose VᵀV is singular (decided by
+    the eigenvalues, in numpy)."""
     rng = np.random.default_rng(6)
     frame, pairs, joints, blocks, diag, _ = _ring_like_system(rng)
     assembler = ReducedAssembler(pairs, 31, joints=joints, k_joint=140.0)
     calls: list[tuple[np.ndarray, np.ndarray, np.ndarray, float]] = []
-    compiled_path = reduced.BandedCholesky.factorized
+    constructor = reduced.BandedCholesky.__init__
 
-    def recording(band: np.ndarray, kd: int, dofs: np.ndarray, ut: np.ndarray, c: np.ndarray, shift: float, diagonals: np.ndarray, at: RigidFrame) -> reduced.BandedCholesky:
-        calls.append((band.copy(), ut.copy(), c.copy(), shift))
-        return compiled_path(band, kd, dofs, ut, c, shift, diagonals, at)
+    def recording(self: reduced.BandedCholesky, band: np.ndarray, kd: int, dofs: np.ndarray, u: np.ndarray, c: np.ndarray, shift: float = 0.0,
+                  shift_at: tuple[np.ndarray, np.ndarray] | None = None) -> None:  # fmt: skip
+        calls.append((band.copy(), np.array(u.T), c.copy(), shift))
+        constructor(self, band, kd, dofs, u, c, shift, shift_at)
 
-    monkeypatch.setattr(reduced.BandedCholesky, "factorized", staticmethod(recording))
+    monkeypatch.setattr(reduced.BandedCholesky, "__init__", recording)
     modules = np.zeros((31, 6, 6))
     modules[5, 3:, 3:] = -1e4 * np.eye(3)
     assembler.assemble(frame, blocks, diag, module_blocks=modules, shifts=(0.0, 1e-3, 1e4, 1e5))
     assembler.assemble(frame, blocks, diag, shifts=(0.0,))
+    monkeypatch.undo()
     assert len(calls) >= 4 and {call[3] for call in calls} >= {0.0, 1e4} and all(len(call[1]) == 6 for call in calls)
-    kd, dofs, diagonals = assembler.kd, assembler._dofs, assembler._band_diagonals
+    kd, dofs, shift_at = assembler.kd, assembler._dofs, (assembler._band_diagonals, frame.module_gram())
     band, ut, c, _ = calls[-1]
-    fewer = [(band, ut[:rows], c[:rows, :rows], shift) for rows in (1, 2, 4) for shift in (0.0, 1e4)]  # one collision term, ...
+    fewer = [(band, ut[:rows], np.ascontiguousarray(c[:rows, :rows]), shift) for rows in (1, 2, 4) for shift in (0.0, 1e4)]  # one collision term, ...
     cases = [*calls, *fewer, (band, ut, -10.0 * np.abs(c) - 1e6 * np.eye(len(c)), 0.0), (band, np.vstack([ut[:3], ut[:3]]), c, 0.0)]
-    outcomes = []
+    refused = []
     for band, ut, c, shift in cases:
-        made = _factorize_or_error(lambda: compiled_path(band, kd, dofs, ut, c, shift, diagonals, frame))  # noqa: B023
-        reference = _factorize_or_error(lambda: reduced.BandedCholesky(assembler._shifted(band, frame, shift, assembler._band), kd, dofs, ut.T, c, shift))  # noqa: B023
-        _same_factorization(made, reference)
-        outcomes.append(isinstance(made, Exception))
-    assert True in outcomes and False in outcomes
-    kernel = [compiled.banded_cholesky(band, kd, ut, c, 0.0, diagonals, np.zeros((0, 6, 6)))[0] for band, ut, c, _ in cases[-2:]]
+        expected = _scipy_factors(assembler._shifted(band, frame, shift, assembler._band), kd, ut, c)
+        try:
+            made = reduced.BandedCholesky(band, kd, dofs, ut.T, c, shift, shift_at)
+        except np.linalg.LinAlgError:
+            assert expected is None
+            refused.append(True)
+            continue
+        assert expected is not None and made.shift == shift
+        for ours, theirs in zip((made._factor, made._vt, made._k), expected, strict=True):
+            assert ours.shape == theirs.shape and np.array_equal(ours, theirs)
+        refused.append(False)
+    assert True in refused and False in refused
+    kernel = [compiled.banded_cholesky(band, kd, ut, c, 0.0, shift_at[0], shift_at[1])[0] for band, ut, c, _ in cases[-2:]]
     assert kernel == [compiled.LOW_RANK_NOT_DEFINITE, compiled.GRAM_SINGULAR]
 
 

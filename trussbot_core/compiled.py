@@ -1211,8 +1211,8 @@ def banded_cholesky(
     factorized: ``BAND_NOT_DEFINITE``, ``LOW_RANK_NOT_DEFINITE``, ``CAPACITANCE_SINGULAR``, or
     ``GRAM_SINGULAR``: VᵀV is singular and the definiteness of the low-rank part needs the
     eigenvalues, which the caller takes), L (kd + 1, n) Fortran order, Vᵀ = (L⁻¹U)ᵀ (r, n) and
-    K = (I + C VᵀV)⁻¹C (r, r): the same LAPACK routines on the same values as
-    ``reduced.BandedCholesky.__init__`` and ``ReducedAssembler._shifted``, to the bit."""
+    K = (I + C VᵀV)⁻¹C (r, r): scipy's own LAPACK routines (``lapack``) on the values scipy's
+    wrappers would get from ``ReducedAssembler._shifted``, so their factors to the bit."""
     n = ut.shape[1]
     r = ut.shape[0]
     values = band

@@ -125,7 +125,7 @@ class DenseCholesky:
         return np.asarray(x)
 
 
-_potrf, _potrs, _pbtrf, _gesv = sla.get_lapack_funcs(("potrf", "potrs", "pbtrf", "gesv"), (np.zeros(1),))
+_potrf, _potrs, _gesv = sla.get_lapack_funcs(("potrf", "potrs", "gesv"), (np.zeros(1),))
 
 
 class BandedCholesky:
@@ -142,57 +142,40 @@ class BandedCholesky:
     alone (compiled: ``compiled.banded_forward`` makes V, ``compiled.banded_solve`` a solve).
     """
 
-    def __init__(self, band: np.ndarray, kd: int, dofs: np.ndarray, u: np.ndarray, c: np.ndarray, shift: float = 0.0) -> None:
+    def __init__(
+        self,
+        band: np.ndarray,
+        kd: int,
+        dofs: np.ndarray,
+        u: np.ndarray,
+        c: np.ndarray,
+        shift: float = 0.0,
+        shift_at: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        """``shift`` σ (N/m): the Levenberg–Marquardt shift the factorization holds
+        (``ReducedAssembler.assemble``). With ``shift_at`` = (the band slots of the module
+        diagonal blocks (36 N,), each module's Σ_v J_vᵀJ_v (N, 6, 6)) σ is not in ``band`` yet and
+        is added there (``ReducedAssembler._shifted``'s sum); without it ``band`` holds it. One
+        compiled call (``compiled.banded_cholesky``, scipy's own LAPACK); only a singular VᵀV
+        leaves the low-rank part's definiteness to the eigenvalues, in numpy
+        (``_capacitance_definite``)."""
         self.band, self.kd, self.dofs, self.u, self.c = band, kd, dofs, u, c
-        #: the Levenberg–Marquardt shift (N/m) the band holds (``ReducedAssembler.assemble``)
         self.shift = shift
         n = len(dofs)
-        factor, info = _pbtrf(band[: (kd + 1) * n].reshape(kd + 1, n), lower=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"reduced matrix not positive definite (pbtrf info {info})")
-        self._factor = factor  # (kd + 1, n), Fortran order
-        self._vt = _NO_LOW_RANK[n]  # (r, n) (L⁻¹U)ᵀ
-        self._k = _NO_CAPACITANCE  # (r, r) (I + C VᵀV)⁻¹ C
-        if u.shape[1]:
-            self._vt = np.array(u.T, dtype=float, order="C")
-            compiled.banded_forward(factor, self._vt)
-            gram = self._vt @ self._vt.T
-            capacitance = _identity(u.shape[1]) + c @ gram
-            if not _capacitance_definite(capacitance, gram, c):
-                raise np.linalg.LinAlgError("reduced matrix not positive definite (its low-rank part makes it indefinite)")
-            _, _, k, info = _gesv(capacitance, c)
-            if info != 0:
-                raise np.linalg.LinAlgError(f"singular Woodbury capacitance (gesv info {info})")
-            self._k = np.ascontiguousarray(k)
-
-    @classmethod
-    def factorized(
-        cls, band: np.ndarray, kd: int, dofs: np.ndarray, ut: np.ndarray, c: np.ndarray, shift: float, diagonals: np.ndarray, frame: RigidFrame
-    ) -> BandedCholesky:
-        """The factorization of the band ``band`` (the layout ``__init__`` takes) plus the shift
-        σ = ``shift`` on every vertex coordinate (σ Σ_v J_vᵀJ_v of ``frame`` at the module
-        diagonal slots ``diagonals`` (36 N,): ``ReducedAssembler._shifted``) and the low-rank part
-        ``ut``ᵀ C ``ut`` (``ut`` (r, n)), made in one compiled call (``compiled.banded_cholesky``:
-        the same LAPACK routines on the same values, so the same factors as ``__init__`` of the
-        shifted band); LinAlgError as ``__init__`` raises it."""
-        gram = frame.module_gram() if shift != 0.0 else _NO_GRAM
-        ut, c = np.ascontiguousarray(ut, dtype=float), np.ascontiguousarray(c, dtype=float)
-        outcome, factor, vt, k = compiled.banded_cholesky(band, kd, ut, c, shift, diagonals, gram)
-        if outcome == compiled.GRAM_SINGULAR:  # the low-rank part's definiteness needs eigenvalues: the numpy path decides
-            shifted = band if shift == 0.0 else band + np.bincount(diagonals, weights=(shift * gram).ravel(), minlength=len(band))
-            return cls(shifted, kd, dofs, ut.T, c, shift)
+        diagonals, grams = shift_at if shift_at is not None and shift != 0.0 else (_NO_SLOTS, _NO_GRAM)
+        c = np.ascontiguousarray(c, dtype=float)
+        outcome, factor, vt, k = compiled.banded_cholesky(band, kd, np.ascontiguousarray(u.T, dtype=float), c, shift if len(diagonals) else 0.0, diagonals, grams)
         if outcome == compiled.BAND_NOT_DEFINITE:
             raise np.linalg.LinAlgError("reduced matrix not positive definite (pbtrf)")
         if outcome == compiled.LOW_RANK_NOT_DEFINITE:
             raise np.linalg.LinAlgError("reduced matrix not positive definite (its low-rank part makes it indefinite)")
         if outcome == compiled.CAPACITANCE_SINGULAR:
             raise np.linalg.LinAlgError("singular Woodbury capacitance (gesv)")
-        made = cls.__new__(cls)
-        made.band, made.kd, made.dofs, made.u, made.c, made.shift = band, kd, dofs, ut.T, c, shift
-        made._factor = factor
-        made._vt = vt if len(vt) else _NO_LOW_RANK[len(dofs)]
-        made._k = k if len(vt) else _NO_CAPACITANCE
-        return made
+        if outcome == compiled.GRAM_SINGULAR:
+            k = _singular_gram_capacitance(vt, c)
+        self._factor = factor  # (kd + 1, n), Fortran order
+        self._vt = vt if len(vt) else _NO_LOW_RANK[n]  # (r, n) (L⁻¹U)ᵀ
+        self._k = k if len(vt) else _NO_CAPACITANCE  # (r, r) (I + C VᵀV)⁻¹ C
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """A⁻¹ rhs for rhs (n,) or (n, k), in the natural order (one compiled pass:
@@ -211,7 +194,22 @@ class _EmptyLowRank(dict[int, np.ndarray]):
 
 _NO_LOW_RANK = _EmptyLowRank()
 _NO_CAPACITANCE = np.zeros((0, 0))
-_NO_GRAM = np.zeros((0, 6, 6))  # what ``BandedCholesky.factorized`` passes where σ = 0 (not read)
+_NO_GRAM = np.zeros((0, 6, 6))  # the module grams ``BandedCholesky`` passes where it adds no shift (not read)
+_NO_SLOTS = np.zeros(0, np.int64)
+
+
+def _singular_gram_capacitance(vt: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """K = (I + C VᵀV)⁻¹C (r, r) for Vᵀ ``vt`` (r, n) whose VᵀV is singular, where the low-rank
+    part's definiteness needs the eigenvalues of I + C VᵀV (``_capacitance_definite``);
+    LinAlgError where it makes the matrix indefinite or the capacitance is singular."""
+    gram = vt @ vt.T
+    capacitance = _identity(len(c)) + c @ gram
+    if not _capacitance_definite(capacitance, gram, c):
+        raise np.linalg.LinAlgError("reduced matrix not positive definite (its low-rank part makes it indefinite)")
+    _, _, k, info = _gesv(capacitance, c)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"singular Woodbury capacitance (gesv info {info})")
+    return np.ascontiguousarray(k)
 _IDENTITIES: dict[int, np.ndarray] = {}
 
 
@@ -482,7 +480,7 @@ class ReducedAssembler:
             ut[single[:, None], self._pair_dofs(pairs)] = np.concatenate([grads[:, :6], -grads[:, 6:]], axis=1)
             c[single, single] = -k
         diagonals = self._band_diagonals
-        return _first_definite(shifts, lambda shift: BandedCholesky.factorized(band, self.kd, self._dofs, ut, c, shift, diagonals, frame))
+        return _first_definite(shifts, lambda shift: BandedCholesky(band, self.kd, self._dofs, ut.T, c, shift, (diagonals, frame.module_gram()) if shift else None))
 
     def _shifted(self, values: np.ndarray, frame: RigidFrame, shift: float, slots: _Slots) -> np.ndarray:
         """``values`` (a matrix, band or sparse data in ``slots``' layout) plus σJᵀJ: σ =
