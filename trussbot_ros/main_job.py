@@ -147,9 +147,9 @@ def analyse(run: RunData, cycles: int | None = None, edge: tuple[int, int, int] 
     if len(run.times) == 0 or len(bounds) < 2:
         return TwistResult(edge, bounds, [], [], [])
     module, a, b = edge
-    tracked = twist_per_cycle(run.times, edge_angle_series(run.frames, module, (a, b)), bounds)
     every = all_edge_angle_series(run.frames, (a, b))  # (S, N) each module's edge a-b
     all_modules = np.array([twist_per_cycle(run.times, every[:, m], bounds) for m in range(every.shape[1])])
+    tracked = all_modules[module]
     centroid = run.frames.mean(axis=1)[:, :2]
     at = np.stack([np.interp(bounds, run.times, centroid[:, k]) for k in range(2)], axis=1)
     drift = np.linalg.norm(np.diff(at, axis=0), axis=1)
