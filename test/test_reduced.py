@@ -198,6 +198,59 @@ def test_joint_gap_blocks_join_each_joints_spring(path: str, monkeypatch: pytest
     np.testing.assert_allclose(fac.solve(rhs), np.linalg.solve(jac.T @ h @ jac, rhs), rtol=1e-9, atol=1e-12)
 
 
+def _numpy_band(assembler: ReducedAssembler, frame: RigidFrame, blocks: np.ndarray, diag: np.ndarray, rank_one: tuple[np.ndarray, np.ndarray, np.ndarray],
+                which: np.ndarray, modules: np.ndarray, gaps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """The band, Uᵀ and C as ``ReducedAssembler._assemble_banded`` made them before its one
+    compiled call: numpy selections and fills around the split and scatter kernels."""
+    a = assembler
+    is_far = a._far.take(which)
+    far_at, near_at = is_far.nonzero()[0], (~is_far).nonzero()[0]
+    pairs, grads, k = rank_one
+    n_low = 3 * len(far_at) + len(k)
+    ut, c = np.zeros((n_low, a.n)), np.zeros((n_low, n_low))
+    full = reduced.diagonal_blocks(diag) if diag.ndim == 2 else diag.copy()
+    far = which.take(far_at)
+    compiled.split_far_pairs(full, a._block_pairs.take(far, axis=0), np.ascontiguousarray(blocks.take(far_at, axis=0)), frame.jac, a._pair_positions.take(far, axis=0), ut, c)
+    own = np.array(modules, order="C")
+    compiled.add_split_rank_one(own, pairs, grads, k)
+    band = np.zeros(a._spare_slot + 1)
+    near = which.take(near_at)
+    compiled.scatter_reduced_blocks(
+        band, frame.jac, full, a._joint_diag, own, a._lower_joint_ends, a.k_joint, a._no_joint_blocks, a._joint_swapped, gaps, False,
+        a._block_pairs.take(near, axis=0), np.ascontiguousarray(blocks.take(near_at, axis=0)), a._band.fixed, a._band.pairs.take(near, axis=0), a._spare_slot,
+    )  # fmt: skip
+    single = 3 * len(far_at) + np.arange(len(k))
+    ut[single[:, None], a._pair_dofs(pairs)] = np.concatenate([grads[:, :6], -grads[:, 6:]], axis=1)
+    c[single, single] = -k
+    return band, ut, c
+
+
+@pytest.mark.parametrize("full_blocks", [False, True])
+def test_the_compiled_band_assembly_is_the_numpy_one_to_the_bit(full_blocks: bool) -> None:
+    """``compiled.assemble_band`` (the band, Uᵀ and C in one call) equals the numpy composition
+    it replaced to the bit: far and near tendons, rank-one terms, module and gap blocks, vertex
+    stiffness per axis or as full blocks; over the low-rank limit it makes nothing."""
+    rng = np.random.default_rng(11)
+    frame, pairs, joints, blocks, diag, _ = _ring_like_system(rng)
+    assembler = ReducedAssembler(pairs, 31, joints=joints, k_joint=140.0)
+    assert assembler.banded and assembler._far.tolist() == [False, True, True]
+    vertex = reduced.diagonal_blocks(diag) + (0.1 * rng.normal(size=(len(diag), 3, 3)) if full_blocks else 0.0)
+    modules, gaps = rng.normal(size=(31, 6, 6)), rng.normal(size=(joints, 3, 3))
+    gaps = gaps + gaps.transpose(0, 2, 1)
+    rank_one = (np.array([[2, 20], [7, 8]]), rng.normal(size=(2, 12)), np.array([0.7, 3.0]))
+    which = np.array([0, 2])
+    arguments = (frame.jac, np.zeros((0, 3)) if full_blocks else diag, vertex if full_blocks else np.zeros((0, 3, 3)), assembler._joint_diag, modules,
+                 assembler._lower_joint_ends, 140.0, assembler._no_joint_blocks, assembler._joint_swapped, gaps, assembler._block_pairs, assembler._far,
+                 which, np.ascontiguousarray(blocks[which]), assembler._pair_positions, *rank_one, assembler._dof_position, assembler._band.fixed,
+                 assembler._band.pairs, assembler._spare_slot)  # fmt: skip
+    fitted, band, ut, c = compiled.assemble_band(*arguments, 5)
+    expected = _numpy_band(assembler, frame, blocks[which], vertex if full_blocks else diag, rank_one, which, modules, gaps)
+    assert fitted and ut.shape == (5, 186)
+    for ours, theirs in zip((band, ut, c), expected, strict=True):
+        assert np.array_equal(ours, theirs)
+    assert not compiled.assemble_band(*arguments, 4)[0]  # 3 rows for the far tendon and 2 rank-one terms: over a limit of 4
+
+
 def _scipy_factors(band: np.ndarray, kd: int, ut: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """The factorization the band's compiled call replaces, in scipy and numpy (what
     ``BandedCholesky`` computed before it): L by scipy's dpbtrf, V = L⁻¹U, VᵀV as numpy's product,

@@ -31,6 +31,7 @@ __all__ = [
     "add_split_rank_one",
     "all_finite",
     "anchored_friction",
+    "assemble_band",
     "band_preload",
     "banded_cholesky",
     "banded_forward",
@@ -1018,6 +1019,110 @@ def split_far_pairs(
                 ut[3 * f + r, positions[f, 6 + col]] = jac[b, r, col]
             for s in range(3):
                 c[3 * f + r, 3 * f + s] = -blocks[f, r, s]
+
+
+@_compiled
+def assemble_band(
+    jac: np.ndarray,
+    axes: np.ndarray,
+    vertex_blocks: np.ndarray,
+    joint_diag: np.ndarray,
+    module_blocks: np.ndarray,
+    joint_ends: np.ndarray,
+    k_joint: float,
+    joint_blocks: np.ndarray,
+    joint_transposed: np.ndarray,
+    gap_blocks: np.ndarray,
+    block_pairs: np.ndarray,
+    far: np.ndarray,
+    which: np.ndarray,
+    pair_blocks: np.ndarray,
+    pair_positions: np.ndarray,
+    rank_pairs: np.ndarray,
+    rank_grads: np.ndarray,
+    rank_k: np.ndarray,
+    dof_position: np.ndarray,
+    fixed_slots: np.ndarray,
+    pair_slots: np.ndarray,
+    spare_slot: int,
+    max_low: int,
+) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
+    """``reduced.ReducedAssembler``'s banded matrix in one compiled call: the band (its layout,
+    ``spare_slot`` + 1 values), Uᵀ (r, n) and C (r, r) of A = B + U C Uᵀ, r = 3·(far pairs) +
+    (rank-one terms); (False, …) without assembling where r > ``max_low``. The far ones of the
+    vertex pairs ``which`` (``far`` (T,) of every non-joint pair ``block_pairs``; blocks
+    ``pair_blocks`` (K, 3, 3)) are split into the vertex blocks (:func:`split_far_pairs`), the
+    rank-one terms (``rank_pairs`` (R, 2), ``rank_grads`` (R, 12), ``rank_k`` (R,)) into the
+    module blocks (:func:`add_split_rank_one`) and the near pairs scattered with everything else
+    (:func:`scatter_reduced_blocks`, the band's lower triangle): the vertex stiffness is
+    ``axes`` (V, 3) on the diagonals, or ``vertex_blocks`` (V, 3, 3) where that is not empty.
+    The numpy path it replaces made the same sums in the same order (the same bits)."""
+    n_far = 0
+    for p in range(which.shape[0]):
+        if far[which[p]]:
+            n_far += 1
+    n_rank = rank_k.shape[0]
+    n_low = 3 * n_far + n_rank
+    n = dof_position.shape[0]
+    band = np.zeros(spare_slot + 1)
+    ut = np.zeros((n_low, n))
+    c = np.zeros((n_low, n_low))
+    if n_low > max_low:
+        return False, band, ut, c
+    if vertex_blocks.shape[0]:
+        vertex = vertex_blocks.copy()
+    else:
+        vertex = np.zeros((axes.shape[0], 3, 3))
+        for v in range(axes.shape[0]):
+            for r in range(3):
+                vertex[v, r, r] = axes[v, r]
+    near = np.empty(which.shape[0] - n_far, np.int64)
+    near_at = np.empty(which.shape[0] - n_far, np.int64)
+    if n_far:
+        far_ends = np.empty((n_far, 2), np.int64)
+        far_blocks = np.empty((n_far, 3, 3))
+        far_positions = np.empty((n_far, 12), np.int64)
+    else:
+        far_ends = np.empty((0, 2), np.int64)
+        far_blocks = np.empty((0, 3, 3))
+        far_positions = np.empty((0, 12), np.int64)
+    f = 0
+    m = 0
+    for p in range(which.shape[0]):
+        t = which[p]
+        if far[t]:
+            far_ends[f] = block_pairs[t]
+            far_blocks[f] = pair_blocks[p]
+            far_positions[f] = pair_positions[t]
+            f += 1
+        else:
+            near[m] = t
+            near_at[m] = p
+            m += 1
+    split_far_pairs(vertex, far_ends, far_blocks, jac, far_positions, ut, c)
+    modules = module_blocks
+    if n_rank:
+        modules = module_blocks.copy()
+        add_split_rank_one(modules, rank_pairs, rank_grads, rank_k)
+    near_ends = np.empty((near.shape[0], 2), np.int64)
+    near_blocks = np.empty((near.shape[0], 3, 3))
+    near_slots = np.empty((near.shape[0], pair_slots.shape[1]), np.int64)
+    for m in range(near.shape[0]):
+        near_ends[m] = block_pairs[near[m]]
+        near_blocks[m] = pair_blocks[near_at[m]]
+        near_slots[m] = pair_slots[near[m]]
+    scatter_reduced_blocks(
+        band, jac, vertex, joint_diag, modules, joint_ends, k_joint, joint_blocks, joint_transposed, gap_blocks, False,
+        near_ends, near_blocks, fixed_slots, near_slots, spare_slot,
+    )  # fmt: skip
+    for q in range(n_rank):
+        row = 3 * n_far + q
+        for s in range(2):
+            for a in range(6):
+                value = rank_grads[q, 6 * s + a]
+                ut[row, dof_position[6 * rank_pairs[q, s] + a]] = value if s == 0 else -value
+        c[row, row] = -rank_k[q]
+    return True, band, ut, c
 
 
 @_compiled

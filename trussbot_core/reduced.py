@@ -271,9 +271,8 @@ class _Slots(NamedTuple):
 
     fixed: np.ndarray  # (36·(N + 2M),) module diagonal blocks, then joint blocks (i, j), (j, i)
     pairs: np.ndarray  # (T, 144) the (12, 12) block of each non-joint pair
-    #: the band keeps only each joint's lower-triangle block: ``fixed`` is (36·(N + M),), module
-    #: diagonals then the block (i, j) of each joint (a, b) oriented by ``lower_joint_ends``
-    lower_joints: bool = False
+    # (the band keeps only each joint's lower-triangle block: its ``fixed`` is (36·(N + M),),
+    # module diagonals then the block (i, j) of each joint (a, b) oriented by ``lower_joint_ends``)
 
     @classmethod
     def of(cls, layout: tuple[np.ndarray, ...]) -> _Slots:
@@ -370,7 +369,7 @@ class ReducedAssembler:
             self._joint_swapped = ~later
             lower_i, lower_j = self._lower_joint_ends // 4
             band_fixed = [self._band_slots(self._layout[0]), self._band_slots(_block_keys(lower_i, lower_j, n))]
-            self._band = _Slots(np.concatenate([part.ravel() for part in band_fixed]), self._band_slots(self._layout[3]), lower_joints=True)
+            self._band = _Slots(np.concatenate([part.ravel() for part in band_fixed]), self._band_slots(self._layout[3]))
             #: (36 N,) the band slots of the module diagonal blocks, where a shift goes
             self._band_diagonals = np.ascontiguousarray(self._band.module_diagonals(n_modules).ravel(), dtype=np.int64)
             #: (T, 12) permuted unknowns of each non-joint pair's two modules
@@ -447,38 +446,45 @@ class ReducedAssembler:
         shifts: Sequence[float] = (0.0,),
         joint_gap_blocks: np.ndarray | None = None,
     ) -> BandedCholesky | None:
-        """Banded part + low-rank far terms; None if there are too many of those to pay off."""
-        is_far = self._far.take(which)
-        far_at = is_far.nonzero()[0]  # positions in ``which`` / ``pair_blocks``
-        n_low = 3 * len(far_at) + (0 if rank_one is None else len(rank_one[2]))
-        if n_low > min(self.n // 4, 2 * self.kd) or self._band is None:
+        """Banded part + low-rank far terms; None if there are too many of those to pay off.
+
+        A far coupling k·g gᵀ (g = (g_i, g_j) on two modules' unknowns) is split as
+        2k·(g_i g_iᵀ + g_j g_jᵀ) in the band minus the low-rank k·h hᵀ, h = (g_i, −g_j): the band
+        is then A plus a PSD term, so it is positive definite whenever A is (with the whole
+        coupling outside, the band can lose definiteness: the geometric stiffness of a
+        tendon's pull is balanced only by that tendon's own stiffness). One compiled call
+        (``compiled.assemble_band``) makes the band, Uᵀ and C."""
+        if self._band is None:
             return None
-        # A far coupling k·g gᵀ (g = (g_i, g_j) on two modules' unknowns) is split as
-        # 2k·(g_i g_iᵀ + g_j g_jᵀ) in the band minus the low-rank k·h hᵀ, h = (g_i, −g_j): the band
-        # is then A plus a PSD term, so it is positive definite whenever A is (with the whole
-        # coupling outside, the band can lose definiteness: the geometric stiffness of a
-        # tendon's pull is balanced only by that tendon's own stiffness).
-        ut = np.zeros((n_low, self.n))  # Uᵀ, so that U = ut.T is in the Fortran order LAPACK takes
-        c = np.zeros((n_low, n_low))
-        if len(far_at):
-            far = which.take(far_at)
-            full = diagonal_blocks(diag_blocks) if diag_blocks.ndim == 2 else diag_blocks.copy()  # split_far_pairs adds into it
-            far_blocks = np.ascontiguousarray(pair_blocks.take(far_at, axis=0), dtype=float)
-            compiled.split_far_pairs(full, self._block_pairs.take(far, axis=0), far_blocks, frame.jac, self._pair_positions.take(far, axis=0), ut, c)
-            diag_blocks = full
-            near_at = (~is_far).nonzero()[0]
-            which, pair_blocks = which.take(near_at), pair_blocks.take(near_at, axis=0)
-        if rank_one is not None and len(rank_one[2]):
-            pairs, grads, k = rank_one
-            own = np.zeros((self.n // 6, 6, 6)) if module_blocks is None else np.array(module_blocks, dtype=float, order="C")
-            compiled.add_split_rank_one(own, np.ascontiguousarray(pairs, dtype=np.int64), np.ascontiguousarray(grads, dtype=float), np.ascontiguousarray(k, dtype=float))
-            module_blocks = own
-        band = self._scatter(frame, pair_blocks, which, diag_blocks, self._band, self._spare_slot + 1, module_blocks, joint_blocks, joint_gap_blocks)
-        if rank_one is not None:
-            pairs, grads, k = rank_one
-            single = 3 * len(far_at) + np.arange(len(k))
-            ut[single[:, None], self._pair_dofs(pairs)] = np.concatenate([grads[:, :6], -grads[:, 6:]], axis=1)
-            c[single, single] = -k
+        pairs, grads, k = _NO_RANK_ONE if rank_one is None else rank_one
+        full = diag_blocks.ndim == 3
+        fitted, band, ut, c = compiled.assemble_band(
+            frame.jac,
+            _NO_AXES if full else np.ascontiguousarray(diag_blocks, dtype=float),
+            np.ascontiguousarray(diag_blocks, dtype=float) if full else _NO_GAP_BLOCKS,
+            self._joint_diag,
+            self._no_module_blocks if module_blocks is None else np.ascontiguousarray(module_blocks, dtype=float),
+            self._lower_joint_ends,
+            self.k_joint,
+            self._no_joint_blocks if joint_blocks is None else np.ascontiguousarray(joint_blocks, dtype=float),
+            self._joint_swapped,
+            _NO_GAP_BLOCKS if joint_gap_blocks is None else np.ascontiguousarray(joint_gap_blocks, dtype=float),
+            self._block_pairs,
+            self._far,
+            np.ascontiguousarray(which, dtype=np.int64),
+            np.ascontiguousarray(pair_blocks, dtype=float).reshape(-1, 3, 3),
+            self._pair_positions,
+            np.ascontiguousarray(pairs, dtype=np.int64),
+            np.ascontiguousarray(grads, dtype=float),
+            np.ascontiguousarray(k, dtype=float),
+            self._dof_position,
+            self._band.fixed,
+            self._band.pairs,
+            self._spare_slot,
+            min(self.n // 4, 2 * self.kd),
+        )
+        if not fitted:
+            return None
         diagonals = self._band_diagonals
         return _first_definite(shifts, lambda shift: BandedCholesky(band, self.kd, self._dofs, ut.T, c, shift, (diagonals, frame.module_gram()) if shift else None))
 
@@ -508,30 +514,29 @@ class ReducedAssembler:
         joint_blocks: np.ndarray | None = None,
         joint_gap_blocks: np.ndarray | None = None,
     ) -> np.ndarray:
-        """The matrix's values (flat, ``size``: a dense matrix, band or sparse data in ``slots``'
+        """The matrix's values (flat, ``size``: a dense matrix or sparse data in ``slots``'
         layout) of the module diagonals, the joints (with their gap blocks, if any) and the
         block pairs ``which`` with ``pair_blocks``, in one compiled pass
-        (``compiled.scatter_reduced_blocks``)."""
+        (``compiled.scatter_reduced_blocks``; the band has its own, ``_assemble_banded``)."""
         out = np.zeros(size)
         vertex = diagonal_blocks(diag_blocks) if diag_blocks.ndim == 2 else np.ascontiguousarray(diag_blocks)
-        lower = slots.lower_joints
         compiled.scatter_reduced_blocks(
             out,
             frame.jac,
             vertex,
             self._joint_diag,
             self._no_module_blocks if module_blocks is None else np.ascontiguousarray(module_blocks),
-            self._lower_joint_ends if lower else self._joint_ends,
+            self._joint_ends,
             self.k_joint,
             self._no_joint_blocks if joint_blocks is None else np.ascontiguousarray(joint_blocks),
-            self._joint_swapped if lower else self._unswapped,
+            self._unswapped,
             _NO_GAP_BLOCKS if joint_gap_blocks is None else np.ascontiguousarray(joint_gap_blocks, dtype=float),
-            not lower,
+            True,
             self._block_pairs.take(which, axis=0),
             np.ascontiguousarray(pair_blocks, dtype=float).reshape(-1, 3, 3),
             slots.fixed,
             slots.pairs.take(which, axis=0),
-            self._spare_slot if slots is self._band else -1,
+            -1,
         )
         return out
 
@@ -547,6 +552,8 @@ class ReducedAssembler:
 #: The joints' gap blocks of an assembly without any (``compiled.scatter_reduced_blocks``;
 #: writeable: a read-only array would be a second type for the kernel to compile).
 _NO_GAP_BLOCKS = np.zeros((0, 3, 3))
+_NO_AXES = np.zeros((0, 3))
+_NO_RANK_ONE = (np.zeros((0, 2), np.int64), np.zeros((0, 12)), np.zeros(0))
 
 #: A reused factorization is renewed after this many steps even if it still converges.
 REFACTOR_EVERY = 10
