@@ -13,8 +13,9 @@ two runs of the same code come out within about 2 % of each other. A first, unti
 compiles both versions' kernels (numba caches OLD's in its export) and checks whether the final
 states and every StepInfo are equal to the bit.
 
-Both versions must have the Newton step's ``scenarios.ring_schedule`` and ``gripper_schedule``
-(revisions from before it have other schedules: use ``bench_versions.py`` for those). BLAS runs
+A revision from before the Newton step (such as ``62191e2^``, the single linear step the
+ring-eversion issue's speed targets were set against) runs its own configs of the schedules'
+names, driven as its own ``bench_sim`` drove them, one linear solve a step. BLAS runs
 single-threaded, as in every benchmark. ``--json`` is rewritten after every round, so an
 interrupted comparison keeps the rounds it finished.
 """
@@ -23,12 +24,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import inspect
 import json
 import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import ModuleType
@@ -78,22 +80,47 @@ def import_alias(tree: Path, alias: str = ALIAS) -> ModuleType:
         sys.path.remove(str(tree))
 
 
+def linear_step_era(core: ModuleType) -> bool:
+    """Whether ``core`` is from before the Newton step (its ``ring_schedule`` takes the scenario
+    alone): its runs are then driven as that era's ``bench_sim`` drove them."""
+    scenarios = importlib.import_module(f"{core.__name__}.scenarios")
+    return len(inspect.signature(scenarios.ring_schedule).parameters) == 1
+
+
 def stepper(core: ModuleType, run: str) -> tuple[Any, Callable[[int], Any]]:
     """A new simulator of ``run`` built by the package ``core`` and the function that takes its
-    step ``k`` on the run's schedule (as ``bench_sim.run_gait`` / ``run_gripper`` drive it)."""
+    step ``k`` on the run's schedule, as that version's ``bench_sim.run_gait`` / ``run_gripper``
+    drive it (a version from before the Newton step runs its own config of the schedule's name,
+    as ``bench_versions.py`` runs it)."""
     config, schedule = RUNS[run]
+    early = linear_step_era(core)
     scenarios = importlib.import_module(f"{core.__name__}.scenarios")
-    scenario = importlib.import_module(f"{core.__name__}.config").load_scenario(config)
+    scenario = importlib.import_module(f"{core.__name__}.config").load_scenario(schedule if early else config)
     sim = importlib.import_module(f"{core.__name__}.integrator").Simulator(scenario)
-    if schedule == "gripper":
-        lengths = scenarios.gripper_schedule(sim, STEPS["gripper"])
+    if early and schedule == "gripper":
+        close = sim.truss.tendons[0]
+        commands = {0: {close.name: 0.7 * close.length}, STEPS["gripper"] // 2: {close.name: close.length}}
+        lengths: Callable[[int], Mapping[str, float] | None] = commands.get
+    elif early:
+        gait = scenario.gait
+
+        def lengths(k: int) -> Mapping[str, float] | None:
+            return gait.targets(k // gait.steps_per_phase) if k % gait.steps_per_phase == 0 else None
     else:
-        first = scenario.gait.targets(0)
-        start = {n: max(float(v), first[n]) for n, v in zip(sim.tendon_names, sim.tendon_lengths(), strict=True) if n in first}
-        lengths = scenarios.ring_schedule(scenario, start)
+        if schedule == "gripper":
+            planned = scenarios.gripper_schedule(sim, STEPS["gripper"])
+        else:
+            first = scenario.gait.targets(0)
+            start = {n: max(float(v), first[n]) for n, v in zip(sim.tendon_names, sim.tendon_lengths(), strict=True) if n in first}
+            planned = scenarios.ring_schedule(scenario, start)
+
+        def lengths(k: int) -> Mapping[str, float] | None:
+            return planned(k)[0]
 
     def step(k: int) -> Any:
-        sim.set_tendon_lengths(lengths(k)[0])
+        command = lengths(k)
+        if command is not None:
+            sim.set_tendon_lengths(command)
         return sim.step()
 
     return sim, step
@@ -113,7 +140,7 @@ def interleave(cores: dict[str, ModuleType], run: str, chunk: int, record: bool)
             began = time.perf_counter()
             for k in range(start, min(start + chunk, steps)):
                 info = step(k)
-                iterations[tag] += info.iterations
+                iterations[tag] += getattr(info, "iterations", 1)  # the linear step: one solve
                 if record:
                     infos[tag].append(repr(info))
             seconds[tag] += time.perf_counter() - began

@@ -33,6 +33,7 @@ def test_an_exported_revision_imports_as_a_package_of_its_own(tmp_path: Path) ->
     assert integrator.compiled.__name__ == "trussbot_core_test_alias.compiled"
     assert (tree / "config").resolve() == config.CONFIG_DIR
     assert Path(trussbot_core.__file__).resolve().parent != Path(old.__file__).resolve().parent
+    assert not bi.linear_step_era(old) and not bi.linear_step_era(trussbot_core)  # both have the Newton step's schedules
     with pytest.raises(ValueError, match="has no trussbot_core package"):
         bi.import_alias(tmp_path)
 
