@@ -83,6 +83,7 @@ from .newton import (
     Iterate,
     energy_change,
     joined_activations,
+    kinked_forces,
     largest_norm,
     line_search,
     switched_move,
@@ -203,6 +204,7 @@ class Simulator:
         self.forces += [Drag(p.drag, p.dt), self._mode]
         self.forces += [self._friction] if self._friction is not None else []
         self._stiffness_order = _stiffness_order(self.forces)
+        self._kinked = kinked_forces(self.forces)  # the forces whose moves can switch a term on
         self.reset()
 
     def _collision_shape(self) -> dict[str, Any]:
@@ -276,6 +278,7 @@ class Simulator:
         force.reset(self.q)
         self.forces.append(force)
         self._stiffness_order = _stiffness_order(self.forces)
+        self._kinked = kinked_forces(self.forces)  # the forces whose moves can switch a term on
         self._last_factorization = None  # the matrix has a new term
 
     @property
@@ -441,7 +444,7 @@ class Simulator:
         dq, update = plain.moves, plain.largest
         if update > self.params.max_step:
             dq = dq * (self.params.max_step / update)  # a new array: ``plain.moves`` is kept as it is
-        return switched_move(plain, joined_activations(self.forces, it, dq, retry))
+        return switched_move(plain, joined_activations(self._kinked, it, dq, retry))
 
     def _definite_factorization(self, it: Iterate) -> tuple[Factorization, StepMatrix]:
         """The factorization of :meth:`_newton_direction`'s matrix: exact, else shifted, else with

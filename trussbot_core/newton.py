@@ -23,6 +23,7 @@ __all__ = [
     "Iterate",
     "energy_change",
     "joined_activations",
+    "kinked_forces",
     "largest_norm",
     "line_search",
     "switched_move",
@@ -109,8 +110,11 @@ def switched_move(plain: Direction, activations: Activation | None) -> np.ndarra
     the iterate (across a kink it need not; the line search needs a descent direction)."""
     if activations is None:
         return None
-    rows = np.hstack([plain.rows, activations.rows])
-    stiffness = np.concatenate([plain.stiffness, activations.stiffness])
+    if plain.rows.shape[1]:
+        rows = np.hstack([plain.rows, activations.rows])
+        stiffness = np.concatenate([plain.stiffness, activations.stiffness])
+    else:  # no global low-rank terms (the usual case): the activations' own arrays
+        rows, stiffness = activations.rows, activations.stiffness
     a_inv_rows = np.asarray(plain.factorization.solve(rows)).reshape(rows.shape)
     # A⁻¹(rhs − R·pull) = A⁻¹rhs − (A⁻¹R)·pull: the plain move's A⁻¹rhs is not solved again
     pull = activations.stiffness * activations.offset
@@ -118,14 +122,18 @@ def switched_move(plain: Direction, activations: Activation | None) -> np.ndarra
     return switched if float(plain.rhs @ switched) > 0.0 else None
 
 
-def joined_activations(forces: list[Force], it: Iterate, dq: np.ndarray, retry: bool) -> Activation | None:
-    """The terms that the move ``dq`` (V, 3) m from ``it`` would switch on, of every force whose
-    ``activate_on_retry`` is ``retry``, joined (or None)."""
-    found = [
-        a
-        for force, term in zip(forces, it.terms, strict=True)
-        if force.activate_on_retry == retry and (a := force.activations(term, it.frame, dq)) is not None
-    ]
+def kinked_forces(forces: list[Force]) -> list[tuple[int, Force]]:
+    """(index, force) of the ``forces`` with a one-sided kink (those that override
+    ``Force.activations``; the others never switch a term on), in their order."""
+    return [(i, force) for i, force in enumerate(forces) if type(force).activations is not Force.activations]
+
+
+def joined_activations(kinked: list[tuple[int, Force]], it: Iterate, dq: np.ndarray, retry: bool) -> Activation | None:
+    """The terms that the move ``dq`` (V, 3) m from ``it`` would switch on, of every force of
+    ``kinked`` (:func:`kinked_forces`: (index among the iterate's terms, force)) whose
+    ``activate_on_retry`` is ``retry``, joined in that order (or None)."""
+    terms = it.terms
+    found = [a for i, force in kinked if force.activate_on_retry == retry and (a := force.activations(terms[i], it.frame, dq)) is not None]
     if not found:
         return None
     if len(found) == 1:
