@@ -461,7 +461,7 @@ class ReducedAssembler:
         fitted, band, ut, c = compiled.assemble_band(
             frame.jac,
             _NO_AXES if full else np.ascontiguousarray(diag_blocks, dtype=float),
-            np.ascontiguousarray(diag_blocks, dtype=float) if full else _NO_GAP_BLOCKS,
+            np.ascontiguousarray(diag_blocks, dtype=float) if full else _NO_VERTEX_BLOCKS,
             self._joint_diag,
             self._no_module_blocks if module_blocks is None else np.ascontiguousarray(module_blocks, dtype=float),
             self._lower_joint_ends,
@@ -552,7 +552,10 @@ class ReducedAssembler:
 #: The joints' gap blocks of an assembly without any (``compiled.scatter_reduced_blocks``;
 #: writeable: a read-only array would be a second type for the kernel to compile).
 _NO_GAP_BLOCKS = np.zeros((0, 3, 3))
+#: ``compiled.assemble_band``'s stand-ins (writeable, for the same reason): no per-axis vertex
+#: stiffness (full blocks given), no full vertex blocks (per-axis given), no rank-one terms
 _NO_AXES = np.zeros((0, 3))
+_NO_VERTEX_BLOCKS = np.zeros((0, 3, 3))
 _NO_RANK_ONE = (np.zeros((0, 2), np.int64), np.zeros((0, 12)), np.zeros(0))
 
 #: A reused factorization is renewed after this many steps even if it still converges.
