@@ -257,7 +257,7 @@ def _scipy_factors(band: np.ndarray, kd: int, ut: np.ndarray, c: np.ndarray) -> 
     the low-rank part's definiteness (``reduced._capacitance_definite``) and K by scipy's dgesv;
     None where any of them refuses."""
     n, r = ut.shape[1], ut.shape[0]
-    factor, info = scipy_lapack.dpbtrf(band[: (kd + 1) * n].reshape(kd + 1, n), lower=1)
+    factor, info = scipy_lapack.dpbtrf(band[: (kd + 1) * n].reshape(n, kd + 1).T, lower=1)  # the band's Fortran layout
     if info != 0:
         return None
     vt = np.array(ut, dtype=float, order="C")
@@ -324,7 +324,7 @@ def test_banded_factorization_refuses_a_low_rank_part_that_makes_it_indefinite()
     factorization says so (it used to factorize B and hand ascent directions to the line search)."""
     n, kd = 12, 2
     band = np.zeros((kd + 1) * n + 1)
-    band[:n] = 2.0  # B = 2I: the diagonal is the band's first row
+    band[: (kd + 1) * n : kd + 1] = 2.0  # B = 2I: the diagonal, the band's first row (Fortran order)
     u = np.zeros((n, 1))
     u[[3, 8], 0] = 1.0  # |u|² = 2
     dofs = np.arange(n)

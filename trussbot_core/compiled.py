@@ -1320,13 +1320,12 @@ def banded_cholesky(
     wrappers would get from ``ReducedAssembler._shifted``, so their factors to the bit."""
     n = ut.shape[1]
     r = ut.shape[0]
-    values = band
+    values = band.copy()  # factorized in place (the band stays for the next shift); the spare slot takes the shift's upper entries
     if shift != 0.0:
-        values = band.copy()
         flat = gram.ravel()
         for i in range(diagonals.shape[0]):
             values[diagonals[i]] += shift * flat[i]
-    factor = _fortran_copy(values[: (kd + 1) * n].reshape(kd + 1, n))
+    factor = values[: (kd + 1) * n].reshape(n, kd + 1).T  # (kd + 1, n), Fortran order: the band's own layout
     vt = np.empty((r, n))
     k = np.empty((r, r))
     if lapack.pbtrf_lower(factor) != 0:

@@ -131,9 +131,9 @@ _potrf, _potrs, _gesv = sla.get_lapack_funcs(("potrf", "potrs", "gesv"), (np.zer
 class BandedCholesky:
     """Factorization of A = B + U C Uᵀ: B banded in a permuted unknown order, U C Uᵀ low rank.
 
-    ``band`` (kd + 1) · n + 1 values: B's lower band, row d of the (kd + 1, n) band storage holding
-    the d-th subdiagonal (LAPACK's 'L' layout, C order), then one spare slot that collects the
-    upper-triangle values the assembly writes there. ``dofs`` (n,): the natural index of each
+    ``band`` (kd + 1) · n + 1 values: B's lower band in LAPACK's 'L' band storage (kd + 1, n),
+    Fortran order (row d the d-th subdiagonal: entry (j + d, j) at j·(kd + 1) + d), then one spare
+    slot that collects the upper-triangle values the assembly writes there. ``dofs`` (n,): the natural index of each
     permuted unknown. ``u`` (n, r) in permuted order, ``c`` (r, r): the far couplings (tendons
     between distant modules, collision pairs) that do not fit in the band, applied by the
     Woodbury identity (B + UCUᵀ)⁻¹ = B⁻¹ − B⁻¹U (I + C UᵀB⁻¹U)⁻¹ C UᵀB⁻¹ (no C⁻¹: C may be
@@ -428,11 +428,11 @@ class ReducedAssembler:
         return self._reusing(sparse) if (self.reuse and reuse) else factorize_sparse(sparse)
 
     def _band_slots(self, keys: np.ndarray) -> np.ndarray:
-        """Band positions (``BandedCholesky`` layout) of natural flat matrix positions ``keys``;
-        upper-triangle entries go to the spare slot (kd + 1)·n."""
+        """Band positions (``BandedCholesky`` layout: entry (i, j), i ≥ j, at j·(kd + 1) + i − j) of
+        natural flat matrix positions ``keys``; upper-triangle entries go to the spare slot (kd + 1)·n."""
         n = self.n
         i, j = self._dof_position[keys // n], self._dof_position[keys % n]
-        return np.where(i >= j, (i - j) * n + j, self._spare_slot)
+        return np.where(i >= j, j * (self.kd + 1) + (i - j), self._spare_slot)
 
     def _assemble_banded(
         self,
