@@ -171,6 +171,7 @@ def main() -> None:
     taut_four = np.arange(4, dtype=np.int64)  # the rows of the first four tendons
     near_pairs = np.array([[0, 5], [2, 3], [4, 9]], np.int64)  # three candidate pairs that limit the move
     near_d, near_exact = np.array([1e-3, 5e-3, 2e-4]), np.ones(3, bool)
+    candidate_d = np.random.default_rng(0).uniform(1e-3, 0.2, 400)  # a ring's broad-phase candidates: ~400 pairs
     band = sim._definite_factorization(it)[0]
     assert isinstance(band, BandedCholesky)
     band_rhs = np.ascontiguousarray(it.reduced_force.reshape(-1, 1))
@@ -224,6 +225,7 @@ def main() -> None:
             lambda: compiled.constant_loads(sim._loads.gravity + sim._loads.external, q, sink),
         ),
         ("all finite", partial(compiled.all_finite, q), lambda: bool(np.isfinite(q).all())),
+        ("smallest of 400 candidate distances", partial(compiled.smallest, candidate_d), lambda: float(candidate_d.min())),
         (
             "state check: drift and widest joint gap",
             partial(compiled.state_extent, q, sim._start_centroid, sim._conn_first, sim._conn_second),

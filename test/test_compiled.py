@@ -315,6 +315,16 @@ def test_loads_and_drag_are_their_formulas() -> None:
     assert drag == pytest.approx(20.0 * float(np.sum((q - q0) ** 2)), rel=1e-13)
 
 
+def test_smallest_is_numpys_min() -> None:
+    """``smallest`` is ``values.min()`` (a collision result's ``min_distance``), inf for none and
+    NaN where numpy's is."""
+    values = np.random.default_rng(3).normal(size=57)
+    assert compiled.smallest(values) == values.min()
+    assert compiled.smallest(np.zeros(0)) == np.inf
+    values[20] = np.nan
+    assert np.isnan(compiled.smallest(values)) and np.isnan(values.min())
+
+
 def test_largest_row_norm_is_numpys() -> None:
     rng = np.random.default_rng(12)
     v = rng.normal(size=(50, 3)) * rng.uniform(1e-9, 1e3, size=(50, 1))

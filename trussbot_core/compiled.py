@@ -54,6 +54,7 @@ __all__ = [
     "rigid_frame",
     "scatter_reduced_blocks",
     "sliding_back",
+    "smallest",
     "split_far_pairs",
     "state_extent",
     "stretched_slack",
@@ -754,6 +755,19 @@ def largest_row_norm(v: np.ndarray) -> float:
             return math.nan
         largest = max(largest, square)
     return math.sqrt(largest)
+
+
+@_compiled
+def smallest(values: np.ndarray) -> float:
+    """The smallest of ``values`` (K,) (inf for K = 0; NaN if it holds one): ``values.min()``,
+    without numpy's reduction machinery (a collision result's ``min_distance``, every evaluation)."""
+    least = math.inf
+    for k in range(values.shape[0]):
+        value = values[k]
+        if value != value:
+            return math.nan
+        least = min(least, value)
+    return least
 
 
 @_inlined

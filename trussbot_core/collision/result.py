@@ -10,6 +10,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .. import compiled
+
 __all__ = ["CollisionForces", "CollisionResult", "Contacts"]
 
 
@@ -115,7 +117,7 @@ class CollisionResult:
     def min_distance(self) -> float:
         """Smallest distance over the candidate pairs, m (inf if none; a lower bound ≥
         ``exact_within`` when no pair was resolved exactly)."""
-        return float(self.distances.min()) if self.distances.size else float("inf")
+        return float(compiled.smallest(np.ascontiguousarray(self.distances, dtype=float)))
 
 
 @dataclass(frozen=True)
