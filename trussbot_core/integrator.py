@@ -105,6 +105,11 @@ from .torsion import JointTorsion
 
 __all__ = ["STICK_STIFFNESS", "Force", "SimulationDiverged", "Simulator", "StepInfo", "Term", "tendon_blocks"]
 
+#: The stiffness of no global low-rank terms (read-only, shared: ``Direction.stiffness``).
+_NO_STIFFNESS = np.zeros(0)
+_NO_STIFFNESS.flags.writeable = False
+
+
 class SimulationDiverged(RuntimeError):
     """The state became non-finite or physically meaningless; the message says when and why."""
 
@@ -205,6 +210,7 @@ class Simulator:
         self.forces += [self._friction] if self._friction is not None else []
         self._stiffness_order = _stiffness_order(self.forces)
         self._kinked = kinked_forces(self.forces)  # the forces whose moves can switch a term on
+        self._contact_at = -1 if self._contact is None else self.forces.index(self._contact)  # its term's place (``_contact_state``)
         self.reset()
 
     def _collision_shape(self) -> dict[str, Any]:
@@ -406,7 +412,7 @@ class Simulator:
         x = solved = np.asarray(factorization.solve(rhs))
         reduced = [it.frame.reduce_forces(w) for w, _ in matrix.global_rank_one]
         rows = np.stack(reduced, axis=1) if reduced else np.zeros((len(rhs), 0))  # (6N, m)
-        stiffness = np.array([c for _, c in matrix.global_rank_one])
+        stiffness = np.array([c for _, c in matrix.global_rank_one]) if reduced else _NO_STIFFNESS
         if len(stiffness) == 1:
             g, c = reduced[0], matrix.global_rank_one[0][1]
             a_inv_g = np.asarray(factorization.solve(g))
@@ -513,7 +519,10 @@ class Simulator:
         """The self-collision force's findings at ``it`` (None without self-collision)."""
         if self._contact is None:
             return None
-        state: ContactState = it.terms[self.forces.index(self._contact)].data
+        at = self._contact_at
+        if at >= len(self.forces) or self.forces[at] is not self._contact:  # the list was changed by hand
+            at = self._contact_at = self.forces.index(self._contact)
+        state: ContactState = it.terms[at].data
         return state
 
     def _step(self) -> StepInfo:
