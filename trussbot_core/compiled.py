@@ -302,13 +302,12 @@ def _rotation_transposed(theta: np.ndarray, out: np.ndarray) -> None:
 
 
 @_compiled
-def _place_polar(h: np.ndarray, templates: np.ndarray, i: int, origin: np.ndarray, tolerance: float, out: np.ndarray) -> bool:
+def _place_polar(h: np.ndarray, templates: np.ndarray, i: int, origin: np.ndarray, tolerance: float, out: np.ndarray, hth: np.ndarray, polar: np.ndarray) -> bool:
     """Module ``i``'s template turned by the polar factor of ``h`` (3, 3) (one Newton–Schulz
     step h(3I − hᵀh)/2) and placed at ``origin`` (3,), written into rows 4i…4i+3 of ``out``;
     False (nothing written) where |hᵀh − I| > ``tolerance`` or det h ≤ 0 (the step would not
-    give a rotation to machine precision)."""
-    hth = np.empty((3, 3))
-    polar = np.empty((3, 3))
+    give a rotation to machine precision). ``hth``, ``polar`` (3, 3): the caller's scratch, made
+    once for all its modules (an allocation per module cost as much as the arithmetic)."""
     worst = 0.0
     for r in range(3):
         for c in range(3):
@@ -344,6 +343,8 @@ def polar_move(
     rot_t = np.empty((3, 3))
     row = np.empty(3)
     h = np.empty((3, 3))
+    hth = np.empty((3, 3))  # _place_polar's scratch
+    polar = np.empty((3, 3))
     origin = np.empty(3)
     for i in range(n):
         _rotation_transposed(xi[6 * i + 3 : 6 * i + 6], rot_t)
@@ -357,7 +358,7 @@ def polar_move(
                 h[r, c] = (row[0] * rot_t[0, c] + row[1] * rot_t[1, c] + row[2] * rot_t[2, c]) / scales[i]
         for c in range(3):
             origin[c] = centre[i, c] + xi[6 * i + c]
-        if not _place_polar(h, templates, i, origin, tolerance, out):
+        if not _place_polar(h, templates, i, origin, tolerance, out, hth, polar):
             return out, False
     return out, True
 
@@ -416,6 +417,8 @@ def quadratic_extrapolation(
     change = np.empty((3, 3))
     step3 = np.empty((3, 3))
     h = np.empty((3, 3))
+    hth = np.empty((3, 3))  # _place_polar's scratch
+    polar = np.empty((3, 3))
     origin = np.empty(3)
     for i in range(n):
         _placement_rotation(older, templates, i, scales[i], c0, rot0)
@@ -428,7 +431,7 @@ def quadratic_extrapolation(
         _product(rot2, step3, h)
         for c in range(3):
             origin[c] = 3.0 * c2[c] - 3.0 * c1[c] + c0[c]
-        if not _place_polar(h, templates, i, origin, tolerance, out):
+        if not _place_polar(h, templates, i, origin, tolerance, out, hth, polar):
             return out, False
     return out, True
 
@@ -448,6 +451,8 @@ def polar_extrapolation(before: np.ndarray, now: np.ndarray, templates: np.ndarr
     rot1 = np.empty((3, 3))
     step = np.empty((3, 3))
     h = np.empty((3, 3))
+    hth = np.empty((3, 3))  # _place_polar's scratch
+    polar = np.empty((3, 3))
     origin = np.empty(3)
     for i in range(n):
         _placement_rotation(before, templates, i, scales[i], c0, rot0)
@@ -456,7 +461,7 @@ def polar_extrapolation(before: np.ndarray, now: np.ndarray, templates: np.ndarr
         _product(rot1, step, h)  # h = Tᵀ((m₁ − c₁)·step)/σ
         for c in range(3):
             origin[c] = 2.0 * c1[c] - c0[c]
-        if not _place_polar(h, templates, i, origin, tolerance, out):
+        if not _place_polar(h, templates, i, origin, tolerance, out, hth, polar):
             return out, False
     return out, True
 
