@@ -18,7 +18,9 @@ kernel cache; each round starts both versions' workers together and swaps their 
 Prints per run and round the two wall times, new / old, both versions' Newton iterations and
 whether their final states are equal to the bit (the check that a change which should not
 change the trajectories does not). ``--json`` is rewritten after every round, so an
-interrupted comparison keeps the rounds it finished.
+interrupted comparison keeps the rounds it finished. The two cores' speeds still drift apart
+within a round; for a change of a few per cent, ``bench_interleaved.py`` (both versions in one
+process, in turn) is the finer ruler.
 """
 
 from __future__ import annotations
