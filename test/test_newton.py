@@ -238,3 +238,58 @@ def test_an_iterates_reduced_force_and_a_moves_expansion_are_the_ones_recomputed
     if direction.moves is not None:
         assert np.array_equal(direction.moves, it.frame.expand(direction.xi))
     assert sim._move_length(it, direction.xi, direction.moves, direction.largest) == sim._move_length(it, direction.xi)
+
+
+class _KinkedProbe(forcing.Force):
+    """A force with a one-sided kink that switches one term on at every move (and counts the calls)."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> forcing.Term:
+        return forcing.NO_TERM
+
+    def activations(self, term: forcing.Term, frame: RigidFrame, dq: np.ndarray) -> forcing.Activation | None:
+        self.calls += 1
+        rows = np.zeros((6 * frame.n_modules, 1))
+        rows[2, 0] = 1.0  # module 0's vertical translation
+        return forcing.Activation(rows, np.array([1.0]), np.array([0.0]))
+
+
+class _SmoothProbe(forcing.Force):
+    """A force without a kink (``Force.activations`` as it is)."""
+
+    def evaluate(self, q: np.ndarray, frame: RigidFrame, total: np.ndarray) -> forcing.Term:
+        return forcing.NO_TERM
+
+
+def test_the_activations_are_asked_of_the_kinked_forces_an_added_one_included() -> None:
+    """``kinked_forces`` lists the forces that override ``Force.activations``, in order: the
+    ring's tendons and friction; a force added with a kink joins them and its activations reach
+    the Newton move; one without a kink does not."""
+    from trussbot_core.newton import kinked_forces
+
+    sim = Simulator(load_scenario("ring"))
+    assert [type(f) for _, f in kinked_forces(sim.forces)] == [Tendons, GroundFriction]
+    assert [i for i, _ in sim._kinked] == [sim.forces.index(sim._tendon_force), sim.forces.index(sim._friction)]
+    smooth, kinked = _SmoothProbe(), _KinkedProbe()
+    sim.add_force(smooth)
+    sim.add_force(kinked)
+    assert [f for _, f in sim._kinked][-1] is kinked and all(f is not smooth for _, f in sim._kinked)
+    assert sim._kinked[-1][0] == len(sim.forces) - 1  # its place among the iterate's terms
+    sim.step()
+    assert kinked.calls >= 1
+
+
+def test_the_contact_term_is_found_after_the_forces_were_changed_by_hand() -> None:
+    """The self-contact term is read at its kept place among the forces, and found again when
+    the list was changed by hand (a force inserted before it)."""
+    sim = Simulator(load_scenario("ring"))
+    for force in sim.forces:
+        force.begin_step(sim.q)
+    before = sim._contact_state(sim._evaluate(sim.q))
+    sim.forces.insert(0, _SmoothProbe())
+    moved = sim._evaluate(sim.q)
+    state = sim._contact_state(moved)
+    assert state is not None and before is not None and sim.forces[sim._contact_at] is sim._contact
+    assert state.n_pairs == before.n_pairs and state.min_distance == before.min_distance
