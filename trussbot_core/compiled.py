@@ -1097,14 +1097,9 @@ def assemble_band(
                 vertex[v, r, r] = axes[v, r]
     near = np.empty(which.shape[0] - n_far, np.int64)
     near_at = np.empty(which.shape[0] - n_far, np.int64)
-    if n_far:
-        far_ends = np.empty((n_far, 2), np.int64)
-        far_blocks = np.empty((n_far, 3, 3))
-        far_positions = np.empty((n_far, 12), np.int64)
-    else:
-        far_ends = np.empty((0, 2), np.int64)
-        far_blocks = np.empty((0, 3, 3))
-        far_positions = np.empty((0, 12), np.int64)
+    far_ends = np.empty((n_far, 2), np.int64)
+    far_blocks = np.empty((n_far, 3, 3))
+    far_positions = np.empty((n_far, 12), np.int64)
     f = 0
     m = 0
     for p in range(which.shape[0]):

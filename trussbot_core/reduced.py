@@ -210,6 +210,8 @@ def _singular_gram_capacitance(vt: np.ndarray, c: np.ndarray) -> np.ndarray:
     if info != 0:
         raise np.linalg.LinAlgError(f"singular Woodbury capacitance (gesv info {info})")
     return np.ascontiguousarray(k)
+
+
 _IDENTITIES: dict[int, np.ndarray] = {}
 
 
