@@ -8,6 +8,7 @@ numpy calls at every vertex of every iterate).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -15,8 +16,7 @@ from .barrier import clamped_barrier_with_derivative
 from .kernels import norms
 
 
-@dataclass(frozen=True)
-class TendonForces:
+class TendonForces(NamedTuple):
     """Result of :func:`tendon_forces`: ``forces`` (V, 3) N, ``tensions`` (T,) N,
     ``lengths`` (T,) m (vertex-to-vertex), ``directions`` (T, 3) unit vectors a → b."""
 
@@ -159,8 +159,7 @@ def coulomb_friction(holding_force: np.ndarray, normal: np.ndarray, mu: float) -
     return friction, stick
 
 
-@dataclass(frozen=True)
-class AnchoredFriction:
+class AnchoredFriction(NamedTuple):
     """Result of :func:`anchored_friction` at C contact vertices: ``forces`` (C, 2) N (x, y),
     ``stiffness`` (C, 2, 2) N/m (the Hessian of the friction potential: k_f·I sticking,
     (μ|N|/|u|)(I − ûûᵀ) sliding), ``energy`` J, ``slipping`` (C,) bool (|u| beyond the stick

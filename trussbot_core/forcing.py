@@ -19,7 +19,7 @@ overshoots past their kink.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -119,8 +119,7 @@ class StepMatrix:
         return np.concatenate(pairs), np.concatenate(grads), np.concatenate(stiff)
 
 
-@dataclass(frozen=True)
-class Activation:
+class Activation(NamedTuple):
     """Stiff branches of piecewise forces that a Newton move would enter from the soft side of
     their kink: a slack tendon it would stretch, a sliding ground contact it would bring back
     to stick. The step adds each to its quadratic model as a spring ½c(e + gᵀξ)² (semi-smooth
@@ -253,8 +252,7 @@ class Ground(Force):
         matrix.axes[:, 2] += term.data
 
 
-@dataclass(frozen=True)
-class ContactState:
+class ContactState(NamedTuple):
     """What :class:`SelfContact` found at an iterate: the detection ``result``, the pairs in
     range ``n_pairs``, the smallest candidate distance ``min_distance`` m, and the barrier's
     rank-one stiffness (pairs (K, 2), g (K, 12), k (K,) N/m) or None."""
@@ -408,7 +406,7 @@ class GroundFriction(Force):
         the exact model from the iterate's slip s = |u| down through the range (its zero offset
         s − u₀ makes its force μ|N| at the range's edge)."""
         friction: AnchoredFriction | None = term.data
-        if friction is None or not friction.slipping.any():
+        if friction is None or not np.count_nonzero(friction.slipping):  # count_nonzero: a fifth of .any()'s call
             return None
         s = self.start
         vertices, hats, offsets = compiled.sliding_back(s.at, friction.slipping, frame.centre, frame.r, s.anchors, s.caps, np.ascontiguousarray(dq, dtype=float), STICK_STIFFNESS)

@@ -46,6 +46,7 @@ than a side, runaway motion, a Hessian indefinite under every shift) raises
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -118,6 +119,14 @@ def _stiffness_order(forces: list[Force]) -> list[int]:
     """Indices of ``forces`` in the order their stiffness is added (by ``stiffness_rank``,
     stable): a fixed summation order, so a run is reproducible to the bit."""
     return sorted(range(len(forces)), key=lambda i: forces[i].stiffness_rank)
+
+
+@functools.lru_cache(maxsize=16)
+def _shift_series(k_joint: float) -> tuple[tuple[tuple[float, ...], bool], ...]:
+    """:meth:`Simulator._definite_factorization`'s shift series (N/m, σ = ``SHIFTS`` × k_joint),
+    each with whether G is projected: the first three shifts on the exact matrix, then every
+    shift on the projected one (made once: every iteration takes them)."""
+    return ((0.0, *(s * k_joint for s in SHIFTS[:3])), False), ((0.0, *(s * k_joint for s in SHIFTS)), True)
 
 
 @dataclass(frozen=True)
@@ -455,8 +464,7 @@ class Simulator:
     def _definite_factorization(self, it: Iterate) -> tuple[Factorization, StepMatrix]:
         """The factorization of :meth:`_newton_direction`'s matrix: exact, else shifted, else with
         the geometric stiffness projected, then shifted too (the first that is positive definite)."""
-        k = self.params.k_joint
-        for shifts, project in (([0.0] + [s * k for s in SHIFTS[:3]], False), ([0.0] + [s * k for s in SHIFTS], True)):
+        for shifts, project in _shift_series(self.params.k_joint):
             try:
                 return self._factorize(it, shifts, project)
             except np.linalg.LinAlgError:

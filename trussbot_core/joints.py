@@ -23,7 +23,7 @@ option, built elsewhere.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,8 +32,7 @@ from .forcing import Force, StepMatrix, Term
 from .reduced import RigidFrame
 
 
-@dataclass(frozen=True)
-class BandPreload:
+class BandPreload(NamedTuple):
     """Result of :func:`band_preload` for M joints: ``energy`` J, ``forces`` (M, 3) N on each
     joint's first vertex (the second gets the opposite), ``blocks`` (M, 3, 3) N/m the Hessian
     with respect to the gap vector (the pair block of the joint)."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -66,8 +67,7 @@ class Iterate:
         return reduced
 
 
-@dataclass(frozen=True)
-class Direction:
+class Direction(NamedTuple):
     """A Newton move ``xi`` (6N,) and what solved it: the ``factorization`` of the step's matrix,
     the reduced force ``rhs`` (6N,) and the global low-rank terms ``rows`` (6N, m) with their
     ``stiffness`` (m,), for re-solves with more low-rank terms."""

@@ -18,6 +18,7 @@ ordering).
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Callable, Sequence
 from typing import NamedTuple, Protocol, TypeVar
@@ -603,6 +604,12 @@ class StaleFactorization:
 _F = TypeVar("_F", bound="DenseCholesky | BandedCholesky")
 
 
+@functools.lru_cache(maxsize=64)
+def _ascending(shifts: tuple[float, ...]) -> bool:
+    """Whether ``shifts`` rise strictly (kept: a step asks it of the same few series every time)."""
+    return not any(a >= b for a, b in itertools.pairwise(shifts))
+
+
 def _first_definite(shifts: Sequence[float], factorize: Callable[[float], _F]) -> _F:
     """``factorize(σ)`` for the first shift σ of ``shifts`` whose matrix is positive definite.
 
@@ -612,7 +619,7 @@ def _first_definite(shifts: Sequence[float], factorize: Callable[[float], _F]) -
     succeeds) fails, the first definite one of the others is found by bisection, which spares
     factorizations where several shifts fail (all of four: three factorizations, not four;
     seven: four)."""
-    if len(shifts) <= 2 or any(a >= b for a, b in itertools.pairwise(shifts)):
+    if len(shifts) <= 2 or not _ascending(tuple(shifts)):
         for shift in shifts[:-1]:
             try:
                 return factorize(shift)
