@@ -1247,16 +1247,23 @@ def open_barrier_contacts(
     return beta, slope, masks, forces, u, shares, grads
 
 
+#: Array indices as unsigned integers: numba then leaves out the wrap-around of negative
+#: indices, which otherwise keeps LLVM from vectorizing a loop (the triangular solves ran
+#: 2–5× slower with signed ones; the arithmetic, and so every bit, is the same).
+_INDEX = np.uint64
+
+
 @_inlined
 def _band_forward(factor: np.ndarray, y: np.ndarray) -> None:
     """``y`` (n,) ← L⁻¹``y`` for L in LAPACK's lower band layout ``factor`` (kd + 1, n): column
     by column, a zero entry skipped (dtbsv's order)."""
     kd, n = factor.shape[0] - 1, factor.shape[1]
-    for j in range(n):
-        value = y[j] / factor[0, j]
+    for column in range(n):
+        j = _INDEX(column)
+        value = y[j] / factor[_INDEX(0), j]
         y[j] = value
         if value != 0.0:
-            for d in range(1, min(kd, n - 1 - j) + 1):
+            for d in range(_INDEX(1), _INDEX(min(kd, n - 1 - column) + 1)):
                 y[j + d] -= factor[d, j] * value
 
 
@@ -1264,9 +1271,20 @@ def _band_forward(factor: np.ndarray, y: np.ndarray) -> None:
 def banded_forward(factor: np.ndarray, ut: np.ndarray) -> None:
     """Each row of ``ut`` (r, n) ← L⁻¹ that row, in place, L the banded Cholesky factor
     ``factor`` (kd + 1, n) (LAPACK pbtrf's lower band layout): ``reduced.BandedCholesky``'s
-    Vᵀ = (L⁻¹U)ᵀ (dtbtrs "N" on U's columns)."""
-    for row in range(ut.shape[0]):
-        _band_forward(factor, ut[row])
+    Vᵀ = (L⁻¹U)ᵀ (dtbtrs "N" on U's columns). Every row takes column j of L in turn, so the
+    column is read once for all rows (each entry's operations are :func:`_band_forward`'s)."""
+    kd, n = factor.shape[0] - 1, factor.shape[1]
+    for column in range(n):
+        j = _INDEX(column)
+        pivot = factor[_INDEX(0), j]
+        stop = _INDEX(min(kd, n - 1 - column) + 1)
+        for each in range(ut.shape[0]):
+            row = _INDEX(each)
+            value = ut[row, j] / pivot
+            ut[row, j] = value
+            if value != 0.0:
+                for d in range(_INDEX(1), stop):
+                    ut[row, j + d] -= factor[d, j] * value
 
 
 @_compiled
@@ -1288,20 +1306,21 @@ def banded_solve(factor: np.ndarray, dofs: np.ndarray, vt: np.ndarray, k: np.nda
         if r:
             for a in range(r):
                 acc = 0.0
-                for p in range(n):
-                    acc += vt[a, p] * y[p]
+                for p in range(_INDEX(n)):
+                    acc += vt[_INDEX(a), p] * y[p]
                 t[a] = acc
             for a in range(r):
                 acc = 0.0
                 for b in range(r):
                     acc += k[a, b] * t[b]
-                for p in range(n):
-                    y[p] -= vt[a, p] * acc
-        for j in range(n - 1, -1, -1):  # Lᵀx = y (dtbtrs "T": a dot product per row)
+                for p in range(_INDEX(n)):
+                    y[p] -= vt[_INDEX(a), p] * acc
+        for column in range(n - 1, -1, -1):  # Lᵀx = y (dtbtrs "T": a dot product per row)
+            j = _INDEX(column)
             acc = y[j]
-            for d in range(1, min(kd, n - 1 - j) + 1):
+            for d in range(_INDEX(1), _INDEX(min(kd, n - 1 - column) + 1)):
                 acc -= factor[d, j] * y[j + d]
-            y[j] = acc / factor[0, j]
+            y[j] = acc / factor[_INDEX(0), j]
         for p in range(n):
             out[dofs[p], col] = y[p]
     return out
