@@ -608,6 +608,55 @@ def test_a_simulated_step_matches_the_numpy_forces() -> None:
     np.testing.assert_allclose(it.force, reference, rtol=0.0, atol=1e-15 * np.abs(reference).max())
 
 
+def _random_band(rng: np.random.Generator, n: int, kd: int) -> np.ndarray:
+    """(kd + 1, n) the lower band (LAPACK's layout) of a symmetric, diagonally dominant matrix
+    of half-bandwidth ``kd``, with exact zeros below the first diagonals (skipped updates)."""
+    band = np.zeros((kd + 1, n))
+    width = min(kd, n - 1)  # the diagonals below it lie outside the matrix
+    for d in range(1, width + 1):
+        band[d, : n - d] = rng.uniform(-1.0, 1.0, n - d)
+    band[1:, :3] = 0.0  # the first columns of L are zero below their pivots
+    band[width, n // 2 : n // 2 + 5] = 0.0
+    rows = np.zeros(n)
+    for d in range(1, width + 1):  # |a_ij| summed over row i, both triangles
+        rows[: n - d] += np.abs(band[d, : n - d])
+        rows[d:] += np.abs(band[d, : n - d])
+    band[0] = rows + rng.uniform(0.5, 2.0, n)
+    return band
+
+
+@pytest.mark.parametrize(("n", "kd"), [(40, 5), (60, 17), (186, 29), (7, 12), (90, 64), (150, 70)])
+def test_band_cholesky_is_lapacks_dpbtrf(n: int, kd: int) -> None:
+    """``band_cholesky`` factorizes as ``scipy.linalg.lapack.dpbtrf(·, lower=1)`` does: to the
+    bit where scipy's OpenBLAS runs its Haswell kernels and LAPACK its unblocked ``dpbtf2``
+    (kd ≤ 64), else to round-off (kd 70: LAPACK's blocked path sums in another order), for
+    bands narrower and wider than the 16 entries an axpy fuses, one wider than the matrix, and
+    zero entries; it reports the first leading minor that is not positive definite as LAPACK's
+    ``info`` (and lets a NaN pivot through, as LAPACK does)."""
+    import scipy.linalg.lapack as scipy_lapack
+    from blas_kernels import same_as_lapack
+
+    band = _random_band(np.random.default_rng(n + kd), n, kd)
+    expected, info = scipy_lapack.dpbtrf(band, lower=1)
+    ours = np.asfortranarray(band)
+    assert info == 0 and compiled.band_cholesky(ours) == 0
+    if kd <= 64:
+        assert same_as_lapack(ours, expected)
+    np.testing.assert_allclose(ours, expected, rtol=0.0, atol=1e-13 * np.abs(expected).max())
+    lower = sum(np.diag(ours[d, : n - d], -d) for d in range(min(kd, n - 1) + 1))
+    full = sum(np.diag(band[d, : n - d], -d) for d in range(1, min(kd, n - 1) + 1))
+    np.testing.assert_allclose(lower @ lower.T, np.diag(band[0]) + full + full.T, rtol=0.0, atol=1e-12 * band[0].max())
+    for at, value in ((n // 3, -1.0), (n - 1, 0.0)):
+        broken = band.copy()
+        broken[0, at] = value
+        assert compiled.band_cholesky(np.asfortranarray(broken)) == scipy_lapack.dpbtrf(broken, lower=1)[1] == at + 1
+    broken = band.copy()
+    broken[0, n // 2] = np.nan  # LAPACK's pivot test lets a NaN through: so does ours, and the pivots are NaN from there
+    ours = np.asfortranarray(broken)
+    assert compiled.band_cholesky(ours) == scipy_lapack.dpbtrf(broken, lower=1)[1] == 0
+    assert np.isnan(ours[0, n // 2 :]).all() and np.isfinite(ours[0, : n // 2]).all()
+
+
 def test_banded_solves_are_lapacks_triangular_solves_and_woodbury() -> None:
     """``banded_forward`` is L⁻¹U (dtbtrs "N") and ``banded_solve`` the permuted
     L⁻ᵀ(y − V K Vᵀy), y = L⁻¹b, both against dense triangular solves of the same factor, for a

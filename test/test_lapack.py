@@ -15,21 +15,6 @@ def _spd(rng: np.random.Generator, n: int) -> np.ndarray:
     return m @ m.T + n * np.eye(n)
 
 
-def test_pbtrf_is_scipys_and_reports_an_indefinite_minor() -> None:
-    rng = np.random.default_rng(1)
-    n, kd = 40, 5
-    a = _spd(rng, n)
-    band = np.zeros((kd + 1, n))
-    for d in range(kd + 1):
-        band[d, : n - d] = np.diag(a, -d)
-    expected, info = scipy_lapack.dpbtrf(band, lower=1)
-    ours = np.asfortranarray(band).copy(order="F")
-    assert info == 0 and lapack.pbtrf_lower(ours) == 0
-    assert np.array_equal(ours, expected)
-    band[0, 17] = -1.0  # an indefinite leading minor of order 18
-    assert lapack.pbtrf_lower(np.asfortranarray(band).copy(order="F")) == scipy_lapack.dpbtrf(band, lower=1)[1] == 18
-
-
 @pytest.mark.parametrize("upper", [True, False])
 def test_potrf_is_scipys(upper: bool) -> None:
     rng = np.random.default_rng(2)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from blas_kernels import same_as_lapack
 from scipy.linalg import lapack as scipy_lapack
 
 from trussbot_core import compiled, reduced
@@ -273,12 +274,13 @@ def _scipy_factors(band: np.ndarray, kd: int, ut: np.ndarray, c: np.ndarray) -> 
 
 
 def test_the_compiled_factorization_is_scipys_to_the_bit(monkeypatch: pytest.MonkeyPatch) -> None:
-    """``BandedCholesky`` (one compiled call: scipy's own LAPACK routines, the shift added to the
-    module diagonals inside it) gives the factors scipy's wrappers give on the shifted band to
-    the bit, and refuses what they refuse: every factorization of a shift series with far
-    tendons and a negative module block (shifts that fail and succeed), fewer low-rank columns,
-    a low-rank part that makes the matrix indefinite, and one whose VᵀV is singular (decided by
-    the eigenvalues, in numpy)."""
+    """``BandedCholesky`` (one compiled call: LAPACK's band Cholesky and scipy's own LAPACK
+    routines, the shift added to the module diagonals inside it) gives the factors scipy's
+    wrappers give on the shifted band to the bit (where scipy runs OpenBLAS's Haswell kernels;
+    elsewhere to round-off: ``blas_kernels``), and refuses what they refuse: every
+    factorization of a shift series with far tendons and a negative module block (shifts that
+    fail and succeed), fewer low-rank columns, a low-rank part that makes the matrix
+    indefinite, and one whose VᵀV is singular (decided by the eigenvalues, in numpy)."""
     rng = np.random.default_rng(6)
     frame, pairs, joints, blocks, diag, _ = _ring_like_system(rng)
     assembler = ReducedAssembler(pairs, 31, joints=joints, k_joint=140.0)
@@ -312,7 +314,7 @@ def test_the_compiled_factorization_is_scipys_to_the_bit(monkeypatch: pytest.Mon
             continue
         assert expected is not None and made.shift == shift
         for ours, theirs in zip((made._factor, made._vt, made._k), expected, strict=True):
-            assert ours.shape == theirs.shape and np.array_equal(ours, theirs)
+            assert same_as_lapack(ours, theirs)
         refused.append(False)
     assert True in refused and False in refused
     kernel = [compiled.banded_cholesky(band, kd, ut, c, 0.0, shift_at[0], shift_at[1])[0] for band, ut, c, _ in cases[-2:]]

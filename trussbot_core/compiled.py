@@ -19,7 +19,9 @@ import math
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
+import llvmlite.ir
 import numba
+import numba.extending
 import numpy as np
 
 from . import lapack
@@ -32,6 +34,7 @@ __all__ = [
     "all_finite",
     "anchored_friction",
     "assemble_band",
+    "band_cholesky",
     "band_preload",
     "banded_cholesky",
     "banded_forward",
@@ -1326,6 +1329,73 @@ def banded_solve(factor: np.ndarray, dofs: np.ndarray, vt: np.ndarray, k: np.nda
     return out
 
 
+def _fused_multiply_add_typed(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+    """The typing and code of :data:`_fused_multiply_add` (a numba intrinsic)."""
+    double = numba.core.types.float64
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        ir_double = llvmlite.ir.DoubleType()
+        name = "llvm.fma.f64"
+        function = builder.module.globals.get(name) or llvmlite.ir.Function(builder.module, llvmlite.ir.FunctionType(ir_double, [ir_double] * 3), name)
+        return builder.call(function, args)
+
+    return double(double, double, double), codegen
+
+
+#: a·b + c rounded once, in compiled code (LLVM's ``llvm.fma.f64``: the processor's FMA
+#: instruction where it has one, an exact library routine where not)
+_fused_multiply_add = cast(Callable[[float, float, float], float], numba.extending.intrinsic(_fused_multiply_add_typed))
+
+
+#: The axpy length unit that OpenBLAS's Haswell ``daxpy`` kernel fuses (its vector loop takes
+#: each multiple of 16 entries with FMA instructions, the rest with a multiply and an add).
+_FUSED_BLOCK = 16
+
+
+@_compiled
+def band_cholesky(factor: np.ndarray) -> int:
+    """In place, the lower Cholesky factor L of the symmetric banded matrix held in ``factor``
+    (kd + 1, n), LAPACK's lower band layout (entry (j + d, j) at [d, j]); returns 0, or the
+    order of the first leading minor that is not positive definite (LAPACK's ``info``).
+
+    LAPACK's unblocked ``dpbtf2`` (which ``dpbtrf`` runs for kd ≤ 64), column by column: the
+    pivot √a_jj, the column below it scaled by 1/√a_jj, and the triangle below and right of it
+    updated by that column's outer product, one axpy per column (BLAS ``dsyr``; a zero entry
+    skipped). Called through scipy, LAPACK spends this in one short BLAS call per column
+    updated (~5,400 on the 31-module ring). Each axpy fuses the multiply and add on its first
+    multiple of ``_FUSED_BLOCK`` entries and rounds them apart on the rest, as OpenBLAS's Haswell
+    ``daxpy`` does: where scipy's OpenBLAS runs that kernel (Haswell and Zen processors), L is
+    ``scipy.linalg.lapack.dpbtrf``'s to the bit; elsewhere it agrees to round-off. Indices are
+    unsigned (``_INDEX``) so the update loops vectorize."""
+    kd, n = factor.shape[0] - 1, factor.shape[1]
+    column_below = np.empty(max(kd, 1))
+    zero, one = _INDEX(0), _INDEX(1)
+    for at in range(n):
+        j = _INDEX(at)
+        pivot = factor[zero, j]
+        if pivot <= 0.0:  # LAPACK's test: a NaN passes (and makes a NaN solution)
+            return at + 1
+        pivot = math.sqrt(pivot)
+        factor[zero, j] = pivot
+        below = _INDEX(min(kd, n - 1 - at))
+        scale = 1.0 / pivot
+        for d in range(zero, below):
+            value = factor[d + one, j] * scale
+            factor[d + one, j] = value
+            column_below[d] = value
+        for i in range(zero, below):  # column j + 1 + i, rows from its diagonal down
+            if column_below[i] != 0.0:
+                alpha = -1.0 * column_below[i]
+                length = below - i
+                target = j + one + i
+                fused = length - length % _INDEX(_FUSED_BLOCK)
+                for d in range(zero, fused):
+                    factor[d, target] = _fused_multiply_add(alpha, column_below[i + d], factor[d, target])
+                for d in range(fused, length):
+                    factor[d, target] += alpha * column_below[i + d]
+    return 0
+
+
 #: ``banded_cholesky``'s outcomes besides 0 (factorized)
 BAND_NOT_DEFINITE, LOW_RANK_NOT_DEFINITE, CAPACITANCE_SINGULAR, GRAM_SINGULAR = 1, 2, 3, 4
 
@@ -1349,8 +1419,10 @@ def banded_cholesky(
     factorized: ``BAND_NOT_DEFINITE``, ``LOW_RANK_NOT_DEFINITE``, ``CAPACITANCE_SINGULAR``, or
     ``GRAM_SINGULAR``: VᵀV is singular and the definiteness of the low-rank part needs the
     eigenvalues, which the caller takes), L (kd + 1, n) Fortran order, Vᵀ = (L⁻¹U)ᵀ (r, n) and
-    K = (I + C VᵀV)⁻¹C (r, r): scipy's own LAPACK routines (``lapack``) on the values scipy's
-    wrappers would get from ``ReducedAssembler._shifted``, so their factors to the bit."""
+    K = (I + C VᵀV)⁻¹C (r, r), on the values scipy's wrappers would get from
+    ``ReducedAssembler._shifted``: L by :func:`band_cholesky` (LAPACK's own algorithm, scipy's
+    bits where its OpenBLAS runs the Haswell kernels), the small dense ones by scipy's own LAPACK
+    routines (``lapack``), so their factors to the bit."""
     n = ut.shape[1]
     r = ut.shape[0]
     values = band.copy()  # factorized in place (the band stays for the next shift); the spare slot takes the shift's upper entries
@@ -1361,7 +1433,7 @@ def banded_cholesky(
     factor = values[: (kd + 1) * n].reshape(n, kd + 1).T  # (kd + 1, n), Fortran order: the band's own layout
     vt = np.empty((r, n))
     k = np.empty((r, r))
-    if lapack.pbtrf_lower(factor) != 0:
+    if band_cholesky(factor) != 0:
         return BAND_NOT_DEFINITE, factor, vt, k
     if r == 0:
         return 0, factor, vt, k

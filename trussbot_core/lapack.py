@@ -20,7 +20,7 @@ import numpy as np
 from numba.core import types
 from numba.extending import get_cython_function_address
 
-__all__ = ["gesv", "pbtrf_lower", "potrf", "syrk_gram"]
+__all__ = ["gesv", "potrf", "syrk_gram"]
 
 _POINTER = types.voidptr
 
@@ -33,7 +33,6 @@ def _external(module: str, name: str, arguments: int) -> Any:
     return types.ExternalFunction(symbol, types.void(*([_POINTER] * arguments)))
 
 
-_dpbtrf = _external("cython_lapack", "dpbtrf", 6)
 _dpotrf = _external("cython_lapack", "dpotrf", 5)
 _dgesv = _external("cython_lapack", "dgesv", 8)
 _dsyrk = _external("cython_blas", "dsyrk", 10)
@@ -51,16 +50,6 @@ def _int(value: int) -> np.ndarray:
 def _char(value: int) -> np.ndarray:
     """A Fortran CHARACTER argument (its code)."""
     return np.full(1, value, np.uint8)
-
-
-@numba.njit(cache=True, nogil=True)
-def pbtrf_lower(band: np.ndarray) -> int:
-    """In place, the lower Cholesky factor of the banded matrix held in ``band`` (kd + 1, n),
-    Fortran order, LAPACK's lower band layout; returns ``info`` (0, or the leading minor that is
-    not positive definite): ``scipy.linalg.lapack.dpbtrf(·, lower=1)``."""
-    info = _int(0)
-    _dpbtrf(_char(_L).ctypes, _int(band.shape[1]).ctypes, _int(band.shape[0] - 1).ctypes, band.ctypes, _int(band.shape[0]).ctypes, info.ctypes)
-    return int(info[0])
 
 
 @numba.njit(cache=True, nogil=True)
