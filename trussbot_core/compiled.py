@@ -1251,8 +1251,8 @@ def open_barrier_contacts(
 
 
 #: Array indices as unsigned integers: numba then leaves out the wrap-around of negative
-#: indices, which otherwise keeps LLVM from vectorizing a loop (the triangular solves ran
-#: 2–5× slower with signed ones; the arithmetic, and so every bit, is the same).
+#: indices, which otherwise keeps LLVM from vectorizing a loop; the arithmetic, and so every
+#: bit, is the same (docs/performance.md, "A ninth day").
 _INDEX = np.uint64
 
 
@@ -1362,11 +1362,11 @@ def band_cholesky(factor: np.ndarray) -> int:
     pivot √a_jj, the column below it scaled by 1/√a_jj, and the triangle below and right of it
     updated by that column's outer product, one axpy per column (BLAS ``dsyr``; a zero entry
     skipped). Called through scipy, LAPACK spends this in one short BLAS call per column
-    updated (~5,400 on the 31-module ring). Each axpy fuses the multiply and add on its first
-    multiple of ``_FUSED_BLOCK`` entries and rounds them apart on the rest, as OpenBLAS's Haswell
-    ``daxpy`` does: where scipy's OpenBLAS runs that kernel (Haswell and Zen processors), L is
-    ``scipy.linalg.lapack.dpbtrf``'s to the bit; elsewhere it agrees to round-off. Indices are
-    unsigned (``_INDEX``) so the update loops vectorize."""
+    updated, which on a narrow band costs more than the arithmetic. Each axpy fuses the
+    multiply and add on its first multiple of ``_FUSED_BLOCK`` entries and rounds them apart on
+    the rest, as OpenBLAS's Haswell ``daxpy`` does: where scipy's OpenBLAS runs that kernel
+    (Haswell and Zen processors), L is ``scipy.linalg.lapack.dpbtrf``'s to the bit; elsewhere
+    it agrees to round-off. Indices are unsigned (``_INDEX``) so the update loops vectorize."""
     kd, n = factor.shape[0] - 1, factor.shape[1]
     column_below = np.empty(max(kd, 1))
     zero, one = _INDEX(0), _INDEX(1)

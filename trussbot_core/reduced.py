@@ -35,7 +35,7 @@ from . import compiled
 DENSE_MAX = 240
 
 #: Systems whose joints allow a module order of half-bandwidth kd with kd + 1 ≤ n / BANDED_RATIO
-#: are factorized banded (LAPACK pbtrf, ~n·kd² flops against n³/3 dense): the 31-ring
+#: are factorized banded (LAPACK's band Cholesky, ~n·kd² flops against n³/3 dense): the 31-ring
 #: (kd = 29, n = 186) 3× faster than dense potrf, chains (kd = 17) several times faster than
 #: the sparse LU. Couplings outside the band become a low-rank Woodbury term of rank r; above
 #: r = min(n / 4, 2·kd) the dense or sparse factorization is used instead for that step.
@@ -138,7 +138,7 @@ class BandedCholesky:
     permuted unknown. ``u`` (n, r) in permuted order, ``c`` (r, r): the far couplings (tendons
     between distant modules, collision pairs) that do not fit in the band, applied by the
     Woodbury identity (B + UCUᵀ)⁻¹ = B⁻¹ − B⁻¹U (I + C UᵀB⁻¹U)⁻¹ C UᵀB⁻¹ (no C⁻¹: C may be
-    singular). With B = LLᵀ (LAPACK pbtrf) and V = L⁻¹U, a solve is
+    singular). With B = LLᵀ (LAPACK's band Cholesky, ``compiled.band_cholesky``) and V = L⁻¹U, a solve is
     x = L⁻ᵀ(y − V K Vᵀy), y = L⁻¹b, K = (I + C VᵀV)⁻¹ C: two banded triangular solves, as for B
     alone (compiled: ``compiled.banded_forward`` makes V, ``compiled.banded_solve`` a solve).
     """
@@ -167,7 +167,7 @@ class BandedCholesky:
         c = np.ascontiguousarray(c, dtype=float)
         outcome, factor, vt, k = compiled.banded_cholesky(band, kd, np.ascontiguousarray(u.T, dtype=float), c, shift if len(diagonals) else 0.0, diagonals, grams)
         if outcome == compiled.BAND_NOT_DEFINITE:
-            raise np.linalg.LinAlgError("reduced matrix not positive definite (pbtrf)")
+            raise np.linalg.LinAlgError("reduced matrix not positive definite (band Cholesky)")
         if outcome == compiled.LOW_RANK_NOT_DEFINITE:
             raise np.linalg.LinAlgError("reduced matrix not positive definite (its low-rank part makes it indefinite)")
         if outcome == compiled.CAPACITANCE_SINGULAR:
