@@ -406,7 +406,7 @@ class GroundFriction(Force):
         the exact model from the iterate's slip s = |u| down through the range (its zero offset
         s − u₀ makes its force μ|N| at the range's edge)."""
         friction: AnchoredFriction | None = term.data
-        if friction is None or not np.count_nonzero(friction.slipping):  # count_nonzero: a fifth of .any()'s call
+        if friction is None or not np.count_nonzero(friction.slipping):  # count_nonzero: no ufunc reduction, unlike .any()
             return None
         s = self.start
         vertices, hats, offsets = compiled.sliding_back(s.at, friction.slipping, frame.centre, frame.r, s.anchors, s.caps, np.ascontiguousarray(dq, dtype=float), STICK_STIFFNESS)
