@@ -1256,26 +1256,13 @@ def open_barrier_contacts(
 _INDEX = np.uint64
 
 
-@_inlined
-def _band_forward(factor: np.ndarray, y: np.ndarray) -> None:
-    """``y`` (n,) ← L⁻¹``y`` for L in LAPACK's lower band layout ``factor`` (kd + 1, n): column
-    by column, a zero entry skipped (dtbsv's order)."""
-    kd, n = factor.shape[0] - 1, factor.shape[1]
-    for column in range(n):
-        j = _INDEX(column)
-        value = y[j] / factor[_INDEX(0), j]
-        y[j] = value
-        if value != 0.0:
-            for d in range(_INDEX(1), _INDEX(min(kd, n - 1 - column) + 1)):
-                y[j + d] -= factor[d, j] * value
-
-
 @_compiled
 def banded_forward(factor: np.ndarray, ut: np.ndarray) -> None:
     """Each row of ``ut`` (r, n) ← L⁻¹ that row, in place, L the banded Cholesky factor
     ``factor`` (kd + 1, n) (LAPACK pbtrf's lower band layout): ``reduced.BandedCholesky``'s
-    Vᵀ = (L⁻¹U)ᵀ (dtbtrs "N" on U's columns). Every row takes column j of L in turn, so the
-    column is read once for all rows (each entry's operations are :func:`_band_forward`'s)."""
+    Vᵀ = (L⁻¹U)ᵀ (dtbtrs "N" on U's columns), and one forward solve of :func:`banded_solve`.
+    Column by column, a zero entry skipped (dtbsv's order); every row takes column j of L in
+    turn, so the column is read once for all rows."""
     kd, n = factor.shape[0] - 1, factor.shape[1]
     for column in range(n):
         j = _INDEX(column)
@@ -1305,7 +1292,7 @@ def banded_solve(factor: np.ndarray, dofs: np.ndarray, vt: np.ndarray, k: np.nda
     for col in range(rhs.shape[1]):
         for p in range(n):
             y[p] = rhs[dofs[p], col]
-        _band_forward(factor, y)
+        banded_forward(factor, y.reshape(1, n))
         if r:
             for a in range(r):
                 acc = 0.0
