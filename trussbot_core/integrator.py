@@ -217,9 +217,7 @@ class Simulator:
         self.forces += [self._contact] if self._contact is not None else []
         self.forces += [Drag(p.drag, p.dt), self._mode]
         self.forces += [self._friction] if self._friction is not None else []
-        self._stiffness_order = _stiffness_order(self.forces)
-        self._kinked = kinked_forces(self.forces)  # the forces whose moves can switch a term on
-        self._contact_at = -1 if self._contact is None else self.forces.index(self._contact)  # its term's place (``_contact_state``)
+        self._index_forces()
         self.reset()
 
     def _collision_shape(self) -> dict[str, Any]:
@@ -292,9 +290,16 @@ class Simulator:
             raise TypeError(f"a force must be a trussbot_core.forcing.Force, got {type(force).__name__}")
         force.reset(self.q)
         self.forces.append(force)
-        self._stiffness_order = _stiffness_order(self.forces)
-        self._kinked = kinked_forces(self.forces)  # the forces whose moves can switch a term on
+        self._index_forces()
         self._last_factorization = None  # the matrix has a new term
+
+    def _index_forces(self) -> None:
+        """What the step keeps about :attr:`forces`, made again whenever the list changes: the
+        order their stiffness is added in, the forces whose moves can switch a term on, and the
+        self-contact term's place (``_contact_state``)."""
+        self._stiffness_order = _stiffness_order(self.forces)
+        self._kinked = kinked_forces(self.forces)
+        self._contact_at = -1 if self._contact is None else self.forces.index(self._contact)
 
     @property
     def _max_lengths(self) -> np.ndarray:
